@@ -1,0 +1,385 @@
+//! Levenberg-Marquardt for the small fits of centering (3 to 6 parameters), written for this
+//! problem: fixed-size arrays, no allocation per star, the stopping rule of science.md 4.1.
+//!
+//! Minimises chi2 = sum_k w_k (M_k - model_k(p))^2. The step solves
+//! (A + lambda diag A) d = g with A = J^T W J and g = J^T W r, the Marquardt scaling that makes
+//! the damping independent of the parameters' units (pixels, counts).
+
+/// One pixel of a fitting window: its centre (0-based), measured value and weight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pixel {
+    pub x: f64,
+    pub y: f64,
+    pub value: f64,
+    pub weight: f64,
+}
+
+/// A model with N parameters. By convention parameters 0 and 1 are the centre (x_c, y_c), which
+/// the stopping rule watches.
+pub trait Model<const N: usize> {
+    /// The model at pixel (x, y) and its gradient with respect to the parameters.
+    fn eval(&self, p: &[f64; N], x: f64, y: f64, grad: &mut [f64; N]) -> f64;
+
+    /// The weight of a pixel given the current model value there. The default keeps the
+    /// pixel's own weight; model-variance weighting (`weights = "model"`) overrides it, and the
+    /// solver then refreshes the weights after every accepted step.
+    fn weight(&self, pixel: &Pixel, _model: f64) -> f64 {
+        pixel.weight
+    }
+
+    /// Whether the weights depend on the model (so must be refreshed).
+    fn model_weights(&self) -> bool {
+        false
+    }
+
+    /// Whether a trial parameter vector is admissible (e.g. a positive width).
+    fn admissible(&self, _p: &[f64; N]) -> bool {
+        true
+    }
+}
+
+/// Stopping rule (science.md 4.1 defaults).
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    pub max_iter: usize,
+    /// |d x_c|, |d y_c| below this (px) ...
+    pub tol_position_px: f64,
+    /// ... and the relative change of chi2 below this.
+    pub tol_chi2_rel: f64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            max_iter: 50,
+            tol_position_px: 1e-6,
+            tol_chi2_rel: 1e-10,
+        }
+    }
+}
+
+/// The outcome of a fit.
+#[derive(Debug, Clone, Copy)]
+pub struct Solution<const N: usize> {
+    pub params: [f64; N],
+    /// (J^T W J)^-1 times the reduced chi2: the formal covariance of science.md 4.1.
+    pub covariance: [[f64; N]; N],
+    pub chi2: f64,
+    /// Number of pixels minus N.
+    pub dof: usize,
+    pub iterations: usize,
+    pub converged: bool,
+}
+
+impl<const N: usize> Solution<N> {
+    /// Formal standard error of parameter k.
+    pub fn error(&self, k: usize) -> f64 {
+        self.covariance[k][k].max(0.0).sqrt()
+    }
+
+    /// chi2 / dof (NaN when dof is 0).
+    pub fn reduced_chi2(&self) -> f64 {
+        if self.dof == 0 {
+            f64::NAN
+        } else {
+            self.chi2 / self.dof as f64
+        }
+    }
+}
+
+/// Why a fit could not even start or ended without a solution.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum LsqError {
+    #[error("{pixels} pixels are too few for {params} parameters")]
+    TooFewPixels { pixels: usize, params: usize },
+    #[error("singular normal matrix")]
+    Singular,
+    #[error("non-finite model or residual")]
+    NonFinite,
+}
+
+struct Normal<const N: usize> {
+    a: [[f64; N]; N],
+    g: [f64; N],
+    chi2: f64,
+}
+
+fn accumulate<const N: usize, M: Model<N>>(
+    model: &M,
+    pixels: &[Pixel],
+    p: &[f64; N],
+    weights: &[f64],
+    want_normal: bool,
+) -> Option<Normal<N>> {
+    let mut a = [[0.0; N]; N];
+    let mut g = [0.0; N];
+    let mut chi2 = 0.0;
+    let mut grad = [0.0; N];
+    for (px, &w) in pixels.iter().zip(weights) {
+        let m = model.eval(p, px.x, px.y, &mut grad);
+        let r = px.value - m;
+        if !r.is_finite() {
+            return None;
+        }
+        chi2 += w * r * r;
+        if want_normal {
+            for k in 0..N {
+                let wk = w * grad[k];
+                g[k] += wk * r;
+                for l in 0..=k {
+                    a[k][l] += wk * grad[l];
+                }
+            }
+        }
+    }
+    for k in 0..N {
+        for l in 0..k {
+            a[l][k] = a[k][l];
+        }
+    }
+    Some(Normal { a, g, chi2 })
+}
+
+/// Solves the symmetric positive-definite system a x = b by Cholesky; None if not positive.
+pub fn cholesky_solve<const N: usize>(a: &[[f64; N]; N], b: &[f64; N]) -> Option<[f64; N]> {
+    let l = cholesky(a)?;
+    let mut y = [0.0; N];
+    for i in 0..N {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i][k] * y[k];
+        }
+        y[i] = s / l[i][i];
+    }
+    let mut x = [0.0; N];
+    for i in (0..N).rev() {
+        let mut s = y[i];
+        for k in i + 1..N {
+            s -= l[k][i] * x[k];
+        }
+        x[i] = s / l[i][i];
+    }
+    Some(x)
+}
+
+fn cholesky<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
+    let mut l = [[0.0; N]; N];
+    for i in 0..N {
+        for j in 0..=i {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if s <= 0.0 || !s.is_finite() {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// Inverse of a symmetric positive-definite matrix.
+pub fn spd_inverse<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
+    let mut inv = [[0.0; N]; N];
+    for k in 0..N {
+        let mut e = [0.0; N];
+        e[k] = 1.0;
+        let col = cholesky_solve(a, &e)?;
+        for i in 0..N {
+            inv[i][k] = col[i];
+        }
+    }
+    Some(inv)
+}
+
+/// Weight buffer size that fits a window of radius 3.5 sigma for sigma up to ~7 px on the stack;
+/// larger windows fall back to the heap.
+const STACK_WEIGHTS: usize = 2048;
+
+/// Fits `model` to `pixels` starting from `p0`.
+pub fn solve<const N: usize, M: Model<N>>(
+    model: &M,
+    pixels: &[Pixel],
+    p0: [f64; N],
+    opts: &Options,
+) -> Result<Solution<N>, LsqError> {
+    if pixels.len() <= N {
+        return Err(LsqError::TooFewPixels {
+            pixels: pixels.len(),
+            params: N,
+        });
+    }
+    let mut stack = [0.0f64; STACK_WEIGHTS];
+    let mut heap = Vec::new();
+    let weights: &mut [f64] = if pixels.len() <= STACK_WEIGHTS {
+        &mut stack[..pixels.len()]
+    } else {
+        heap.resize(pixels.len(), 0.0);
+        &mut heap[..]
+    };
+    let refresh = |p: &[f64; N], w: &mut [f64]| {
+        let mut grad = [0.0; N];
+        for (px, wk) in pixels.iter().zip(w.iter_mut()) {
+            *wk = if model.model_weights() {
+                model.weight(px, model.eval(p, px.x, px.y, &mut grad))
+            } else {
+                px.weight
+            };
+        }
+    };
+
+    let mut p = p0;
+    refresh(&p, weights);
+    let mut cur = accumulate(model, pixels, &p, weights, true).ok_or(LsqError::NonFinite)?;
+    let mut lambda = 1e-3;
+    let mut converged = false;
+    let mut iterations = 0;
+    while iterations < opts.max_iter {
+        iterations += 1;
+        let mut damped = cur.a;
+        for k in 0..N {
+            damped[k][k] += lambda * cur.a[k][k].max(1e-300);
+        }
+        let Some(d) = cholesky_solve(&damped, &cur.g) else {
+            lambda *= 10.0;
+            if lambda > 1e12 {
+                break;
+            }
+            continue;
+        };
+        let mut trial = p;
+        for k in 0..N {
+            trial[k] += d[k];
+        }
+        let trial_chi2 = if model.admissible(&trial) {
+            accumulate(model, pixels, &trial, weights, false).map(|n| n.chi2)
+        } else {
+            None
+        };
+        match trial_chi2 {
+            Some(c) if c <= cur.chi2 => {
+                let rel = (cur.chi2 - c) / cur.chi2.max(f64::MIN_POSITIVE);
+                p = trial;
+                lambda = (lambda / 10.0).max(1e-12);
+                if model.model_weights() {
+                    refresh(&p, weights);
+                }
+                cur = accumulate(model, pixels, &p, weights, true).ok_or(LsqError::NonFinite)?;
+                let small_step = d[0].abs() < opts.tol_position_px
+                    && (N < 2 || d[1].abs() < opts.tol_position_px);
+                if small_step && rel < opts.tol_chi2_rel.max(1e-15) {
+                    converged = true;
+                    break;
+                }
+                if small_step && rel < 1e-8 && c == 0.0 {
+                    converged = true;
+                    break;
+                }
+            }
+            _ => {
+                lambda *= 10.0;
+                // No downhill step exists at machine precision: this is the minimum.
+                if lambda > 1e12 {
+                    converged = true;
+                    break;
+                }
+            }
+        }
+    }
+    let inv = spd_inverse(&cur.a).ok_or(LsqError::Singular)?;
+    let dof = pixels.len() - N;
+    let scale = cur.chi2 / dof as f64;
+    let mut covariance = inv;
+    for row in covariance.iter_mut() {
+        for v in row.iter_mut() {
+            *v *= scale;
+        }
+    }
+    Ok(Solution {
+        params: p,
+        covariance,
+        chi2: cur.chi2,
+        dof,
+        iterations,
+        converged,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A sampled Gaussian plus baseline, to check the solver on exact data.
+    struct Gauss;
+    impl Model<5> for Gauss {
+        fn eval(&self, p: &[f64; 5], x: f64, y: f64, g: &mut [f64; 5]) -> f64 {
+            let (dx, dy) = (x - p[0], y - p[1]);
+            let s2 = p[3] * p[3];
+            let e = (-(dx * dx + dy * dy) / (2.0 * s2)).exp();
+            g[0] = p[2] * e * dx / s2;
+            g[1] = p[2] * e * dy / s2;
+            g[2] = e;
+            g[3] = p[2] * e * (dx * dx + dy * dy) / (s2 * p[3]);
+            g[4] = 1.0;
+            p[2] * e + p[4]
+        }
+        fn admissible(&self, p: &[f64; 5]) -> bool {
+            p[3] > 0.0
+        }
+    }
+
+    #[test]
+    fn recovers_exact_gaussian() {
+        let truth = [10.3, 9.8, 500.0, 2.0, 100.0];
+        let mut px = Vec::new();
+        let mut g = [0.0; 5];
+        for j in 0..21 {
+            for i in 0..21 {
+                let (x, y) = (i as f64, j as f64);
+                px.push(Pixel {
+                    x,
+                    y,
+                    value: Gauss.eval(&truth, x, y, &mut g),
+                    weight: 1.0,
+                });
+            }
+        }
+        let sol = solve(
+            &Gauss,
+            &px,
+            [10.0, 10.0, 400.0, 2.5, 90.0],
+            &Options::default(),
+        )
+        .unwrap();
+        assert!(sol.converged);
+        for k in 0..5 {
+            assert!(
+                (sol.params[k] - truth[k]).abs() < 1e-8,
+                "param {k}: {:?}",
+                sol.params
+            );
+        }
+    }
+
+    #[test]
+    fn too_few_pixels_is_an_error() {
+        let px = vec![
+            Pixel {
+                x: 0.0,
+                y: 0.0,
+                value: 1.0,
+                weight: 1.0
+            };
+            3
+        ];
+        assert!(matches!(
+            solve(&Gauss, &px, [0.0, 0.0, 1.0, 1.0, 0.0], &Options::default()),
+            Err(LsqError::TooFewPixels { .. })
+        ));
+    }
+}

@@ -1,0 +1,3 @@
+//! Centering: least-squares fits of star images (science.md section 4).
+
+pub mod lsq;

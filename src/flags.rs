@@ -1,0 +1,54 @@
+//! Per-star flag bits, shared by detection, centering and the products (`flags` column).
+
+/// A pixel of the star's window is at or above the saturation level (or next to one that is).
+pub const SATURATED: u32 = 1;
+/// The fitting disc leaves the frame.
+pub const EDGE: u32 = 1 << 1;
+/// A neighbour brighter than the isolation limit lies within the isolation distance.
+pub const NEIGHBOUR: u32 = 1 << 2;
+/// The detection's segment touched another one (deblended or merged).
+pub const BLENDED: u32 = 1 << 3;
+/// The window holds masked (NaN/BLANK) pixels.
+pub const MASKED: u32 = 1 << 4;
+/// Sharper than any PSF: probably a cosmic ray or hot pixel.
+pub const COSMIC: u32 = 1 << 5;
+/// The centering fit did not converge.
+pub const FIT_NO_CONVERGENCE: u32 = 1 << 8;
+/// The fitted centre moved more than the allowed distance from the start.
+pub const FIT_MOVED: u32 = 1 << 9;
+/// Fitted flux is not positive.
+pub const FIT_BAD_FLUX: u32 = 1 << 10;
+/// Fitted Gaussian width outside [0.3, 3] x the frame median.
+pub const FIT_BAD_WIDTH: u32 = 1 << 11;
+/// Too few pixels in the window to fit.
+pub const FIT_TOO_FEW_PIXELS: u32 = 1 << 12;
+
+/// Any flag that means the fit gave no usable position.
+pub const FIT_FAILED: u32 =
+    FIT_NO_CONVERGENCE | FIT_MOVED | FIT_BAD_FLUX | FIT_BAD_WIDTH | FIT_TOO_FEW_PIXELS;
+
+/// Flags that keep a star out of ePSF sampling, plate fits and pair statistics.
+pub const UNUSABLE: u32 = SATURATED | EDGE | NEIGHBOUR | BLENDED | MASKED | COSMIC | FIT_FAILED;
+
+/// Names of the set bits, `|`-separated, for logs and docs.
+pub fn describe(flags: u32) -> String {
+    const NAMES: [(u32, &str); 11] = [
+        (SATURATED, "saturated"),
+        (EDGE, "edge"),
+        (NEIGHBOUR, "neighbour"),
+        (BLENDED, "blended"),
+        (MASKED, "masked"),
+        (COSMIC, "cosmic"),
+        (FIT_NO_CONVERGENCE, "no_convergence"),
+        (FIT_MOVED, "moved"),
+        (FIT_BAD_FLUX, "bad_flux"),
+        (FIT_BAD_WIDTH, "bad_width"),
+        (FIT_TOO_FEW_PIXELS, "too_few_pixels"),
+    ];
+    let names: Vec<&str> = NAMES
+        .iter()
+        .filter(|(bit, _)| flags & bit != 0)
+        .map(|(_, n)| *n)
+        .collect();
+    names.join("|")
+}

@@ -1,0 +1,3 @@
+//! Synthetic frames and nights with known truth (science.md section 3).
+
+pub mod profile;
