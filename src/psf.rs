@@ -38,3 +38,69 @@ impl PsfField for Constant {
         self.0.clone()
     }
 }
+
+/// Bilinear weights of the fiducial grid (science.md 5.4) for a star at (x, y) on a frame of
+/// `width` x `height` px split into `nx` x `ny` equal zones whose centres are the fiducial points.
+/// Returns up to four (fiducial index k = row * nx + column, weight) pairs with positive weight,
+/// summing to 1; positions beyond the outermost fiducial centres are clamped to them.
+pub fn fiducial_weights(
+    x: f64,
+    y: f64,
+    width: usize,
+    height: usize,
+    nx: usize,
+    ny: usize,
+) -> Vec<(usize, f64)> {
+    let axis = |v: f64, size: usize, n: usize| -> (usize, usize, f64) {
+        let zone = size as f64 / n as f64;
+        // Fractional fiducial index: centre of zone k is at (k + 1/2) * zone - 1/2 (0-based pixels).
+        let t = ((v + 0.5) / zone - 0.5).clamp(0.0, (n - 1) as f64);
+        let k0 = (t.floor() as usize).min(n.saturating_sub(2));
+        let k1 = (k0 + 1).min(n - 1);
+        let f = if k1 == k0 { 0.0 } else { t - k0 as f64 };
+        (k0, k1, f)
+    };
+    let (c0, c1, fx) = axis(x, width, nx);
+    let (r0, r1, fy) = axis(y, height, ny);
+    let mut out: Vec<(usize, f64)> = Vec::with_capacity(4);
+    for (r, wy) in [(r0, 1.0 - fy), (r1, fy)] {
+        for (c, wx) in [(c0, 1.0 - fx), (c1, fx)] {
+            let w = wx * wy;
+            if w <= 0.0 {
+                continue;
+            }
+            let k = r * nx + c;
+            match out.iter_mut().find(|(kk, _)| *kk == k) {
+                Some(e) => e.1 += w,
+                None => out.push((k, w)),
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fiducial_weights_at_centres_corners_and_between() {
+        // 3 x 3 zones on 300 x 300: fiducial centres at 49.5, 149.5, 249.5.
+        assert_eq!(
+            fiducial_weights(149.5, 149.5, 300, 300, 3, 3),
+            vec![(4, 1.0)]
+        );
+        assert_eq!(fiducial_weights(0.0, 0.0, 300, 300, 3, 3), vec![(0, 1.0)]);
+        let w = fiducial_weights(99.5, 49.5, 300, 300, 3, 3);
+        assert_eq!(w.len(), 2);
+        assert!(
+            w.iter()
+                .all(|&(k, v)| (k == 0 || k == 1) && (v - 0.5).abs() < 1e-12)
+        );
+        let sum: f64 = fiducial_weights(123.0, 211.0, 300, 300, 3, 3)
+            .iter()
+            .map(|p| p.1)
+            .sum();
+        assert!((sum - 1.0).abs() < 1e-12);
+    }
+}

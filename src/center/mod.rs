@@ -1,3 +1,4 @@
 //! Centering: least-squares fits of star images (science.md section 4).
 
 pub mod lsq;
+pub mod window;
