@@ -1,0 +1,711 @@
+//! The ePSF builder of science.md 5.2 (after Anderson & King 2000 and photutils' EPSFBuilder):
+//! residual sampling to the nearest node, per-node clipped median, hole filling, smoothing,
+//! recentring, normalisation and refits of the sampling stars, iterated to convergence.
+
+use super::fit::{EpsfFit, FitParams, fit_star};
+use super::grid::{EpsfGrid, GridError, Interpolation};
+use super::kernel::{Kernel, KernelError, KernelKind, auto_kernel_size};
+use super::stats::clipped_median_sorted;
+use crate::image::Image;
+use crate::psf::Epsf;
+use std::sync::Arc;
+
+/// How the table is recentred after each update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Recentre {
+    /// First moment over the nodes within 0.85 FWHM of the centre.
+    #[default]
+    Moment,
+    /// Anderson & King: psi(+1/2, 0) = psi(-1/2, 0), likewise in y.
+    Symmetry,
+}
+
+impl Recentre {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Recentre::Moment => "moment",
+            Recentre::Symmetry => "symmetry",
+        }
+    }
+}
+
+/// What the kernel smooths in step 5.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Smoothing {
+    /// psi <- K * (psi + R), as science.md 5.2 and photutils.
+    #[default]
+    Table,
+    /// psi <- psi + K * R.
+    Update,
+    /// psi <- (2K - K^2) * (psi + R).
+    Twicing,
+}
+
+/// A star used to build the ePSF: initial centre (e.g. a G fit), local background, and
+/// optionally an initial flux (otherwise the sum of M - B within R_E).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SamplingStar {
+    pub x: f64,
+    pub y: f64,
+    pub background: f64,
+    pub flux: Option<f64>,
+}
+
+/// Builder settings. `ovs` and `kernel_size` are resolved values (see `Params` for the rules).
+#[derive(Debug, Clone)]
+pub struct BuildParams {
+    pub fwhm_px: f64,
+    pub ovs: usize,
+    /// Half-size R_E (px).
+    pub half_size_px: usize,
+    pub kernel: KernelKind,
+    pub kernel_size: usize,
+    pub smoothing: Smoothing,
+    pub recentre: Recentre,
+    pub interpolation: Interpolation,
+    pub max_iter: usize,
+    pub tol_px: f64,
+    pub clip_sigma: f64,
+    pub clip_passes: usize,
+    /// Stars whose reduced chi2 exceeds this multiple of the median are dropped.
+    pub chi2_drop_factor: f64,
+    /// Below `min_stars_per_ovs * ovs` (effective) stars, warn and widen the kernel 1.5x.
+    pub min_stars_per_ovs: f64,
+    /// Fewer stars than this: refuse to build.
+    pub min_stars: usize,
+    /// The refits of step 8 (B held at each star's background unless `background_free`).
+    pub fit: FitParams,
+}
+
+impl BuildParams {
+    /// science.md defaults for a frame of FWHM `fwhm_px` fitted within `fit_radius_px`.
+    pub fn new(fwhm_px: f64, fit_radius_px: f64) -> Self {
+        let ovs = super::grid::auto_ovs(fwhm_px);
+        BuildParams {
+            fwhm_px,
+            ovs,
+            half_size_px: super::grid::half_size_px(fwhm_px, fit_radius_px),
+            kernel: KernelKind::SeparableQuartic,
+            kernel_size: auto_kernel_size(fwhm_px, ovs),
+            smoothing: Smoothing::Table,
+            recentre: Recentre::Moment,
+            interpolation: Interpolation::Spline,
+            max_iter: 10,
+            tol_px: 1e-3,
+            clip_sigma: 3.0,
+            clip_passes: 10,
+            chi2_drop_factor: 5.0,
+            min_stars_per_ovs: 15.0,
+            min_stars: 5,
+            fit: FitParams::new(fit_radius_px),
+        }
+    }
+}
+
+/// Builder errors.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BuildError {
+    #[error("{found} sampling stars survive, at least {needed} are needed to build an ePSF")]
+    TooFewStars { found: usize, needed: usize },
+    #[error("ePSF kernel: {0}")]
+    Kernel(#[from] KernelError),
+    #[error("ePSF table: {0}")]
+    Grid(#[from] GridError),
+    #[error("ePSF builder: {0}")]
+    Invalid(String),
+}
+
+/// What became of a sampling star.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StarStatus {
+    Used,
+    /// Its refit failed after iteration 3 (or it never produced samples).
+    DroppedFit,
+    /// Reduced chi2 above `chi2_drop_factor` x the median.
+    DroppedChi2,
+}
+
+/// A sampling star with its final state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampledStar {
+    pub x0: f64,
+    pub y0: f64,
+    pub x: f64,
+    pub y: f64,
+    pub flux: f64,
+    pub background: f64,
+    /// Weight of the star's samples (1, or its bilinear fiducial weight).
+    pub weight: f64,
+    pub status: StarStatus,
+    pub fit: Option<EpsfFit>,
+}
+
+/// One line of the builder log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterationLog {
+    pub iteration: usize,
+    pub stars_used: usize,
+    pub samples: usize,
+    pub empty_nodes: usize,
+    /// Total recentring shift applied to the table (px).
+    pub recentre_x_px: f64,
+    pub recentre_y_px: f64,
+    pub max_shift_px: f64,
+    pub median_shift_px: f64,
+    pub median_reduced_chi2: f64,
+    pub dropped: usize,
+}
+
+/// A built ePSF and its provenance.
+#[derive(Debug, Clone)]
+pub struct BuiltEpsf {
+    pub grid: Arc<EpsfGrid>,
+    pub recentre: Recentre,
+    pub kernel: KernelKind,
+    pub kernel_size: usize,
+    /// Samples per node of the last pass, N x N row-major.
+    pub sample_counts: Vec<u32>,
+    pub stars: Vec<SampledStar>,
+    pub log: Vec<IterationLog>,
+    pub warnings: Vec<String>,
+    pub converged: bool,
+    /// Sum of the sample weights of the stars used (the star count when unweighted).
+    pub effective_stars: f64,
+}
+
+impl BuiltEpsf {
+    pub fn ovs(&self) -> usize {
+        self.grid.ovs()
+    }
+    pub fn half_size_px(&self) -> usize {
+        self.grid.half_size_px()
+    }
+    /// The builder log as text (one line per iteration, warnings first).
+    pub fn log_text(&self) -> String {
+        let mut s = String::new();
+        for w in &self.warnings {
+            s.push_str(&format!("warning: {w}\n"));
+        }
+        s.push_str(&format!(
+            "ovs {} R_E {} N {} kernel {:?} {} recentre {} effective_stars {:.1} converged {}\n",
+            self.ovs(),
+            self.half_size_px(),
+            self.grid.size(),
+            self.kernel,
+            self.kernel_size,
+            self.recentre.name(),
+            self.effective_stars,
+            self.converged
+        ));
+        s.push_str("iter stars samples empty_nodes recentre_x recentre_y max_shift median_shift median_chi2r dropped\n");
+        for l in &self.log {
+            s.push_str(&format!(
+                "{} {} {} {} {:.3e} {:.3e} {:.3e} {:.3e} {:.4} {}\n",
+                l.iteration,
+                l.stars_used,
+                l.samples,
+                l.empty_nodes,
+                l.recentre_x_px,
+                l.recentre_y_px,
+                l.max_shift_px,
+                l.median_shift_px,
+                l.median_reduced_chi2,
+                l.dropped
+            ));
+        }
+        s
+    }
+}
+
+impl Epsf for BuiltEpsf {
+    fn value(&self, dx: f64, dy: f64) -> f64 {
+        self.grid.value(dx, dy)
+    }
+    fn value_grad(&self, dx: f64, dy: f64) -> (f64, f64, f64) {
+        self.grid.value_grad(dx, dy)
+    }
+    fn support_radius(&self) -> f64 {
+        self.grid.support_radius()
+    }
+}
+
+/// Builds the ePSF from `stars` (all weight 1).
+pub fn build(
+    image: &Image,
+    stars: &[SamplingStar],
+    params: &BuildParams,
+) -> Result<BuiltEpsf, BuildError> {
+    let w = vec![1.0; stars.len()];
+    build_weighted(image, stars, &w, params)
+}
+
+#[derive(Clone, Copy)]
+struct State {
+    x: f64,
+    y: f64,
+    f: f64,
+    b: f64,
+    w: f64,
+    status: StarStatus,
+    /// Skipped in the current pass (its last refit failed).
+    skip: bool,
+    fit: Option<EpsfFit>,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Builds the ePSF with per-star sample weights (the fiducial builds of science.md 5.4: the
+/// node statistic becomes the weighted median; weight 0 excludes a star).
+pub fn build_weighted(
+    image: &Image,
+    stars: &[SamplingStar],
+    weights: &[f64],
+    params: &BuildParams,
+) -> Result<BuiltEpsf, BuildError> {
+    if weights.len() != stars.len() {
+        return Err(BuildError::Invalid(format!(
+            "{} weights for {} stars",
+            weights.len(),
+            stars.len()
+        )));
+    }
+    if params.ovs == 0 || params.half_size_px == 0 || params.max_iter == 0 {
+        return Err(BuildError::Invalid(format!(
+            "ovs {}, R_E {} and max_iter {} must be positive",
+            params.ovs, params.half_size_px, params.max_iter
+        )));
+    }
+    let ovs = params.ovs;
+    let r_e = params.half_size_px;
+    let n = 2 * r_e * ovs + 1;
+    let c = (r_e * ovs) as f64;
+    let mut warnings = Vec::new();
+
+    let mut st: Vec<State> = stars
+        .iter()
+        .zip(weights)
+        .map(|(s, &w)| State {
+            x: s.x,
+            y: s.y,
+            f: s.flux.unwrap_or(f64::NAN),
+            b: s.background,
+            w,
+            status: StarStatus::Used,
+            skip: false,
+            fit: None,
+        })
+        .collect();
+    // Step 1: initial flux = sum of (M - B) within R_E of the initial centre.
+    let re2 = (r_e * r_e) as f64;
+    for s in st.iter_mut() {
+        if s.f.is_finite() && s.f > 0.0 {
+            continue;
+        }
+        let mut sum = 0.0;
+        for j in (s.y - r_e as f64).ceil() as i64..=(s.y + r_e as f64).floor() as i64 {
+            for i in (s.x - r_e as f64).ceil() as i64..=(s.x + r_e as f64).floor() as i64 {
+                if i < 0 || j < 0 || i >= image.width as i64 || j >= image.height as i64 {
+                    continue;
+                }
+                if (i as f64 - s.x).powi(2) + (j as f64 - s.y).powi(2) > re2 {
+                    continue;
+                }
+                if !image.is_masked(i as usize, j as usize) {
+                    sum += image.get(i as usize, j as usize) - s.b;
+                }
+            }
+        }
+        s.f = sum;
+        if sum.is_nan() || sum <= 0.0 || s.w <= 0.0 {
+            s.status = StarStatus::DroppedFit;
+        }
+    }
+    let effective = |st: &[State]| -> f64 {
+        st.iter()
+            .filter(|s| s.status == StarStatus::Used)
+            .map(|s| s.w)
+            .sum()
+    };
+    let n_used = st.iter().filter(|s| s.status == StarStatus::Used).count();
+    if n_used < params.min_stars {
+        return Err(BuildError::TooFewStars {
+            found: n_used,
+            needed: params.min_stars,
+        });
+    }
+    let eff0 = effective(&st);
+    let mut kernel_size = params.kernel_size;
+    let wanted = params.min_stars_per_ovs * ovs as f64;
+    if eff0 < wanted && params.kernel != KernelKind::None {
+        let widened = ((kernel_size as f64 * 1.5).ceil() as usize) | 1;
+        let widened = widened.min(if n % 2 == 1 { n } else { n - 1 });
+        warnings.push(format!(
+            "{eff0:.1} effective sampling stars, fewer than {wanted:.0} (= {} x ovs): kernel widened from {kernel_size} to {widened}",
+            params.min_stars_per_ovs
+        ));
+        kernel_size = widened;
+    }
+    let kernel = Kernel::new(params.kernel, kernel_size)?;
+
+    let mut values = vec![0.0; n * n];
+    let mut grid: Option<EpsfGrid> = None;
+    let mut log = Vec::new();
+    let mut counts = vec![0u32; n * n];
+    let mut converged = false;
+
+    // Sample buffers, reused: (node, residual, weight).
+    let mut samples: Vec<(u32, f64, f64)> = Vec::new();
+    for iteration in 1..=params.max_iter {
+        // Step 2: residual sampling.
+        samples.clear();
+        for s in st
+            .iter()
+            .filter(|s| s.status == StarStatus::Used && !s.skip)
+        {
+            let (ic, jc) = (s.x.round() as i64, s.y.round() as i64);
+            for j in jc - r_e as i64..=jc + r_e as i64 {
+                if j < 0 || j >= image.height as i64 {
+                    continue;
+                }
+                let dy = j as f64 - s.y;
+                let v = (c + ovs as f64 * dy).round();
+                if v < 0.0 || v >= n as f64 {
+                    continue;
+                }
+                for i in ic - r_e as i64..=ic + r_e as i64 {
+                    if i < 0 || i >= image.width as i64 || image.is_masked(i as usize, j as usize) {
+                        continue;
+                    }
+                    let dx = i as f64 - s.x;
+                    let u = (c + ovs as f64 * dx).round();
+                    if u < 0.0 || u >= n as f64 {
+                        continue;
+                    }
+                    let model = grid.as_ref().map_or(0.0, |g| g.value(dx, dy));
+                    let r = (image.get(i as usize, j as usize) - s.b) / s.f - model;
+                    samples.push(((v as usize * n + u as usize) as u32, r, s.w));
+                }
+            }
+        }
+        // Step 3: per-node clipped (weighted) median. Counting sort by node, then sort each
+        // node's residuals.
+        counts.iter_mut().for_each(|k| *k = 0);
+        for s in &samples {
+            counts[s.0 as usize] += 1;
+        }
+        let mut start = vec![0usize; n * n + 1];
+        for k in 0..n * n {
+            start[k + 1] = start[k] + counts[k] as usize;
+        }
+        let mut fill = start.clone();
+        let mut sv = vec![0.0; samples.len()];
+        let mut sw = vec![0.0; samples.len()];
+        let mut order: Vec<(f64, f64)> = Vec::new();
+        for s in &samples {
+            let k = s.0 as usize;
+            sv[fill[k]] = s.1;
+            sw[fill[k]] = s.2;
+            fill[k] += 1;
+        }
+        let mut update = vec![f64::NAN; n * n];
+        for k in 0..n * n {
+            let (a, b) = (start[k], start[k + 1]);
+            if a == b {
+                continue;
+            }
+            order.clear();
+            order.extend(sv[a..b].iter().copied().zip(sw[a..b].iter().copied()));
+            order.sort_by(|p, q| p.0.total_cmp(&q.0));
+            for (t, (v, w)) in order.iter().enumerate() {
+                sv[a + t] = *v;
+                sw[a + t] = *w;
+            }
+            update[k] =
+                clipped_median_sorted(&sv[a..b], &sw[a..b], params.clip_sigma, params.clip_passes);
+        }
+        let empty_nodes = fill_empty(&mut update, n);
+        // Steps 4 and 5.
+        if params.smoothing == Smoothing::Update && params.kernel != KernelKind::None {
+            let su = kernel.smooth(&update, n);
+            for k in 0..n * n {
+                values[k] += su[k];
+            }
+        } else {
+            for k in 0..n * n {
+                values[k] += update[k];
+            }
+            if params.kernel != KernelKind::None {
+                let sm = kernel.smooth(&values, n);
+                if params.smoothing == Smoothing::Twicing {
+                    // Tukey's twicing: K x + K (x - K x) = (2K - K^2) x cancels the leading
+                    // smoothing bias (the kernel's fourth-moment term) at the cost of a
+                    // slightly larger noise gain.
+                    let rest: Vec<f64> = values.iter().zip(&sm).map(|(a, b)| a - b).collect();
+                    let sr = kernel.smooth(&rest, n);
+                    values = sm.iter().zip(&sr).map(|(a, b)| a + b).collect();
+                } else {
+                    values = sm;
+                }
+            }
+        }
+        // Step 6.
+        let (cx, cy) = recentre(&mut values, ovs, r_e, params)?;
+        // Step 7.
+        let norm: f64 = values.iter().sum::<f64>() / (ovs * ovs) as f64;
+        if !norm.is_finite() || norm <= 0.0 {
+            return Err(BuildError::Invalid(format!(
+                "iteration {iteration}: the table sums to {norm}, not a positive flux"
+            )));
+        }
+        values.iter_mut().for_each(|v| *v /= norm);
+        let g = EpsfGrid::new(values.clone(), ovs, r_e, params.interpolation)?;
+        // Step 8: refit the sampling stars.
+        let mut shifts = Vec::with_capacity(st.len());
+        let mut chi2s = Vec::with_capacity(st.len());
+        for s in st.iter_mut().filter(|s| s.status == StarStatus::Used) {
+            let fit = fit_star(image, &g, s.x, s.y, s.b, &params.fit).ok();
+            match fit {
+                Some(f) if f.ok() => {
+                    shifts.push(((f.x - s.x).powi(2) + (f.y - s.y).powi(2)).sqrt());
+                    chi2s.push(f.reduced_chi2);
+                    s.x = f.x;
+                    s.y = f.y;
+                    s.f = f.flux;
+                    if params.fit.background_free {
+                        s.b = f.background;
+                    }
+                    s.fit = Some(f);
+                    s.skip = false;
+                }
+                _ => {
+                    s.skip = true;
+                    if iteration >= 3 {
+                        s.status = StarStatus::DroppedFit;
+                    }
+                }
+            }
+        }
+        let med_chi2 = median(&mut chi2s.clone());
+        let mut dropped = st
+            .iter()
+            .filter(|s| s.status == StarStatus::DroppedFit && s.fit.is_some())
+            .count();
+        if med_chi2.is_finite() {
+            for s in st
+                .iter_mut()
+                .filter(|s| s.status == StarStatus::Used && !s.skip)
+            {
+                if let Some(f) = s.fit {
+                    if f.reduced_chi2 > params.chi2_drop_factor * med_chi2 {
+                        s.status = StarStatus::DroppedChi2;
+                        dropped += 1;
+                    }
+                }
+            }
+        }
+        let max_shift = shifts.iter().copied().fold(0.0, f64::max);
+        let med_shift = median(&mut shifts);
+        let used = st
+            .iter()
+            .filter(|s| s.status == StarStatus::Used && !s.skip)
+            .count();
+        log.push(IterationLog {
+            iteration,
+            stars_used: used,
+            samples: samples.len(),
+            empty_nodes,
+            recentre_x_px: cx,
+            recentre_y_px: cy,
+            max_shift_px: max_shift,
+            median_shift_px: med_shift,
+            median_reduced_chi2: med_chi2,
+            dropped,
+        });
+        grid = Some(g);
+        if used < params.min_stars {
+            return Err(BuildError::TooFewStars {
+                found: used,
+                needed: params.min_stars,
+            });
+        }
+        // Step 9: stop when every surviving star moved by less than tol.
+        if max_shift < params.tol_px {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        warnings.push(format!(
+            "not converged after {} iterations (last max shift {:.2e} px, tol {:.1e})",
+            params.max_iter,
+            log.last().map_or(f64::NAN, |l| l.max_shift_px),
+            params.tol_px
+        ));
+    }
+    let Some(grid) = grid else {
+        return Err(BuildError::Invalid("no iteration ran".into()));
+    };
+    let effective_stars = effective(&st);
+    let out_stars = stars
+        .iter()
+        .zip(&st)
+        .map(|(s0, s)| SampledStar {
+            x0: s0.x,
+            y0: s0.y,
+            x: s.x,
+            y: s.y,
+            flux: s.f,
+            background: s.b,
+            weight: s.w,
+            status: s.status,
+            fit: s.fit,
+        })
+        .collect();
+    Ok(BuiltEpsf {
+        grid: Arc::new(grid),
+        recentre: params.recentre,
+        kernel: params.kernel,
+        kernel_size,
+        sample_counts: counts,
+        stars: out_stars,
+        log,
+        warnings,
+        converged,
+        effective_stars,
+    })
+}
+
+/// Fills NaN nodes with the mean of their non-empty 8-neighbours, repeatedly; boundary nodes
+/// that stay empty get 0. Returns the number of nodes that were empty.
+fn fill_empty(update: &mut [f64], n: usize) -> usize {
+    let empty = update.iter().filter(|v| v.is_nan()).count();
+    let mut remaining = empty;
+    while remaining > 0 {
+        let prev = update.to_vec();
+        let mut changed = 0;
+        for j in 0..n {
+            for i in 0..n {
+                if !prev[j * n + i].is_nan() {
+                    continue;
+                }
+                let (mut s, mut k) = (0.0, 0);
+                for b in j.saturating_sub(1)..=(j + 1).min(n - 1) {
+                    for a in i.saturating_sub(1)..=(i + 1).min(n - 1) {
+                        let v = prev[b * n + a];
+                        if !v.is_nan() {
+                            s += v;
+                            k += 1;
+                        }
+                    }
+                }
+                if k > 0 {
+                    update[j * n + i] = s / k as f64;
+                    changed += 1;
+                }
+            }
+        }
+        remaining -= changed;
+        if changed == 0 {
+            break;
+        }
+    }
+    // Nothing left to propagate from (an all-empty table): zero.
+    update
+        .iter_mut()
+        .filter(|v| v.is_nan())
+        .for_each(|v| *v = 0.0);
+    empty
+}
+
+/// Step 6: shifts the table so its centre (first moment within 0.85 FWHM, or the Anderson &
+/// King symmetry point) sits at the origin; returns the total shift applied (px).
+fn recentre(
+    values: &mut [f64],
+    ovs: usize,
+    r_e: usize,
+    params: &BuildParams,
+) -> Result<(f64, f64), BuildError> {
+    let n = 2 * r_e * ovs + 1;
+    let c = r_e * ovs;
+    let (mut tx, mut ty) = (0.0, 0.0);
+    for _ in 0..5 {
+        let (cx, cy) = match params.recentre {
+            Recentre::Moment => {
+                let rmax = 0.85 * params.fwhm_px;
+                let (mut s, mut sx, mut sy) = (0.0, 0.0, 0.0);
+                for j in 0..n {
+                    let dy = (j as f64 - c as f64) / ovs as f64;
+                    for i in 0..n {
+                        let dx = (i as f64 - c as f64) / ovs as f64;
+                        if dx * dx + dy * dy > rmax * rmax {
+                            continue;
+                        }
+                        let v = values[j * n + i];
+                        s += v;
+                        sx += v * dx;
+                        sy += v * dy;
+                    }
+                }
+                if s.is_nan() || s <= 0.0 {
+                    return Ok((tx, ty));
+                }
+                (sx / s, sy / s)
+            }
+            Recentre::Symmetry => {
+                // Nodes at +-1/2 px need an even ovs; for odd ovs use the nearest nodes.
+                let h = (ovs as f64 / 2.0).round() as usize;
+                if h == 0 || c < h + 1 {
+                    return Ok((tx, ty));
+                }
+                let at = |i: usize, j: usize| values[j * n + i];
+                // Derivatives by central differences across neighbouring nodes (per px).
+                let d = ovs as f64 / 2.0;
+                let (p, m) = (c + h, c - h);
+                let ratio = |vp: f64, vm: f64, gp: f64, gm: f64| {
+                    let den = gp.abs() + gm.abs();
+                    if den > 0.0 { (vp - vm) / den } else { 0.0 }
+                };
+                let cx = ratio(
+                    at(p, c),
+                    at(m, c),
+                    (at(p + 1, c) - at(p - 1, c)) * d,
+                    (at(m + 1, c) - at(m - 1, c)) * d,
+                );
+                let cy = ratio(
+                    at(c, p),
+                    at(c, m),
+                    (at(c, p + 1) - at(c, p - 1)) * d,
+                    (at(c, m + 1) - at(c, m - 1)) * d,
+                );
+                (cx, cy)
+            }
+        };
+        if cx.hypot(cy) < 1e-5 {
+            break;
+        }
+        let g = EpsfGrid::new(values.to_vec(), ovs, r_e, params.interpolation)?;
+        for j in 0..n {
+            let dy = (j as f64 - c as f64) / ovs as f64 + cy;
+            for i in 0..n {
+                let dx = (i as f64 - c as f64) / ovs as f64 + cx;
+                values[j * n + i] = g.value(dx, dy);
+            }
+        }
+        tx += cx;
+        ty += cy;
+    }
+    Ok((tx, ty))
+}

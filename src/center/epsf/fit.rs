@@ -1,0 +1,381 @@
+//! The E and T fits of science.md 4.3: model f psi(x - x_c, y - y_c) + B over the window S of
+//! 4.1, B fixed at the local background (or free), weights 1/M by default. One routine serves
+//! the built ePSF (`epsf`) and the exact generating profile (`true_epsf`).
+
+use super::stats::clipped_median_std;
+use crate::center::lsq::{self, Model, Options, Pixel};
+use crate::center::window::{Weighting, gather, same_pixels};
+use crate::flags;
+use crate::image::Image;
+use crate::psf::{Epsf, PsfField};
+
+/// The pixel variance model of the `model` weights: V = (model - B + sky)/gain + read^2, with
+/// sky = B when the background is Poisson (real data) and 0 for a noiseless pedestal
+/// (the synthetic frames, where V = lambda + sigma_B^2).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NoiseModel {
+    pub gain_e_per_adu: f64,
+    /// Gaussian noise per pixel (ADU rms): read noise, or sigma_B on synthetic frames.
+    pub read_noise_adu: f64,
+    /// Whether the local background is photon noise (true on real frames).
+    pub background_is_poisson: bool,
+}
+
+impl Default for NoiseModel {
+    fn default() -> Self {
+        NoiseModel {
+            gain_e_per_adu: 1.0,
+            read_noise_adu: 10.0,
+            background_is_poisson: true,
+        }
+    }
+}
+
+impl NoiseModel {
+    /// Expected variance (ADU^2) of a pixel whose model value is `model` over background `b`.
+    #[inline]
+    pub fn variance(&self, model: f64, b: f64) -> f64 {
+        let g = self.gain_e_per_adu.max(1e-12);
+        let sky = if self.background_is_poisson {
+            b.max(0.0)
+        } else {
+            0.0
+        };
+        ((model - b).max(0.0) + sky) / g + self.read_noise_adu * self.read_noise_adu
+    }
+}
+
+/// Settings of one E/T fit.
+#[derive(Debug, Clone, Copy)]
+pub struct FitParams {
+    /// R_f (px): pixels whose centres lie within it of the current centre are fitted.
+    pub fit_radius_px: f64,
+    pub weighting: Weighting,
+    pub noise: NoiseModel,
+    /// Fit B as a fourth parameter instead of holding the local background.
+    pub background_free: bool,
+    /// Rebuilds of S around the new centre (science.md 4.1: at most 3).
+    pub max_window_rebuilds: usize,
+    /// A centre that moved further than this from the start is flagged `FIT_MOVED`.
+    pub max_shift_px: f64,
+    pub lsq: Options,
+}
+
+impl FitParams {
+    pub fn new(fit_radius_px: f64) -> Self {
+        FitParams {
+            fit_radius_px,
+            weighting: Weighting::Counts,
+            noise: NoiseModel::default(),
+            background_free: false,
+            max_window_rebuilds: 3,
+            max_shift_px: 1.5,
+            lsq: Options::default(),
+        }
+    }
+}
+
+/// The result of one fit. `flags` holds the fit-failure bits of `crate::flags` (and EDGE /
+/// MASKED when the window left the frame or held masked pixels); a star with
+/// `flags & FIT_FAILED != 0` has no usable position.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EpsfFit {
+    pub x: f64,
+    pub y: f64,
+    pub flux: f64,
+    pub background: f64,
+    pub x_err: f64,
+    pub y_err: f64,
+    pub flux_err: f64,
+    pub reduced_chi2: f64,
+    pub n_pixels: usize,
+    pub iterations: usize,
+    /// Windows fitted (1 + rebuilds of S).
+    pub windows: usize,
+    pub flags: u32,
+}
+
+impl EpsfFit {
+    pub fn ok(&self) -> bool {
+        self.flags & flags::FIT_FAILED == 0
+    }
+}
+
+/// Errors that leave a star without any fit.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FitError {
+    #[error("star at ({x:.2}, {y:.2}): {source}")]
+    Lsq {
+        x: f64,
+        y: f64,
+        source: lsq::LsqError,
+    },
+    #[error("star at ({x:.2}, {y:.2}): no background pixels in the annulus")]
+    NoBackground { x: f64, y: f64 },
+}
+
+/// Local background: the 3-sigma-clipped median (and std) of the unmasked pixels with
+/// r_in <= r <= r_out of (x, y) (science.md 4.3: [R_f + 3, R_f + 8]).
+pub fn local_background(
+    image: &Image,
+    x: f64,
+    y: f64,
+    r_in: f64,
+    r_out: f64,
+) -> Option<(f64, f64)> {
+    let mut v =
+        Vec::with_capacity((std::f64::consts::PI * (r_out * r_out - r_in * r_in)) as usize + 8);
+    let (i0, i1) = (
+        (x - r_out).ceil().max(0.0) as i64,
+        (x + r_out).floor() as i64,
+    );
+    let (j0, j1) = (
+        (y - r_out).ceil().max(0.0) as i64,
+        (y + r_out).floor() as i64,
+    );
+    let (ri2, ro2) = (r_in * r_in, r_out * r_out);
+    for j in j0..=j1.min(image.height as i64 - 1) {
+        for i in i0..=i1.min(image.width as i64 - 1) {
+            let d2 = (i as f64 - x).powi(2) + (j as f64 - y).powi(2);
+            if d2 < ri2 || d2 > ro2 || image.is_masked(i as usize, j as usize) {
+                continue;
+            }
+            v.push(image.get(i as usize, j as usize));
+        }
+    }
+    clipped_median_std(&mut v, 3.0, 10)
+}
+
+struct FixedB<'a> {
+    psf: &'a dyn Epsf,
+    b: f64,
+    weighting: Weighting,
+    noise: NoiseModel,
+}
+
+impl Model<3> for FixedB<'_> {
+    #[inline]
+    fn eval(&self, p: &[f64; 3], x: f64, y: f64, g: &mut [f64; 3]) -> f64 {
+        let (v, gx, gy) = self.psf.value_grad(x - p[0], y - p[1]);
+        g[0] = -p[2] * gx;
+        g[1] = -p[2] * gy;
+        g[2] = v;
+        p[2] * v + self.b
+    }
+    fn weight(&self, px: &Pixel, model: f64) -> f64 {
+        match self.weighting {
+            Weighting::Model => 1.0 / self.noise.variance(model, self.b).max(1e-12),
+            _ => px.weight,
+        }
+    }
+    fn model_weights(&self) -> bool {
+        self.weighting == Weighting::Model
+    }
+}
+
+struct FreeB<'a> {
+    psf: &'a dyn Epsf,
+    b0: f64,
+    weighting: Weighting,
+    noise: NoiseModel,
+}
+
+impl Model<4> for FreeB<'_> {
+    #[inline]
+    fn eval(&self, p: &[f64; 4], x: f64, y: f64, g: &mut [f64; 4]) -> f64 {
+        let (v, gx, gy) = self.psf.value_grad(x - p[0], y - p[1]);
+        g[0] = -p[2] * gx;
+        g[1] = -p[2] * gy;
+        g[2] = v;
+        g[3] = 1.0;
+        p[2] * v + p[3]
+    }
+    fn weight(&self, px: &Pixel, model: f64) -> f64 {
+        match self.weighting {
+            // The variance uses the starting background: the weight cannot see p[3].
+            Weighting::Model => 1.0 / self.noise.variance(model, self.b0).max(1e-12),
+            _ => px.weight,
+        }
+    }
+    fn model_weights(&self) -> bool {
+        self.weighting == Weighting::Model
+    }
+}
+
+/// Linear flux estimate given the centre: f = sum w psi (M - B) / sum w psi^2.
+fn initial_flux(psf: &dyn Epsf, pixels: &[Pixel], x0: f64, y0: f64, b: f64) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for p in pixels {
+        let v = psf.value(p.x - x0, p.y - y0);
+        num += p.weight * v * (p.value - b);
+        den += p.weight * v * v;
+    }
+    if den > 0.0 { num / den } else { 0.0 }
+}
+
+/// Fits one star starting at (x0, y0) with background `background` (held, or the start of B).
+pub fn fit_star(
+    image: &Image,
+    psf: &dyn Epsf,
+    x0: f64,
+    y0: f64,
+    background: f64,
+    params: &FitParams,
+) -> Result<EpsfFit, FitError> {
+    let mut pixels = Vec::with_capacity(256);
+    let mut next = Vec::with_capacity(256);
+    let mut info = gather(
+        image,
+        x0,
+        y0,
+        params.fit_radius_px,
+        params.weighting,
+        &mut pixels,
+    );
+    let f0 = initial_flux(psf, &pixels, x0, y0, background);
+    let f0 = if f0 > 0.0 {
+        f0
+    } else {
+        pixels
+            .iter()
+            .map(|p| p.value - background)
+            .sum::<f64>()
+            .max(1.0)
+    };
+    let lsq_err = |source| FitError::Lsq {
+        x: x0,
+        y: y0,
+        source,
+    };
+    let mut p4 = [x0, y0, f0, background];
+    let mut windows = 0;
+    let mut iterations = 0;
+    let (mut cov, mut chi2r, mut converged);
+    loop {
+        windows += 1;
+        if params.background_free {
+            let m = FreeB {
+                psf,
+                b0: background,
+                weighting: params.weighting,
+                noise: params.noise,
+            };
+            let s = lsq::solve(&m, &pixels, p4, &params.lsq).map_err(lsq_err)?;
+            p4 = s.params;
+            cov = [s.error(0), s.error(1), s.error(2)];
+            chi2r = s.reduced_chi2();
+            converged = s.converged;
+            iterations += s.iterations;
+        } else {
+            let m = FixedB {
+                psf,
+                b: background,
+                weighting: params.weighting,
+                noise: params.noise,
+            };
+            let s = lsq::solve(&m, &pixels, [p4[0], p4[1], p4[2]], &params.lsq).map_err(lsq_err)?;
+            p4 = [s.params[0], s.params[1], s.params[2], background];
+            cov = [s.error(0), s.error(1), s.error(2)];
+            chi2r = s.reduced_chi2();
+            converged = s.converged;
+            iterations += s.iterations;
+        }
+        if windows > params.max_window_rebuilds || !p4[0].is_finite() || !p4[1].is_finite() {
+            break;
+        }
+        let ni = gather(
+            image,
+            p4[0],
+            p4[1],
+            params.fit_radius_px,
+            params.weighting,
+            &mut next,
+        );
+        if same_pixels(&pixels, &next) {
+            break;
+        }
+        std::mem::swap(&mut pixels, &mut next);
+        info = ni;
+    }
+    let mut fl = 0;
+    if !converged {
+        fl |= flags::FIT_NO_CONVERGENCE;
+    }
+    if ((p4[0] - x0).powi(2) + (p4[1] - y0).powi(2)).sqrt() > params.max_shift_px
+        || !p4[0].is_finite()
+        || !p4[1].is_finite()
+    {
+        fl |= flags::FIT_MOVED;
+    }
+    if p4[2].is_nan() || p4[2] <= 0.0 {
+        fl |= flags::FIT_BAD_FLUX;
+    }
+    if info.leaves_frame {
+        fl |= flags::EDGE;
+    }
+    if info.masked > 0 {
+        fl |= flags::MASKED;
+    }
+    Ok(EpsfFit {
+        x: p4[0],
+        y: p4[1],
+        flux: p4[2],
+        background: p4[3],
+        x_err: cov[0],
+        y_err: cov[1],
+        flux_err: cov[2],
+        reduced_chi2: chi2r,
+        n_pixels: pixels.len(),
+        iterations,
+        windows,
+        flags: fl,
+    })
+}
+
+/// A star to fit: its start and, optionally, a known background.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitStar {
+    pub x: f64,
+    pub y: f64,
+    /// None: measured in the annulus [R_f + 3, R_f + 8].
+    pub background: Option<f64>,
+}
+
+/// Fits every star with the local ePSF of `field` (the `true_epsf` method with the generating
+/// profile, or `epsf` with a built table). Errors become flagged entries, index-aligned with
+/// `stars`.
+pub fn fit_all(
+    image: &Image,
+    stars: &[FitStar],
+    field: &dyn PsfField,
+    params: &FitParams,
+) -> Vec<EpsfFit> {
+    stars
+        .iter()
+        .map(|s| {
+            let rf = params.fit_radius_px;
+            let b = s
+                .background
+                .or_else(|| local_background(image, s.x, s.y, rf + 3.0, rf + 8.0).map(|b| b.0));
+            let failed = |bits: u32| EpsfFit {
+                x: s.x,
+                y: s.y,
+                flags: bits,
+                ..Default::default()
+            };
+            let Some(b) = b else {
+                return failed(flags::FIT_TOO_FEW_PIXELS | flags::EDGE);
+            };
+            let psf = field.at(s.x, s.y);
+            match fit_star(image, psf.as_ref(), s.x, s.y, b, params) {
+                Ok(f) => f,
+                Err(FitError::Lsq {
+                    source: lsq::LsqError::TooFewPixels { .. },
+                    ..
+                }) => failed(flags::FIT_TOO_FEW_PIXELS),
+                Err(_) => failed(flags::FIT_NO_CONVERGENCE),
+            }
+        })
+        .collect()
+}
