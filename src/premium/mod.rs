@@ -1,1 +1,91 @@
-//! (filled by the premium work)
+//! The precision-premium statistic (science.md section 9; Lin et al. 2019): the standard deviation
+//! of star-pair separation residuals over the frames of a run, as a function of pair separation.
+//!
+//! Differences over small separations cancel most of the turbulence, differential refraction
+//! and distortion errors, so centering differences show at the small-separation end.
+
+mod curve;
+mod pairs;
+
+pub use curve::{Curve, fit_curve};
+pub use pairs::{Bin, PairStat, Residual, StarInfo, bin_pairs, pair_statistics, separation_arcsec};
+
+/// Parameters of stage `premium`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// Only stars brighter than this Gaia G (mag) form pairs (the paper's cut).
+    pub g_max: f64,
+    /// Width of the separation bins (arcsec).
+    pub bin_width_arcsec: f64,
+    /// Bins with fewer pairs are not reported.
+    pub min_pairs_per_bin: usize,
+    /// Frames in which both stars must be measured; 0 means max(5, N_frames / 2).
+    pub min_frames: usize,
+    /// Fit the logistic precision-premium curve to the binned medians.
+    pub fit_curve: bool,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            g_max: 14.0,
+            bin_width_arcsec: 10.0,
+            min_pairs_per_bin: 20,
+            min_frames: 0,
+            fit_curve: true,
+        }
+    }
+}
+
+impl Params {
+    /// N_ij >= max(5, N_frames / 2) unless set explicitly.
+    pub fn min_frames_for(&self, n_frames: usize) -> usize {
+        if self.min_frames > 0 {
+            self.min_frames
+        } else {
+            5.max(n_frames.div_ceil(2))
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.bin_width_arcsec > 0.0) {
+            return Err(format!(
+                "bin_width_arcsec must be > 0, got {}",
+                self.bin_width_arcsec
+            ));
+        }
+        if self.min_pairs_per_bin == 0 {
+            return Err("min_pairs_per_bin must be >= 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// The result for one centering method over one run.
+#[derive(Debug, Clone)]
+pub struct Premium {
+    pub pairs: Vec<PairStat>,
+    pub bins: Vec<Bin>,
+    pub curve: Option<Curve>,
+}
+
+/// Pairs, bins and (optionally) the curve for one method's residuals.
+pub fn run(
+    residuals: &[Residual],
+    stars: &std::collections::HashMap<i64, StarInfo>,
+    n_frames: usize,
+    params: &Params,
+) -> Premium {
+    let pairs = pair_statistics(residuals, stars, n_frames, params);
+    let bins = bin_pairs(&pairs, params);
+    let curve = if params.fit_curve {
+        fit_curve(&bins)
+    } else {
+        None
+    };
+    Premium { pairs, bins, curve }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,164 @@
+use std::collections::HashMap;
+
+use super::Params;
+
+/// One matched, unflagged star's plate residual on one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Residual {
+    /// Index of the frame within the run.
+    pub frame: usize,
+    pub source_id: i64,
+    pub dxi_mas: f64,
+    pub deta_mas: f64,
+}
+
+/// Catalogue position of a star at the mean epoch of the run, and its magnitude.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StarInfo {
+    pub ra_deg: f64,
+    pub dec_deg: f64,
+    pub g_mag: f64,
+}
+
+/// Per-pair scatter of the separation residual over the frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairStat {
+    pub a: i64,
+    pub b: i64,
+    pub sep_arcsec: f64,
+    pub n_frames: usize,
+    pub sigma_xi_mas: f64,
+    pub sigma_eta_mas: f64,
+    /// sqrt((sigma_xi^2 + sigma_eta^2) / 2).
+    pub sigma_mas: f64,
+}
+
+/// One separation bin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bin {
+    pub sep_lo_arcsec: f64,
+    pub sep_hi_arcsec: f64,
+    pub n_pairs: usize,
+    /// Median of sigma over the pairs (the bin's value, `std_mas` in premium.csv).
+    pub median_mas: f64,
+    pub mean_mas: f64,
+    pub median_xi_mas: f64,
+    pub median_eta_mas: f64,
+}
+
+/// Angular separation (arcsec) by the haversine formula, accurate at small separations.
+pub fn separation_arcsec(a: &StarInfo, b: &StarInfo) -> f64 {
+    let (d1, d2) = (a.dec_deg.to_radians(), b.dec_deg.to_radians());
+    let dd = d2 - d1;
+    let da = (b.ra_deg - a.ra_deg).to_radians();
+    let h = (dd / 2.0).sin().powi(2) + d1.cos() * d2.cos() * (da / 2.0).sin().powi(2);
+    2.0 * h.sqrt().min(1.0).asin().to_degrees() * 3600.0
+}
+
+/// Sample std (N - 1) of the differences a_k - b_k over the frames where both exist.
+fn pair_std(a: &[Option<(f64, f64)>], b: &[Option<(f64, f64)>]) -> (usize, f64, f64) {
+    let (mut n, mut mx, mut my, mut sx, mut sy) = (0usize, 0.0, 0.0, 0.0, 0.0);
+    for (ra, rb) in a.iter().zip(b) {
+        if let (Some(p), Some(q)) = (ra, rb) {
+            n += 1;
+            let (dx, dy) = (p.0 - q.0, p.1 - q.1);
+            // Welford: the per-pair mean (catalogue and static errors) is large against the
+            // scatter, so a one-pass sum of squares would lose digits.
+            let (ex, ey) = (dx - mx, dy - my);
+            mx += ex / n as f64;
+            my += ey / n as f64;
+            sx += ex * (dx - mx);
+            sy += ey * (dy - my);
+        }
+    }
+    if n < 2 {
+        return (n, f64::NAN, f64::NAN);
+    }
+    let d = (n - 1) as f64;
+    (n, (sx / d).sqrt(), (sy / d).sqrt())
+}
+
+/// All unordered pairs of stars brighter than `g_max` measured together on enough frames.
+pub fn pair_statistics(
+    residuals: &[Residual],
+    stars: &HashMap<i64, StarInfo>,
+    n_frames: usize,
+    params: &Params,
+) -> Vec<PairStat> {
+    let mut series: HashMap<i64, Vec<Option<(f64, f64)>>> = HashMap::new();
+    for r in residuals {
+        let Some(info) = stars.get(&r.source_id) else {
+            continue;
+        };
+        if !(info.g_mag < params.g_max) || r.frame >= n_frames {
+            continue;
+        }
+        series
+            .entry(r.source_id)
+            .or_insert_with(|| vec![None; n_frames])[r.frame] = Some((r.dxi_mas, r.deta_mas));
+    }
+    let mut ids: Vec<i64> = series.keys().copied().collect();
+    ids.sort_unstable();
+    let min_frames = params.min_frames_for(n_frames);
+    let mut out = Vec::new();
+    for (ia, &a) in ids.iter().enumerate() {
+        for &b in &ids[ia + 1..] {
+            let (n, sxi, seta) = pair_std(&series[&a], &series[&b]);
+            if n < min_frames || n < 2 {
+                continue;
+            }
+            out.push(PairStat {
+                a,
+                b,
+                sep_arcsec: separation_arcsec(&stars[&a], &stars[&b]),
+                n_frames: n,
+                sigma_xi_mas: sxi,
+                sigma_eta_mas: seta,
+                sigma_mas: ((sxi * sxi + seta * seta) / 2.0).sqrt(),
+            });
+        }
+    }
+    out
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Bins of separation `bin_width_arcsec` wide from 0 to the largest separation; only bins with
+/// at least `min_pairs_per_bin` pairs are returned.
+pub fn bin_pairs(pairs: &[PairStat], params: &Params) -> Vec<Bin> {
+    let w = params.bin_width_arcsec;
+    let mut groups: std::collections::BTreeMap<usize, Vec<&PairStat>> = Default::default();
+    for p in pairs {
+        groups
+            .entry((p.sep_arcsec / w) as usize)
+            .or_default()
+            .push(p);
+    }
+    groups
+        .into_iter()
+        .filter(|(_, g)| g.len() >= params.min_pairs_per_bin)
+        .map(|(k, g)| {
+            let mut s: Vec<f64> = g.iter().map(|p| p.sigma_mas).collect();
+            let mut sx: Vec<f64> = g.iter().map(|p| p.sigma_xi_mas).collect();
+            let mut se: Vec<f64> = g.iter().map(|p| p.sigma_eta_mas).collect();
+            let mean = s.iter().sum::<f64>() / s.len() as f64;
+            Bin {
+                sep_lo_arcsec: k as f64 * w,
+                sep_hi_arcsec: (k + 1) as f64 * w,
+                n_pairs: g.len(),
+                median_mas: median(&mut s),
+                mean_mas: mean,
+                median_xi_mas: median(&mut sx),
+                median_eta_mas: median(&mut se),
+            }
+        })
+        .collect()
+}
