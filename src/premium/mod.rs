@@ -49,7 +49,7 @@ impl Params {
     }
 
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.bin_width_arcsec > 0.0) {
+        if self.bin_width_arcsec.is_nan() || self.bin_width_arcsec <= 0.0 {
             return Err(format!(
                 "bin_width_arcsec must be > 0, got {}",
                 self.bin_width_arcsec

@@ -90,7 +90,7 @@ pub fn pair_statistics(
         let Some(info) = stars.get(&r.source_id) else {
             continue;
         };
-        if !(info.g_mag < params.g_max) || r.frame >= n_frames {
+        if info.g_mag.is_nan() || info.g_mag >= params.g_max || r.frame >= n_frames {
             continue;
         }
         series
