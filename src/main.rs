@@ -1,1 +1,66 @@
-fn main() {}
+//! The `astroplate` command: argument parsing, the progress display and exit codes only.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "astroplate",
+    version,
+    about = "Precise star positions from runs of CCD frames: detection, least-squares centering \
+             (gauss, wgauss, moffat, epsf), Gaia cross-match, plate models and the precision premium.",
+    after_help = "Examples:\n  astroplate run pipelines/demo.toml\n  astroplate run my-night.toml --out out/night1 --threads 2\n  astroplate check my-night.toml\n  astroplate simulate pipelines/paper/set1.toml --out sim/\n  astroplate compare out/m35 out/ngc1664 --out out/compare"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the pipeline that FILE describes.
+    Run {
+        file: PathBuf,
+        /// Output folder; overrides [output] dir.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads for per-frame work (default: all cores). Outputs do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Validate FILE (keys, types, ranges, paths, stage order) without running; print every
+    /// stage with its resolved parameters and units.
+    Check { file: PathBuf },
+    /// Write the synthetic frames, truth table and catalogue that FILE's `simulate` stage describes.
+    Simulate {
+        file: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Overlay the precision-premium curves of several finished runs in one table and one plot.
+    Compare {
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run { file, out, threads } => astroplate::pipeline::cli::run(&file, out, threads),
+        Command::Check { file } => astroplate::pipeline::cli::check(&file),
+        Command::Simulate { file, out } => astroplate::pipeline::cli::simulate(&file, out),
+        Command::Compare { dirs, out } => astroplate::pipeline::cli::compare(&dirs, out),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("astroplate: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,1 +1,21 @@
-//! (filled by the pipeline work)
+//! The pipeline description file (TOML), its validation, and the stage runner.
+//!
+//! The file's stages are one closed enum; each variant holds its module's `Params` with the
+//! defaults of science.md, so `pipeline.resolved.toml` is simply the parsed file written back.
+
+pub mod cli;
+pub mod compare;
+pub mod config;
+pub mod describe;
+pub mod error;
+pub mod keys;
+pub mod log;
+pub mod products;
+pub mod runner;
+pub mod validate;
+
+pub use config::{PipelineFile, Stage};
+pub use error::PipelineError;
+
+#[cfg(test)]
+mod tests;

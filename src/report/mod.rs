@@ -1,1 +1,5 @@
-//! (filled by the report work)
+//! Plots and run reports. Text is drawn with the embedded DejaVu Sans, so no system font or
+//! fontconfig is needed.
+
+pub mod font;
+pub mod lines;

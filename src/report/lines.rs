@@ -1,0 +1,151 @@
+//! Line plots of several series on common axes (precision-premium curves, comparisons).
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+/// One named series of (x, y) points.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Titles of a plot.
+#[derive(Debug, Clone)]
+pub struct Labels<'a> {
+    pub title: &'a str,
+    pub x: &'a str,
+    pub y: &'a str,
+}
+
+fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
+    let pts = series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !x0.is_finite() {
+        return (0.0, 1.0, 0.0, 1.0);
+    }
+    let pad = |a: f64, b: f64| if b > a { 0.05 * (b - a) } else { 0.5 };
+    let (px, py) = (pad(x0, x1), pad(y0, y1));
+    (
+        x0 - px,
+        x1 + px,
+        (y0 - py).min(0.0f64.max(y0 - py)),
+        y1 + py,
+    )
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    series: &[Series],
+    labels: &Labels,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let (x0, x1, y0, y1) = bounds(series);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(labels.title, (super::font::FAMILY, 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(labels.x)
+        .y_desc(labels.y)
+        .label_style((super::font::FAMILY, 14))
+        .draw()
+        .map_err(e)?;
+    for (k, s) in series.iter().enumerate() {
+        let color = Palette99::pick(k).to_rgba();
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().copied(),
+                color.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label(s.label.clone())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
+        chart
+            .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, color.filled())))
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((super::font::FAMILY, 14))
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Writes the plot as PNG (800 x 560) and SVG at `stem`.png / `stem`.svg.
+pub fn write(stem: &Path, series: &[Series], labels: &Labels) -> Result<(), String> {
+    super::font::ensure_registered();
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    draw(
+        BitMapBackend::new(&png, (800, 560)).into_drawing_area(),
+        series,
+        labels,
+    )
+    .map_err(|m| format!("{}: {m}", png.display()))?;
+    draw(
+        SVGBackend::new(&svg, (800, 560)).into_drawing_area(),
+        series,
+        labels,
+    )
+    .map_err(|m| format!("{}: {m}", svg.display()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_png_and_svg_with_text() {
+        let dir = tempfile::tempdir().unwrap();
+        let stem = dir.path().join("curve");
+        let s = vec![Series {
+            label: "gauss".into(),
+            points: vec![(5.0, 7.0), (15.0, 8.0), (25.0, 9.5)],
+        }];
+        write(
+            &stem,
+            &s,
+            &Labels {
+                title: "premium",
+                x: "separation (arcsec)",
+                y: "std (mas)",
+            },
+        )
+        .unwrap();
+        let png = std::fs::metadata(stem.with_extension("png")).unwrap().len();
+        let svg = std::fs::read_to_string(stem.with_extension("svg")).unwrap();
+        assert!(png > 1000, "png of {png} bytes");
+        assert!(svg.contains("separation (arcsec)"));
+    }
+}
