@@ -1,3 +1,8 @@
 //! Synthetic frames and nights with known truth (science.md section 3).
 
+mod error;
 pub mod profile;
+pub mod spec;
+
+pub use error::Error;
+pub use spec::{Part, ProfileSpec};

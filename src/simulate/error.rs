@@ -1,0 +1,22 @@
+//! The simulator's error type: every variant says which profile, key, file or frame it concerns.
+
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("profile {spec}: {msg}")]
+    Profile { spec: String, msg: String },
+    #[error("simulate: key `{key}`: {msg}")]
+    Param { key: String, msg: String },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("catalogue {}: {msg}", path.display())]
+    Catalog { path: PathBuf, msg: String },
+    #[error("writing {}: {msg}", path.display())]
+    Write { path: PathBuf, msg: String },
+    #[error("simulate: thread pool: {0}")]
+    Threads(String),
+}

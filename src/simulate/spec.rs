@@ -1,0 +1,507 @@
+//! `ProfileSpec`: a serialisable description of any generating profile, with a compact string
+//! form for the SIMPSF header keyword, so that `true_epsf` can rebuild the exact model of a
+//! simulated frame from the frame alone.
+//!
+//! Compact grammar (numbers in Rust's shortest round-trip form, so parsing gives the same f64):
+//!
+//! ```text
+//! gauss(sigma=3)
+//! moffat(r0=2.828,beta=1.2,trunc=25)           e=, pa= (degrees) when elliptical
+//! mix(part(w=0.8,dx=0,dy=0,moffat(..)),part(w=0.2,dx=1.2,dy=0.6,moffat(..)))
+//! fid(w=2048,h=2048,nx=3,ny=3,moffat(..),...)  nx*ny tables, row-major
+//! ```
+
+use std::fmt::{self, Write as _};
+use std::sync::Arc;
+
+use super::Error;
+use super::profile::{FiducialField, Mixture, Moffat, MoffatShape, PixelGaussian};
+use crate::psf::{Constant, Epsf, PsfField};
+
+/// One displaced, weighted component of a mixture.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Part {
+    pub weight: f64,
+    #[serde(default)]
+    pub dx: f64,
+    #[serde(default)]
+    pub dy: f64,
+    pub profile: ProfileSpec,
+}
+
+/// Any generating profile of the simulator.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ProfileSpec {
+    /// Pixel-integrated circular Gaussian (set 1).
+    Gaussian { sigma: f64 },
+    /// Pixel-integrated (elliptical, optionally truncated) Moffat.
+    Moffat(MoffatShape),
+    /// Weighted sum of displaced profiles (set 4).
+    Mixture { parts: Vec<Part> },
+    /// nx x ny fiducial profiles on a width x height frame, bilinearly interpolated (set 5).
+    Fiducial {
+        width: usize,
+        height: usize,
+        nx: usize,
+        ny: usize,
+        tables: Vec<ProfileSpec>,
+    },
+}
+
+/// Longest value written into one header card (a FITS string value holds at most 68 chars).
+const CARD_CHARS: usize = 64;
+
+impl ProfileSpec {
+    /// The profile as a field over the frame (constant unless `Fiducial`).
+    pub fn build(&self) -> Result<Arc<dyn PsfField>, Error> {
+        match self {
+            ProfileSpec::Fiducial {
+                width,
+                height,
+                nx,
+                ny,
+                tables,
+            } => {
+                if *nx == 0 || *ny == 0 || tables.len() != nx * ny || *width == 0 || *height == 0 {
+                    return Err(self.err(format!(
+                        "fiducial field needs nx*ny = {} tables on a non-empty frame, got {}",
+                        nx * ny,
+                        tables.len()
+                    )));
+                }
+                let t = tables
+                    .iter()
+                    .map(|s| s.build_epsf())
+                    .collect::<Result<Vec<_>, _>>()?;
+                Ok(Arc::new(FiducialField::new(*width, *height, *nx, *ny, t)))
+            }
+            _ => Ok(Arc::new(Constant(self.build_epsf()?))),
+        }
+    }
+
+    /// The profile as one ePSF; an error for a spatially variable field.
+    pub fn build_epsf(&self) -> Result<Arc<dyn Epsf>, Error> {
+        match self {
+            ProfileSpec::Gaussian { sigma } => {
+                if !(sigma.is_finite() && *sigma > 0.0) {
+                    return Err(self.err(format!("Gaussian sigma {sigma} must be > 0")));
+                }
+                Ok(Arc::new(PixelGaussian::new(*sigma)))
+            }
+            ProfileSpec::Moffat(shape) => {
+                shape.check().map_err(|m| self.err(m))?;
+                Ok(Arc::new(Moffat::new(*shape)))
+            }
+            ProfileSpec::Mixture { parts } => {
+                if parts.is_empty() {
+                    return Err(self.err("mixture without parts".into()));
+                }
+                let mut v = Vec::with_capacity(parts.len());
+                for p in parts {
+                    if ![p.weight, p.dx, p.dy].iter().all(|x| x.is_finite()) {
+                        return Err(self.err("mixture weight/offset not finite".into()));
+                    }
+                    v.push((p.weight, p.dx, p.dy, p.profile.build_epsf()?));
+                }
+                Ok(Arc::new(Mixture::new(v)))
+            }
+            ProfileSpec::Fiducial { .. } => Err(self.err(
+                "a fiducial field varies across the frame: use build() and PsfField::at".into(),
+            )),
+        }
+    }
+
+    /// Nominal FWHM (px): where the sigma_P iteration starts and what sizes the ePSF grid.
+    pub fn fwhm_px(&self) -> f64 {
+        match self {
+            ProfileSpec::Gaussian { sigma } => 2.354_820_045_030_949 * sigma,
+            ProfileSpec::Moffat(s) => s.fwhm(),
+            ProfileSpec::Mixture { parts } => parts
+                .iter()
+                .max_by(|a, b| a.weight.total_cmp(&b.weight))
+                .map_or(f64::NAN, |p| p.profile.fwhm_px()),
+            ProfileSpec::Fiducial { tables, .. } => {
+                tables.iter().map(|t| t.fwhm_px()).sum::<f64>() / tables.len().max(1) as f64
+            }
+        }
+    }
+
+    /// sigma_P (science.md 3.2) of the profile; of the central fiducial for a field.
+    pub fn sigma_p(&self) -> Result<f64, Error> {
+        let psf = match self {
+            ProfileSpec::Fiducial { width, height, .. } => self
+                .build()?
+                .at((*width as f64 - 1.0) / 2.0, (*height as f64 - 1.0) / 2.0),
+            _ => self.build_epsf()?,
+        };
+        Ok(super::profile::sigma_p(psf.as_ref(), self.fwhm_px()))
+    }
+
+    /// The compact string split into header card values: SIMPSF, then SIMPSF01, SIMPSF02, ...
+    /// (`from_header` joins them back).
+    pub fn header_cards(&self, key: &str) -> Vec<(String, String)> {
+        let s = self.to_string();
+        let chars: Vec<char> = s.chars().collect();
+        chars
+            .chunks(CARD_CHARS)
+            .enumerate()
+            .map(|(i, c)| {
+                let k = if i == 0 {
+                    key.to_string()
+                } else {
+                    format!("{key}{i:02}")
+                };
+                (k, c.iter().collect())
+            })
+            .collect()
+    }
+
+    /// Rebuilds the spec from header cards written by `header_cards`; `get` returns a card's
+    /// string value. `None` when the first card is absent.
+    pub fn from_header(
+        key: &str,
+        get: impl Fn(&str) -> Option<String>,
+    ) -> Option<Result<Self, Error>> {
+        let mut s = get(key)?;
+        for i in 1..100 {
+            match get(&format!("{key}{i:02}")) {
+                Some(part) => s.push_str(&part),
+                None => break,
+            }
+        }
+        Some(s.parse())
+    }
+
+    fn err(&self, msg: String) -> Error {
+        Error::Profile {
+            spec: self.to_string(),
+            msg,
+        }
+    }
+}
+
+impl fmt::Display for ProfileSpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ProfileSpec::Gaussian { sigma } => write!(f, "gauss(sigma={sigma})"),
+            ProfileSpec::Moffat(s) => {
+                let mut out = format!("moffat(r0={},beta={}", s.r0, s.beta);
+                if s.e != 0.0 || s.pa_deg != 0.0 {
+                    let _ = write!(out, ",e={},pa={}", s.e, s.pa_deg);
+                }
+                if let Some(t) = s.trunc_px {
+                    let _ = write!(out, ",trunc={t}");
+                }
+                write!(f, "{out})")
+            }
+            ProfileSpec::Mixture { parts } => {
+                f.write_str("mix(")?;
+                for (i, p) in parts.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str(",")?;
+                    }
+                    write!(
+                        f,
+                        "part(w={},dx={},dy={},{})",
+                        p.weight, p.dx, p.dy, p.profile
+                    )?;
+                }
+                f.write_str(")")
+            }
+            ProfileSpec::Fiducial {
+                width,
+                height,
+                nx,
+                ny,
+                tables,
+            } => {
+                write!(f, "fid(w={width},h={height},nx={nx},ny={ny}")?;
+                for t in tables {
+                    write!(f, ",{t}")?;
+                }
+                f.write_str(")")
+            }
+        }
+    }
+}
+
+/// A parsed call `name(key=number, ..., child, ...)`.
+struct Node {
+    name: String,
+    keys: Vec<(String, f64)>,
+    children: Vec<Node>,
+}
+
+struct Parser<'a> {
+    s: &'a [u8],
+    pos: usize,
+}
+
+impl Parser<'_> {
+    fn ident(&mut self) -> Result<String, String> {
+        let start = self.pos;
+        while self.pos < self.s.len()
+            && (self.s[self.pos].is_ascii_alphanumeric() || self.s[self.pos] == b'_')
+        {
+            self.pos += 1;
+        }
+        if start == self.pos {
+            return Err(format!("name expected at byte {start}"));
+        }
+        Ok(String::from_utf8_lossy(&self.s[start..self.pos]).into_owned())
+    }
+
+    fn expect(&mut self, c: u8) -> Result<(), String> {
+        if self.s.get(self.pos) == Some(&c) {
+            self.pos += 1;
+            Ok(())
+        } else {
+            Err(format!("'{}' expected at byte {}", c as char, self.pos))
+        }
+    }
+
+    fn node(&mut self) -> Result<Node, String> {
+        let name = self.ident()?;
+        self.expect(b'(')?;
+        let mut n = Node {
+            name,
+            keys: Vec::new(),
+            children: Vec::new(),
+        };
+        if self.s.get(self.pos) == Some(&b')') {
+            self.pos += 1;
+            return Ok(n);
+        }
+        loop {
+            let save = self.pos;
+            let id = self.ident()?;
+            if self.s.get(self.pos) == Some(&b'=') {
+                self.pos += 1;
+                let start = self.pos;
+                while self.pos < self.s.len() && !matches!(self.s[self.pos], b',' | b')') {
+                    self.pos += 1;
+                }
+                let txt = String::from_utf8_lossy(&self.s[start..self.pos]);
+                let v: f64 = txt
+                    .trim()
+                    .parse()
+                    .map_err(|_| format!("bad number '{txt}' for {id}"))?;
+                n.keys.push((id, v));
+            } else {
+                self.pos = save;
+                n.children.push(self.node()?);
+            }
+            match self.s.get(self.pos) {
+                Some(b',') => self.pos += 1,
+                Some(b')') => {
+                    self.pos += 1;
+                    return Ok(n);
+                }
+                _ => return Err(format!("',' or ')' expected at byte {}", self.pos)),
+            }
+        }
+    }
+}
+
+impl Node {
+    fn take(&mut self, key: &str) -> Option<f64> {
+        let i = self.keys.iter().position(|(k, _)| k == key)?;
+        Some(self.keys.remove(i).1)
+    }
+
+    fn need(&mut self, key: &str) -> Result<f64, String> {
+        self.take(key)
+            .ok_or_else(|| format!("{}() needs {key}=", self.name))
+    }
+
+    fn finish(&self) -> Result<(), String> {
+        match self.keys.first() {
+            Some((k, _)) => Err(format!("{}() has unknown key {k}", self.name)),
+            None => Ok(()),
+        }
+    }
+
+    fn count(v: f64, key: &str) -> Result<usize, String> {
+        if v >= 0.0 && v.fract() == 0.0 && v < 1e9 {
+            Ok(v as usize)
+        } else {
+            Err(format!("{key}={v} must be a whole number"))
+        }
+    }
+
+    fn into_spec(mut self) -> Result<ProfileSpec, String> {
+        let spec = match self.name.as_str() {
+            "gauss" => ProfileSpec::Gaussian {
+                sigma: self.need("sigma")?,
+            },
+            "moffat" => ProfileSpec::Moffat(MoffatShape {
+                r0: self.need("r0")?,
+                beta: self.need("beta")?,
+                e: self.take("e").unwrap_or(0.0),
+                pa_deg: self.take("pa").unwrap_or(0.0),
+                trunc_px: self.take("trunc"),
+            }),
+            "mix" => {
+                let mut parts = Vec::new();
+                for mut c in std::mem::take(&mut self.children) {
+                    if c.name != "part" {
+                        return Err(format!("mix() holds part(), not {}()", c.name));
+                    }
+                    let weight = c.need("w")?;
+                    let dx = c.take("dx").unwrap_or(0.0);
+                    let dy = c.take("dy").unwrap_or(0.0);
+                    c.finish()?;
+                    if c.children.len() != 1 {
+                        return Err("part() holds exactly one profile".into());
+                    }
+                    let profile = c.children.pop().map(Node::into_spec).transpose()?;
+                    parts.push(Part {
+                        weight,
+                        dx,
+                        dy,
+                        profile: profile.ok_or("part() holds exactly one profile")?,
+                    });
+                }
+                ProfileSpec::Mixture { parts }
+            }
+            "fid" => ProfileSpec::Fiducial {
+                width: Self::count(self.need("w")?, "w")?,
+                height: Self::count(self.need("h")?, "h")?,
+                nx: Self::count(self.need("nx")?, "nx")?,
+                ny: Self::count(self.need("ny")?, "ny")?,
+                tables: std::mem::take(&mut self.children)
+                    .into_iter()
+                    .map(Node::into_spec)
+                    .collect::<Result<_, _>>()?,
+            },
+            other => return Err(format!("unknown profile {other}()")),
+        };
+        self.finish()?;
+        if !self.children.is_empty() {
+            return Err(format!("{}() takes no nested profile", self.name));
+        }
+        Ok(spec)
+    }
+}
+
+impl std::str::FromStr for ProfileSpec {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self, Error> {
+        let compact: String = s.chars().filter(|c| !c.is_whitespace()).collect();
+        let mut p = Parser {
+            s: compact.as_bytes(),
+            pos: 0,
+        };
+        let parsed = p.node().and_then(|n| {
+            if p.pos != p.s.len() {
+                Err(format!("trailing text at byte {}", p.pos))
+            } else {
+                n.into_spec()
+            }
+        });
+        parsed.map_err(|msg| Error::Profile {
+            spec: s.to_string(),
+            msg,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::profile::{paper_set2, paper_set4, paper_set5};
+    use super::*;
+
+    fn examples() -> Vec<ProfileSpec> {
+        vec![
+            ProfileSpec::Gaussian { sigma: 3.0 },
+            ProfileSpec::Moffat(paper_set2(2.0)),
+            ProfileSpec::Mixture {
+                parts: paper_set4()
+                    .into_iter()
+                    .map(|(weight, dx, dy, s)| Part {
+                        weight,
+                        dx,
+                        dy,
+                        profile: ProfileSpec::Moffat(s),
+                    })
+                    .collect(),
+            },
+            ProfileSpec::Fiducial {
+                width: 2048,
+                height: 2048,
+                nx: 3,
+                ny: 3,
+                tables: paper_set5().into_iter().map(ProfileSpec::Moffat).collect(),
+            },
+        ]
+    }
+
+    #[test]
+    fn compact_string_round_trips_exactly() {
+        for spec in examples() {
+            let s = spec.to_string();
+            let back: ProfileSpec = s.parse().unwrap();
+            assert_eq!(back, spec, "{s}");
+            let cards = spec.header_cards("SIMPSF");
+            assert!(cards.iter().all(|(k, v)| k.len() <= 8 && v.len() <= 68));
+            let got = ProfileSpec::from_header("SIMPSF", |k| {
+                cards.iter().find(|c| c.0 == k).map(|c| c.1.clone())
+            })
+            .unwrap()
+            .unwrap();
+            assert_eq!(got, spec);
+            // The rebuilt model evaluates identically.
+            let (a, b) = (spec.build().unwrap(), got.build().unwrap());
+            assert_eq!(
+                a.at(100.0, 900.0).value(0.3, -0.4),
+                b.at(100.0, 900.0).value(0.3, -0.4)
+            );
+        }
+    }
+
+    #[test]
+    fn toml_round_trip() {
+        #[derive(serde::Serialize, serde::Deserialize)]
+        struct W {
+            profile: ProfileSpec,
+        }
+        for spec in examples() {
+            let t = toml::to_string(&W {
+                profile: spec.clone(),
+            })
+            .unwrap();
+            let back: W = toml::from_str(&t).unwrap();
+            assert_eq!(back.profile, spec, "{t}");
+        }
+    }
+
+    #[test]
+    fn bad_strings_are_errors() {
+        for s in [
+            "moffat(r0=2)",
+            "moffat(r0=2,beta=x)",
+            "gauss(sigma=1,zz=2)",
+            "blob(a=1)",
+            "mix(gauss(sigma=1))",
+            "gauss(sigma=1",
+            "gauss(sigma=1))",
+        ] {
+            assert!(s.parse::<ProfileSpec>().is_err(), "{s}");
+        }
+        let bad: ProfileSpec = "moffat(r0=2,beta=0.9)".parse().unwrap();
+        assert!(bad.build().is_err());
+        let bad: ProfileSpec = "fid(w=10,h=10,nx=3,ny=3,gauss(sigma=1))".parse().unwrap();
+        assert!(bad.build().is_err());
+    }
+
+    #[test]
+    fn sigma_p_of_specs() {
+        let e = examples();
+        assert!((e[1].sigma_p().unwrap() - 1.1989).abs() < 1.5e-4);
+        assert!((e[2].sigma_p().unwrap() - 1.944).abs() < 1.5e-3);
+        assert!((e[3].sigma_p().unwrap() - 2.0).abs() < 0.03);
+    }
+}
