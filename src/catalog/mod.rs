@@ -1,1 +1,217 @@
-//! (filled by the catalog work)
+//! The reference catalogue: readers for Gaia archive CSV, ECSV, FITS tables and VOTable, proper-motion
+//! propagation to the observation epoch, the gnomonic projection and a 2-D k-d tree (science.md 7, 8.1).
+//!
+//! ```no_run
+//! use astroplate::catalog;
+//! let cat = catalog::read("catalogs/m35_gaia_dr3.csv".as_ref(), &catalog::Params::default())?;
+//! let plane = cat.project(92.225_f64.to_radians(), 24.333_f64.to_radians(), 2011.9);
+//! # Ok::<(), catalog::Error>(())
+//! ```
+//!
+//! Policy for sources without proper motion (documented in docs/catalog.md): with the defaults the
+//! 5/6-parameter filter removes them (they are 2-parameter solutions). When that filter is off, `no_pm`
+//! decides: `keep` (default) keeps them at the catalogue position, propagated with pm = 0, and
+//! [`CatalogStar::no_pm`] reports them so the plate stage can down-weight or exclude them; `drop` removes them.
+
+mod csv_reader;
+mod error;
+mod params;
+pub mod projection;
+pub mod propagate;
+mod table;
+
+use std::path::{Path, PathBuf};
+
+pub use error::Error;
+pub use params::{ColumnMap, DataRelease, Format, NoPmPolicy, Params};
+pub use table::ReadStats;
+
+/// One reference star as the catalogue gives it, at its own reference epoch.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CatalogStar {
+    pub source_id: i64,
+    /// ICRS right ascension at `ref_epoch_jyear`, degrees in [0, 360).
+    pub ra_deg: f64,
+    pub dec_deg: f64,
+    /// Standard error of ra * cos(dec), mas. None where the file has no error columns.
+    pub ra_error_mas: Option<f64>,
+    pub dec_error_mas: Option<f64>,
+    /// Proper motion in RA, including the cos(dec) factor, mas/yr.
+    pub pmra_mas_yr: Option<f64>,
+    pub pmdec_mas_yr: Option<f64>,
+    pub parallax_mas: Option<f64>,
+    pub g_mag: Option<f64>,
+    /// Reference epoch of the position, Julian year (Gaia: TCB).
+    pub ref_epoch_jyear: f64,
+    /// Number of astrometric parameters solved (2, 5 or 6), from `astrometric_params_solved`.
+    pub n_params: Option<u8>,
+    pub ruwe: Option<f64>,
+}
+
+impl CatalogStar {
+    /// True when the star has no proper motion: it is propagated with pm = 0 and its position at any
+    /// other epoch carries an unknown error of |dt| times its (unknown) motion.
+    pub fn no_pm(&self) -> bool {
+        self.pmra_mas_yr.is_none() || self.pmdec_mas_yr.is_none()
+    }
+
+    /// (ra_deg, dec_deg) at the Julian epoch `jyear`, by the rigorous propagation of science.md 7.
+    pub fn at_epoch(&self, jyear: f64) -> (f64, f64) {
+        match (self.pmra_mas_yr, self.pmdec_mas_yr) {
+            (Some(pmra), Some(pmdec)) => propagate::propagate(
+                self.ra_deg,
+                self.dec_deg,
+                pmra,
+                pmdec,
+                jyear - self.ref_epoch_jyear,
+            ),
+            _ => (self.ra_deg, self.dec_deg),
+        }
+    }
+}
+
+/// A catalogue read from one file, filtered as the parameters say.
+#[derive(Debug, Clone)]
+pub struct Catalog {
+    pub stars: Vec<CatalogStar>,
+    /// The reference epoch shared by all stars (Julian year); None if they differ or there are none.
+    pub ref_epoch_jyear: Option<f64>,
+    pub source: PathBuf,
+    /// What the reader saw and what the filters removed.
+    pub stats: ReadStats,
+}
+
+impl Catalog {
+    fn new(stars: Vec<CatalogStar>, source: &Path, stats: ReadStats) -> Catalog {
+        let first = stars.first().map(|s| s.ref_epoch_jyear);
+        let ref_epoch_jyear = first.filter(|&e| stars.iter().all(|s| s.ref_epoch_jyear == e));
+        Catalog {
+            stars,
+            ref_epoch_jyear,
+            source: source.to_path_buf(),
+            stats,
+        }
+    }
+
+    /// Positions (ra_deg, dec_deg) of every star at the Julian epoch `jyear`, in `stars` order.
+    pub fn at_epoch(&self, jyear: f64) -> Vec<(f64, f64)> {
+        self.stars.iter().map(|s| s.at_epoch(jyear)).collect()
+    }
+
+    /// Standard coordinates (xi, eta) in radians about (a0, d0) (radians) at epoch `jyear`, in `stars`
+    /// order. Stars 90 degrees or more from the tangent point get NaN.
+    pub fn project(&self, a0_rad: f64, d0_rad: f64, jyear: f64) -> Vec<(f64, f64)> {
+        self.stars
+            .iter()
+            .map(|s| {
+                let (ra, dec) = s.at_epoch(jyear);
+                projection::project(ra.to_radians(), dec.to_radians(), a0_rad, d0_rad)
+                    .unwrap_or((f64::NAN, f64::NAN))
+            })
+            .collect()
+    }
+}
+
+/// Reads a reference catalogue, detecting the format unless `params.format` names it.
+pub fn read(path: &Path, params: &Params) -> Result<Catalog, Error> {
+    check_params(path, params)?;
+    let format = match params.format {
+        Format::Auto => detect_format(path)?,
+        f => f,
+    };
+    let (stars, stats) = match format {
+        Format::Csv | Format::Auto => csv_reader::read_csv(path, params)?,
+        Format::Ecsv => unimplemented_format(path, "ECSV")?,
+        Format::Fits => unimplemented_format(path, "FITS")?,
+        Format::Votable => unimplemented_format(path, "VOTable")?,
+    };
+    Ok(Catalog::new(stars, path, stats))
+}
+
+fn unimplemented_format(path: &Path, name: &str) -> Result<(Vec<CatalogStar>, ReadStats), Error> {
+    Err(Error::Format {
+        path: path.to_path_buf(),
+        message: format!("{name} reading is not available yet"),
+    })
+}
+
+fn check_params(path: &Path, p: &Params) -> Result<(), Error> {
+    let bad = |message: String| {
+        Err(Error::Params {
+            path: path.to_path_buf(),
+            message,
+        })
+    };
+    if let (Some(lo), Some(hi)) = (p.g_min, p.g_max)
+        && lo > hi
+    {
+        return bad(format!("g_min {lo} > g_max {hi}"));
+    }
+    if let Some(r) = p.ruwe_max
+        && (r.is_nan() || r <= 0.0)
+    {
+        return bad(format!("ruwe_max must be positive, got {r}"));
+    }
+    if let Some(e) = p.ref_epoch_jyear
+        && !(1900.0..=2100.0).contains(&e)
+    {
+        return bad(format!(
+            "ref_epoch_jyear {e} is not a plausible Julian year"
+        ));
+    }
+    Ok(())
+}
+
+/// By extension first (.csv, .ecsv, .fits/.fit/.fts/.fits.gz, .vot/.xml/.votable), then by content.
+fn detect_format(path: &Path) -> Result<Format, Error> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let by_ext = [
+        (".ecsv", Format::Ecsv),
+        (".csv", Format::Csv),
+        (".fits", Format::Fits),
+        (".fit", Format::Fits),
+        (".fts", Format::Fits),
+        (".fits.gz", Format::Fits),
+        (".vot", Format::Votable),
+        (".votable", Format::Votable),
+        (".xml", Format::Votable),
+    ];
+    if let Some((_, f)) = by_ext.iter().find(|(e, _)| name.ends_with(e)) {
+        // An ECSV file is often saved as .csv: the header says which.
+        if *f == Format::Csv && sniff(path)? == Some(Format::Ecsv) {
+            return Ok(Format::Ecsv);
+        }
+        return Ok(*f);
+    }
+    Ok(sniff(path)?.unwrap_or(Format::Csv))
+}
+
+fn sniff(path: &Path) -> Result<Option<Format>, Error> {
+    use std::io::Read;
+    let mut head = [0u8; 512];
+    let mut f = std::fs::File::open(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let n = f.read(&mut head).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let head = &head[..n];
+    let text = String::from_utf8_lossy(head);
+    Ok(if head.starts_with(b"SIMPLE  =") {
+        Some(Format::Fits)
+    } else if text.trim_start().starts_with("# %ECSV") {
+        Some(Format::Ecsv)
+    } else if text.trim_start().starts_with("<?xml") || text.contains("<VOTABLE") {
+        Some(Format::Votable)
+    } else {
+        None
+    })
+}
+
+#[cfg(test)]
+mod tests;

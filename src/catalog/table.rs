@@ -1,0 +1,490 @@
+//! The format-independent part of reading: which columns hold what, units, nulls, epochs and filters.
+//!
+//! Each format reader finds the header (names, declared units, declared epoch), calls [`Layout::resolve`],
+//! and then hands every row's cells for the resolved columns to [`Builder::push`].
+
+use std::path::{Path, PathBuf};
+
+use super::params::{ColumnMap, DataRelease, NoPmPolicy, Params};
+use super::{CatalogStar, Error};
+
+/// The quantities the reader extracts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Field {
+    SourceId,
+    Ra,
+    Dec,
+    RaError,
+    DecError,
+    Pmra,
+    Pmdec,
+    Parallax,
+    GMag,
+    RefEpoch,
+    ParamsSolved,
+    Ruwe,
+}
+
+pub(crate) const FIELDS: [Field; 12] = [
+    Field::SourceId,
+    Field::Ra,
+    Field::Dec,
+    Field::RaError,
+    Field::DecError,
+    Field::Pmra,
+    Field::Pmdec,
+    Field::Parallax,
+    Field::GMag,
+    Field::RefEpoch,
+    Field::ParamsSolved,
+    Field::Ruwe,
+];
+pub(crate) const N_FIELDS: usize = FIELDS.len();
+
+impl Field {
+    pub(crate) fn index(self) -> usize {
+        self as usize
+    }
+
+    fn key(self) -> &'static str {
+        match self {
+            Field::SourceId => "source_id",
+            Field::Ra => "ra",
+            Field::Dec => "dec",
+            Field::RaError => "ra_error",
+            Field::DecError => "dec_error",
+            Field::Pmra => "pmra",
+            Field::Pmdec => "pmdec",
+            Field::Parallax => "parallax",
+            Field::GMag => "g_mag",
+            Field::RefEpoch => "ref_epoch",
+            Field::ParamsSolved => "params_solved",
+            Field::Ruwe => "ruwe",
+        }
+    }
+
+    /// Built-in column names, tried in order, case-insensitively: Gaia archive names (all releases),
+    /// then VizieR / RefCat2-style names.
+    fn candidates(self) -> &'static [&'static str] {
+        match self {
+            Field::SourceId => &["source_id", "source", "objid", "id"],
+            Field::Ra => &["ra", "ra_icrs"],
+            Field::Dec => &["dec", "de_icrs", "dec_icrs"],
+            Field::RaError => &["ra_error", "e_ra_icrs", "e_ra"],
+            Field::DecError => &["dec_error", "e_de_icrs", "e_dec_icrs", "e_dec"],
+            Field::Pmra => &["pmra"],
+            Field::Pmdec => &["pmdec", "pmde"],
+            Field::Parallax => &["parallax", "plx"],
+            Field::GMag => &["phot_g_mean_mag", "gmag", "g"],
+            Field::RefEpoch => &["ref_epoch", "epoch"],
+            Field::ParamsSolved => &["astrometric_params_solved", "solved"],
+            Field::Ruwe => &["ruwe"],
+        }
+    }
+
+    fn mapped(self, map: &ColumnMap) -> Option<&str> {
+        let v = match self {
+            Field::SourceId => &map.source_id,
+            Field::Ra => &map.ra,
+            Field::Dec => &map.dec,
+            Field::RaError => &map.ra_error,
+            Field::DecError => &map.dec_error,
+            Field::Pmra => &map.pmra,
+            Field::Pmdec => &map.pmdec,
+            Field::Parallax => &map.parallax,
+            Field::GMag => &map.g_mag,
+            Field::RefEpoch => &map.ref_epoch,
+            Field::ParamsSolved => &map.params_solved,
+            Field::Ruwe => &map.ruwe,
+        };
+        v.as_deref()
+    }
+
+    fn required(self) -> bool {
+        matches!(self, Field::SourceId | Field::Ra | Field::Dec)
+    }
+
+    /// The canonical unit and the factor that converts a declared unit into it.
+    fn unit_scale(self, unit: &str) -> Result<f64, &'static str> {
+        let u: String = unit
+            .chars()
+            .filter(|c| !c.is_whitespace())
+            .collect::<String>()
+            .to_ascii_lowercase();
+        if u.is_empty() {
+            return Ok(1.0);
+        }
+        let angle = |expected: &'static str, base_mas: f64| -> Result<f64, &'static str> {
+            let mas = match u.as_str() {
+                "deg" | "degree" | "degrees" => 3.6e6,
+                "arcsec" | "\"" => 1e3,
+                "mas" => 1.0,
+                "rad" => 180.0 / std::f64::consts::PI * 3.6e6,
+                _ => return Err(expected),
+            };
+            Ok(mas / base_mas)
+        };
+        match self {
+            Field::Ra | Field::Dec => angle("deg", 3.6e6),
+            Field::RaError | Field::DecError | Field::Parallax => angle("mas", 1.0),
+            Field::Pmra | Field::Pmdec => match u.as_str() {
+                "mas/yr" | "mas/a" | "mas/year" | "mas.yr**-1" | "mas.a**-1" | "mas.yr-1"
+                | "mas.a-1" | "mas/y" | "masyr-1" | "mas*yr**-1" => Ok(1.0),
+                "arcsec/yr" | "arcsec/a" | "arcsec.yr**-1" => Ok(1e3),
+                _ => Err("mas/yr"),
+            },
+            Field::GMag => match u.as_str() {
+                "mag" | "'mag'" => Ok(1.0),
+                _ => Err("mag"),
+            },
+            Field::RefEpoch => match u.as_str() {
+                "yr" | "a" | "year" | "julianyear" | "jyear" => Ok(1.0),
+                _ => Err("yr"),
+            },
+            // Dimensionless; archive tools sometimes write odd unit strings for them.
+            Field::SourceId | Field::ParamsSolved | Field::Ruwe => Ok(1.0),
+        }
+    }
+}
+
+/// A column as the header declares it.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct ColumnInfo {
+    pub name: String,
+    pub unit: Option<String>,
+}
+
+/// Which file column holds each field, and the unit factor to apply.
+#[derive(Debug, Clone)]
+pub(crate) struct Layout {
+    pub column: [Option<usize>; N_FIELDS],
+    scale: [f64; N_FIELDS],
+    names: [String; N_FIELDS],
+}
+
+impl Layout {
+    pub(crate) fn resolve(
+        path: &Path,
+        columns: &[ColumnInfo],
+        map: &ColumnMap,
+    ) -> Result<Layout, Error> {
+        let mut column = [None; N_FIELDS];
+        let mut scale = [1.0; N_FIELDS];
+        let mut names: [String; N_FIELDS] = Default::default();
+        let find = |name: &str| {
+            columns
+                .iter()
+                .position(|c| c.name.trim().eq_ignore_ascii_case(name.trim()))
+        };
+        for f in FIELDS {
+            let found = match f.mapped(map) {
+                Some(name) => match find(name) {
+                    Some(i) => Some(i),
+                    None => {
+                        return Err(Error::MissingColumn {
+                            path: path.to_path_buf(),
+                            field: f.key(),
+                            looked_for: format!("'{name}' (from the column mapping)"),
+                        });
+                    }
+                },
+                None => f.candidates().iter().find_map(|c| find(c)),
+            };
+            match found {
+                Some(i) => {
+                    if let Some(unit) = &columns[i].unit {
+                        scale[f.index()] = f.unit_scale(unit).map_err(|expected| Error::Unit {
+                            path: path.to_path_buf(),
+                            column: columns[i].name.clone(),
+                            unit: unit.clone(),
+                            expected,
+                        })?;
+                    }
+                    names[f.index()] = columns[i].name.trim().to_string();
+                    column[f.index()] = Some(i);
+                }
+                None if f.required() => {
+                    return Err(Error::MissingColumn {
+                        path: path.to_path_buf(),
+                        field: f.key(),
+                        looked_for: f
+                            .candidates()
+                            .iter()
+                            .map(|c| format!("'{c}'"))
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                    });
+                }
+                None => {}
+            }
+        }
+        if column[Field::Pmra.index()].is_some() != column[Field::Pmdec.index()].is_some() {
+            return Err(Error::Format {
+                path: path.to_path_buf(),
+                message: "the file has only one of the two proper-motion columns".into(),
+            });
+        }
+        Ok(Layout {
+            column,
+            scale,
+            names,
+        })
+    }
+}
+
+/// One cell as a reader hands it over.
+// Float and Int come from the binary formats (FITS, VOTable BINARY2), added next.
+#[allow(dead_code)]
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Cell<'a> {
+    Null,
+    Text(&'a str),
+    Float(f64),
+    Int(i64),
+}
+
+/// True for the null spellings of text formats: empty, NaN, "null", "--" (astropy's masked value).
+fn is_null_text(s: &str) -> bool {
+    let t = s.trim();
+    t.is_empty()
+        || t.eq_ignore_ascii_case("nan")
+        || t.eq_ignore_ascii_case("null")
+        || t.eq_ignore_ascii_case("none")
+        || t == "--"
+}
+
+impl Cell<'_> {
+    fn as_f64(&self) -> Result<Option<f64>, String> {
+        match *self {
+            Cell::Null => Ok(None),
+            Cell::Float(v) => Ok(if v.is_finite() { Some(v) } else { None }),
+            Cell::Int(v) => Ok(Some(v as f64)),
+            Cell::Text(s) if is_null_text(s) => Ok(None),
+            Cell::Text(s) => match s.trim().parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(Some(v)),
+                Ok(_) => Ok(None),
+                Err(_) => Err(format!("'{s}' is not a number")),
+            },
+        }
+    }
+
+    fn as_i64(&self) -> Result<Option<i64>, String> {
+        match *self {
+            Cell::Null => Ok(None),
+            Cell::Int(v) => Ok(Some(v)),
+            Cell::Float(v) if !v.is_finite() => Ok(None),
+            // Exactly representable integers only: a source_id stored as a double has lost digits.
+            Cell::Float(v) if v.fract() == 0.0 && v.abs() < 9.007_199_254_740_992e15 => {
+                Ok(Some(v as i64))
+            }
+            Cell::Float(v) => Err(format!("{v} is not an exact integer")),
+            Cell::Text(s) if is_null_text(s) => Ok(None),
+            Cell::Text(s) => s
+                .trim()
+                .parse::<i64>()
+                .map(Some)
+                .map_err(|_| format!("'{s}' is not an integer")),
+        }
+    }
+}
+
+/// Counts of what the filters removed, for the run log.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct ReadStats {
+    pub rows: usize,
+    pub kept: usize,
+    pub dropped_magnitude: usize,
+    pub dropped_solution: usize,
+    pub dropped_ruwe: usize,
+    pub dropped_no_pm: usize,
+    pub kept_no_pm: usize,
+}
+
+/// Turns rows of cells into filtered [`CatalogStar`]s.
+pub(crate) struct Builder<'p> {
+    path: PathBuf,
+    params: &'p Params,
+    layout: Layout,
+    fallback_epoch: Option<f64>,
+    pub stars: Vec<CatalogStar>,
+    pub stats: ReadStats,
+}
+
+/// The epoch for rows without their own, from the parameters and what the file declares.
+///
+/// `declared` is the file's own statement (VOTable COOSYS epoch, a RELEASE parameter, FITS header);
+/// `inferred` is a release recognised from columns that exist only in EDR3/DR3.
+pub(crate) fn fallback_epoch(
+    path: &Path,
+    params: &Params,
+    declared: Option<f64>,
+    inferred: Option<DataRelease>,
+) -> Result<Option<f64>, Error> {
+    let hint = params
+        .ref_epoch_jyear
+        .or(params.data_release.map(DataRelease::ref_epoch_jyear));
+    if let (Some(h), Some(d)) = (hint, declared)
+        && (h - d).abs() > 1e-9
+    {
+        return Err(Error::Params {
+            path: path.to_path_buf(),
+            message: format!("the parameters give epoch J{h} but the file declares J{d}"),
+        });
+    }
+    Ok(hint
+        .or(declared)
+        .or(inferred.map(DataRelease::ref_epoch_jyear)))
+}
+
+/// A release recognised from columns that exist only in Gaia EDR3/DR3 `gaia_source` (all at J2016.0).
+///
+/// `ruwe` alone is not used: DR2 users often join it from `gaiadr2.ruwe`.
+pub(crate) fn infer_release(columns: &[ColumnInfo]) -> Option<DataRelease> {
+    const EDR3_ON: [&str; 6] = [
+        "nu_eff_used_in_astrometry",
+        "pseudocolour",
+        "ipd_frac_multi_peak",
+        "has_xp_continuous",
+        "teff_gspphot",
+        "non_single_star",
+    ];
+    columns
+        .iter()
+        .any(|c| {
+            EDR3_ON
+                .iter()
+                .any(|n| c.name.trim().eq_ignore_ascii_case(n))
+        })
+        .then_some(DataRelease::Edr3)
+}
+
+impl<'p> Builder<'p> {
+    pub(crate) fn new(
+        path: &Path,
+        params: &'p Params,
+        layout: Layout,
+        fallback_epoch: Option<f64>,
+    ) -> Self {
+        Builder {
+            path: path.to_path_buf(),
+            params,
+            layout,
+            fallback_epoch,
+            stars: Vec::new(),
+            stats: ReadStats::default(),
+        }
+    }
+
+    pub(crate) fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// Reads one row. `at` describes where the row is in the file, for error messages.
+    pub(crate) fn push(
+        &mut self,
+        cells: &[Cell<'_>; N_FIELDS],
+        at: &dyn Fn() -> String,
+    ) -> Result<(), Error> {
+        self.stats.rows += 1;
+        let f64_of = |f: Field| -> Result<Option<f64>, Error> {
+            match self.layout.column[f.index()] {
+                None => Ok(None),
+                Some(_) => cells[f.index()]
+                    .as_f64()
+                    .map(|v| v.map(|x| x * self.layout.scale[f.index()]))
+                    .map_err(|message| self.value_error(f, at(), message)),
+            }
+        };
+        let source_id = cells[Field::SourceId.index()]
+            .as_i64()
+            .map_err(|m| self.value_error(Field::SourceId, at(), m))?
+            .ok_or_else(|| self.value_error(Field::SourceId, at(), "null source_id".into()))?;
+        let ra_deg = f64_of(Field::Ra)?
+            .ok_or_else(|| self.value_error(Field::Ra, at(), "null position".into()))?;
+        let dec_deg = f64_of(Field::Dec)?
+            .ok_or_else(|| self.value_error(Field::Dec, at(), "null position".into()))?;
+        if !(-90.0..=90.0).contains(&dec_deg) {
+            return Err(self.value_error(Field::Dec, at(), format!("{dec_deg} outside [-90, 90]")));
+        }
+        let pmra = f64_of(Field::Pmra)?;
+        let pmdec = f64_of(Field::Pmdec)?;
+        let (pmra, pmdec) = match (pmra, pmdec) {
+            (Some(a), Some(b)) => (Some(a), Some(b)),
+            _ => (None, None),
+        };
+        let params_solved = f64_of(Field::ParamsSolved)?;
+        let n_params = params_solved.map(|v| (v as u32).count_ones() as u8);
+        let ref_epoch = match f64_of(Field::RefEpoch)? {
+            Some(e) => e,
+            None => self.fallback_epoch.ok_or_else(|| Error::NoEpoch {
+                path: self.path.clone(),
+                at: at(),
+            })?,
+        };
+        let star = CatalogStar {
+            source_id,
+            ra_deg: ra_deg.rem_euclid(360.0),
+            dec_deg,
+            ra_error_mas: f64_of(Field::RaError)?,
+            dec_error_mas: f64_of(Field::DecError)?,
+            pmra_mas_yr: pmra,
+            pmdec_mas_yr: pmdec,
+            parallax_mas: f64_of(Field::Parallax)?,
+            g_mag: f64_of(Field::GMag)?,
+            ref_epoch_jyear: ref_epoch,
+            n_params,
+            ruwe: f64_of(Field::Ruwe)?,
+        };
+        self.filter_and_keep(star);
+        Ok(())
+    }
+
+    fn filter_and_keep(&mut self, star: CatalogStar) {
+        let p = self.params;
+        if p.g_min.is_some() || p.g_max.is_some() {
+            let ok = star.g_mag.is_some_and(|g| {
+                p.g_min.is_none_or(|lo| g >= lo) && p.g_max.is_none_or(|hi| g <= hi)
+            });
+            if !ok {
+                self.stats.dropped_magnitude += 1;
+                return;
+            }
+        }
+        if p.five_or_six_param_only {
+            let ok = match star.n_params {
+                Some(n) => n == 5 || n == 6,
+                None => !star.no_pm(),
+            };
+            if !ok {
+                self.stats.dropped_solution += 1;
+                return;
+            }
+        }
+        if let (Some(max), Some(r)) = (p.ruwe_max, star.ruwe)
+            && r >= max
+        {
+            self.stats.dropped_ruwe += 1;
+            return;
+        }
+        if star.no_pm() {
+            match p.no_pm {
+                NoPmPolicy::Drop => {
+                    self.stats.dropped_no_pm += 1;
+                    return;
+                }
+                NoPmPolicy::Keep => self.stats.kept_no_pm += 1,
+            }
+        }
+        self.stats.kept += 1;
+        self.stars.push(star);
+    }
+
+    fn value_error(&self, f: Field, at: String, message: String) -> Error {
+        Error::Value {
+            path: self.path.clone(),
+            at,
+            column: self.layout.names[f.index()].clone(),
+            message,
+        }
+    }
+}
