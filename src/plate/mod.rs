@@ -1,1 +1,94 @@
-//! (filled by the plate work)
+//! Polynomial plate models (science.md 8.2): pixel (x, y) -> standard coordinates (xi, eta),
+//! orders 1-4 (6, 12, 20, 30 constants) with an optional magnitude term, solved by Householder
+//! QR on the matched stars with iterative sigma clipping and an order fall-back when stars are few.
+//!
+//! Angles: standard coordinates go in and out in radians (`xi_rad`); residuals and rms are in
+//! mas. Pixels are 0-based. See docs/plate.md.
+
+mod fit;
+mod terms;
+
+pub use fit::{Fallback, PlateInput, PlateSolution, StarResidual, fit};
+pub use terms::{MAX_ORDER, Normalisation, eval_terms, exponents, n_terms, term_name};
+
+use serde::{Deserialize, Serialize};
+
+/// Milliarcseconds per radian.
+pub const MAS_PER_RAD: f64 = 180.0 / std::f64::consts::PI * 3600.0 * 1000.0;
+
+/// Which magnitude the optional magnitude term uses. The fit itself takes whatever value the
+/// caller puts in [`PlateInput::mag`]; this tells the caller which one to put there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum MagnitudeSource {
+    /// -2.5 log10(flux) of the centering fit (the default of science.md 8.2).
+    #[default]
+    Instrumental,
+    /// The catalogue's G magnitude.
+    GaiaG,
+}
+
+/// Parameters of the `plate` stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// Polynomial order 1..=4 (6, 12, 20 or 30 constants).
+    pub order: u8,
+    /// Add a term linear in magnitude to each axis (+2 constants).
+    pub magnitude_term: bool,
+    /// Reject stars whose residual on either axis exceeds this many times that axis's rms.
+    pub clip_sigma: f64,
+    /// Maximum number of reject-and-refit passes.
+    pub max_passes: u32,
+    /// Magnitude used by the magnitude term.
+    pub magnitude_source: MagnitudeSource,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            order: 4,
+            magnitude_term: false,
+            clip_sigma: 3.0,
+            max_passes: 5,
+            magnitude_source: MagnitudeSource::Instrumental,
+        }
+    }
+}
+
+impl Params {
+    /// Checks ranges; the message names the key.
+    pub fn validate(&self) -> Result<(), Error> {
+        if !(1..=MAX_ORDER).contains(&self.order) {
+            return Err(Error::BadParam(format!(
+                "order = {} (must be 1, 2, 3 or 4)",
+                self.order
+            )));
+        }
+        if !(self.clip_sigma.is_finite() && self.clip_sigma > 0.0) {
+            return Err(Error::BadParam(format!(
+                "clip_sigma = {} (must be > 0)",
+                self.clip_sigma
+            )));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("plate: invalid parameter {0}")]
+    BadParam(String),
+    #[error(
+        "plate: {n_stars} usable stars, fewer than the {needed} needed even for the 6-constant model (3 per term)"
+    )]
+    TooFewStars { n_stars: usize, needed: usize },
+    #[error("plate: star {index} has a non-finite {what}")]
+    NonFinite { index: usize, what: &'static str },
+    #[error(
+        "plate: the design matrix is singular (stars collinear or clustered, or constant magnitudes with the magnitude term)"
+    )]
+    Singular,
+    #[error("plate: invalid frame size {width_px} x {height_px}")]
+    BadFrame { width_px: f64, height_px: f64 },
+}
