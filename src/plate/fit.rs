@@ -257,8 +257,7 @@ fn solve(
     let mut a = DMatrix::<f64>::zeros(n_used, nt);
     let mut b = DMatrix::<f64>::zeros(n_used, 2);
     let mut t = [0.0; 16];
-    let mut row = 0;
-    for (s, _) in stars.iter().zip(used).filter(|(_, u)| **u) {
+    for (row, (s, _)) in stars.iter().zip(used).filter(|(_, u)| **u).enumerate() {
         let w = s.weight.unwrap_or(1.0).sqrt();
         let (xn, yn) = norm.apply(s.x, s.y);
         eval_terms(order, xn, yn, &mut t[..nt_poly]);
@@ -270,13 +269,12 @@ fn solve(
         }
         b[(row, 0)] = w * s.xi_rad;
         b[(row, 1)] = w * s.eta_rad;
-        row += 1;
     }
     let qr = a.qr();
     qr.q_tr_mul(&mut b);
     let r = qr.r();
     let dmax = (0..nt).map(|k| r[(k, k)].abs()).fold(0.0, f64::max);
-    if !(dmax > 0.0) || (0..nt).any(|k| r[(k, k)].abs() <= 1e-10 * dmax) {
+    if dmax.is_nan() || dmax <= 0.0 || (0..nt).any(|k| r[(k, k)].abs() <= 1e-10 * dmax) {
         return Err(Error::Singular);
     }
     let top = b.rows(0, nt).into_owned();
