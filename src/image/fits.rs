@@ -1,0 +1,852 @@
+//! FITS image I/O through cfitsio (the `fitsio` crate's bundled library, called via `fitsio::sys`).
+//!
+//! Reading takes the first 2-D image HDU (or a chosen one) of a plain, gzip-compressed or
+//! tile-compressed (fpack) file, any BITPIX, applying BZERO/BSCALE; NaN and BLANK pixels come
+//! back masked with data 0.0. Writing is atomic: a temporary file in the target folder is
+//! written, flushed to disk and renamed over the target.
+//!
+//! Files are opened with cfitsio's "disk file" entry points (`ffdkopn`, `ffdkinit`), so a path
+//! is never parsed as cfitsio extended-filename syntax (brackets in names are harmless).
+
+use std::ffi::{CStr, CString, c_char, c_int};
+use std::path::{Path, PathBuf};
+use std::ptr;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use fitsio::sys;
+
+use super::error::ImageError;
+use super::frame::Image;
+use super::header::{Card, CardValue, Header, is_structural, parse_value};
+
+/// Which HDU to read. Indices are 0-based as in astropy (`0` = primary HDU).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum HduSelector {
+    Index(usize),
+    /// EXTNAME (or HDUNAME), matched case-insensitively by cfitsio.
+    Name(String),
+}
+
+impl std::fmt::Display for HduSelector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HduSelector::Index(i) => write!(f, "#{i}"),
+            HduSelector::Name(n) => write!(f, "'{n}'"),
+        }
+    }
+}
+
+/// Pixel type on disk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bitpix {
+    U8,
+    I16,
+    I32,
+    I64,
+    F32,
+    F64,
+}
+
+impl Bitpix {
+    pub fn code(self) -> i32 {
+        match self {
+            Bitpix::U8 => 8,
+            Bitpix::I16 => 16,
+            Bitpix::I32 => 32,
+            Bitpix::I64 => 64,
+            Bitpix::F32 => -32,
+            Bitpix::F64 => -64,
+        }
+    }
+    pub fn is_float(self) -> bool {
+        matches!(self, Bitpix::F32 | Bitpix::F64)
+    }
+}
+
+/// Tile compression (fpack's format). Float images are always compressed losslessly with GZIP
+/// (no quantization), whatever is asked, because Rice on floats would quantize them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Compression {
+    Rice,
+    Gzip,
+}
+
+/// How [`write_image_with`] stores pixels. Physical value = BZERO + BSCALE * stored value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WriteOptions {
+    pub bitpix: Bitpix,
+    pub bzero: f64,
+    pub bscale: f64,
+    /// Stored value of masked pixels in an integer image (the BLANK keyword). Required when an
+    /// integer image has masked pixels; ignored for float images (masked pixels become NaN).
+    pub blank: Option<i64>,
+    pub compression: Option<Compression>,
+}
+
+impl Default for WriteOptions {
+    fn default() -> Self {
+        WriteOptions {
+            bitpix: Bitpix::F32,
+            bzero: 0.0,
+            bscale: 1.0,
+            blank: None,
+            compression: None,
+        }
+    }
+}
+
+/// Writes `image` as a float32 (BITPIX -32) primary HDU with `cards` after the structural
+/// keywords, replacing `path` atomically. Masked pixels are written as NaN.
+pub fn write_image(path: &Path, image: &Image, cards: &[Card]) -> Result<(), ImageError> {
+    write_image_with(path, image, cards, &WriteOptions::default())
+}
+
+/// [`write_image`] with a chosen BITPIX, scaling, BLANK and compression. With compression the
+/// file holds an empty primary HDU and the image in a tile-compressed extension, as fpack makes.
+pub fn write_image_with(
+    path: &Path,
+    image: &Image,
+    cards: &[Card],
+    opts: &WriteOptions,
+) -> Result<(), ImageError> {
+    let bad = |reason: String| ImageError::BadWrite {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let n = image.width * image.height;
+    if image.width == 0 || image.height == 0 {
+        return Err(bad(format!("empty image {}x{}", image.width, image.height)));
+    }
+    if image.data.len() != n || (!image.mask.is_empty() && image.mask.len() != n) {
+        return Err(bad(format!(
+            "image {}x{} holds {} values and {} mask flags",
+            image.width,
+            image.height,
+            image.data.len(),
+            image.mask.len()
+        )));
+    }
+    if !(opts.bscale.is_finite() && opts.bscale != 0.0 && opts.bzero.is_finite()) {
+        return Err(bad(format!(
+            "BSCALE {} / BZERO {} unusable",
+            opts.bscale, opts.bzero
+        )));
+    }
+    for c in cards {
+        check_card(c).map_err(&bad)?;
+    }
+    let masked = |k: usize| (!image.mask.is_empty() && image.mask[k]) || !image.data[k].is_finite();
+    let any_masked = (0..n).any(masked);
+    if any_masked && !opts.bitpix.is_float() && opts.blank.is_none() {
+        return Err(bad(
+            "the image has masked pixels: an integer BITPIX needs a BLANK value".into(),
+        ));
+    }
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| bad("no file name".into()))?
+        .to_string_lossy()
+        .into_owned();
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let tmp = dir.join(format!(
+        ".{file_name}.tmp-{}-{}",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    ));
+    let result = write_to(&tmp, path, image, cards, opts, &masked).and_then(|()| {
+        // cfitsio has closed the file; make its bytes durable before the rename publishes them.
+        let f = std::fs::File::open(&tmp).map_err(|source| ImageError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        f.sync_all().map_err(|source| ImageError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        std::fs::rename(&tmp, path).map_err(|source| ImageError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn check_card(c: &Card) -> Result<(), String> {
+    let key = c.key.as_str();
+    if key.is_empty()
+        || !key
+            .bytes()
+            .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit() || b == b'-' || b == b'_')
+    {
+        return Err(format!(
+            "keyword {key:?}: only A-Z, 0-9, '-' and '_' are allowed"
+        ));
+    }
+    if key.len() > 8 {
+        return Err(format!("keyword {key:?} is longer than 8 characters"));
+    }
+    if is_structural(key) || matches!(key, "COMMENT" | "HISTORY" | "CONTINUE") {
+        return Err(format!(
+            "keyword {key} is structural or commentary; the writer handles it"
+        ));
+    }
+    match &c.value {
+        CardValue::Float(v) if !v.is_finite() => {
+            Err(format!("keyword {key}: {v} cannot be written in FITS"))
+        }
+        CardValue::Str(s) if !s.bytes().all(|b| (32..127).contains(&b)) => Err(format!(
+            "keyword {key}: string value has non-printable or non-ASCII characters"
+        )),
+        _ => Ok(()),
+    }
+}
+
+fn write_to(
+    tmp: &Path,
+    target: &Path,
+    image: &Image,
+    cards: &[Card],
+    opts: &WriteOptions,
+    masked: &dyn Fn(usize) -> bool,
+) -> Result<(), ImageError> {
+    let _ = std::fs::remove_file(tmp);
+    // Errors name the target file: the temporary name means nothing to the user.
+    let mut f = Fits::create(tmp, target)?;
+    let mut status: c_int = 0;
+    let fp = f.ptr;
+    if let Some(c) = opts.compression {
+        let ctype = if opts.bitpix.is_float() {
+            sys::GZIP_1
+        } else {
+            match c {
+                Compression::Rice => sys::RICE_1,
+                Compression::Gzip => sys::GZIP_1,
+            }
+        };
+        unsafe {
+            sys::fits_set_compression_type(fp, ctype as c_int, &mut status);
+            if opts.bitpix.is_float() {
+                sys::fits_set_quantize_level(fp, 0.0, &mut status);
+            }
+        }
+        f.check(status, "setting tile compression")?;
+    }
+    let mut naxes: [sys::LONGLONG; 2] = [image.width as i64, image.height as i64];
+    unsafe { sys::ffcrimll(fp, opts.bitpix.code(), 2, naxes.as_mut_ptr(), &mut status) };
+    f.check(status, "creating the image HDU")?;
+
+    if opts.compression.is_some() && opts.bitpix == Bitpix::I64 {
+        return Err(ImageError::BadWrite {
+            path: target.to_path_buf(),
+            reason: "cfitsio cannot tile-compress BITPIX 64".into(),
+        });
+    }
+    let n = image.width * image.height;
+    if opts.bitpix.is_float() {
+        for c in cards {
+            f.write_card(c)?;
+        }
+        // Masked pixels get a sentinel that cfitsio swaps for NaN; no finite pixel equals it.
+        let sentinel = f64::NEG_INFINITY;
+        let mut buf: Vec<f64> = (0..n)
+            .map(|k| if masked(k) { sentinel } else { image.data[k] })
+            .collect();
+        unsafe {
+            sys::ffppnd(
+                fp,
+                1,
+                1,
+                n as sys::LONGLONG,
+                buf.as_mut_ptr(),
+                sentinel,
+                &mut status,
+            )
+        };
+        f.check(status, "writing pixels")?;
+        return f.close();
+    }
+
+    // Integers are converted here, not by cfitsio: its tile compressor refuses implicit
+    // conversions, and doing it here lets an out-of-range value be reported by pixel.
+    let stored = stored_values(target, image, opts, masked)?;
+    if opts.bzero != 0.0 || opts.bscale != 1.0 {
+        f.write_card(&Card::float(
+            "BZERO",
+            opts.bzero,
+            "physical = BZERO + BSCALE * stored",
+        ))?;
+        f.write_card(&Card::float(
+            "BSCALE",
+            opts.bscale,
+            "physical = BZERO + BSCALE * stored",
+        ))?;
+    }
+    if let Some(b) = opts.blank {
+        f.write_card(&Card::int("BLANK", b, "stored value of undefined pixels"))?;
+    }
+    for c in cards {
+        f.write_card(c)?;
+    }
+    // The keywords above describe the stored values; cfitsio must write them unscaled.
+    unsafe { sys::ffpscl(fp, 1.0, 0.0, &mut status) };
+    f.check(status, "switching off scaling")?;
+    let nl = n as sys::LONGLONG;
+    unsafe {
+        match opts.bitpix {
+            Bitpix::U8 => {
+                let mut b: Vec<u8> = stored.iter().map(|&v| v as u8).collect();
+                sys::ffppr(
+                    fp,
+                    sys::TBYTE as c_int,
+                    1,
+                    nl,
+                    b.as_mut_ptr().cast(),
+                    &mut status,
+                )
+            }
+            Bitpix::I16 => {
+                let mut b: Vec<i16> = stored.iter().map(|&v| v as i16).collect();
+                sys::ffppr(
+                    fp,
+                    sys::TSHORT as c_int,
+                    1,
+                    nl,
+                    b.as_mut_ptr().cast(),
+                    &mut status,
+                )
+            }
+            Bitpix::I32 => {
+                let mut b: Vec<i32> = stored.iter().map(|&v| v as i32).collect();
+                sys::ffppr(
+                    fp,
+                    sys::TINT as c_int,
+                    1,
+                    nl,
+                    b.as_mut_ptr().cast(),
+                    &mut status,
+                )
+            }
+            _ => {
+                let mut b = stored;
+                sys::ffppr(
+                    fp,
+                    sys::TLONGLONG as c_int,
+                    1,
+                    nl,
+                    b.as_mut_ptr().cast(),
+                    &mut status,
+                )
+            }
+        }
+    };
+    f.check(status, "writing pixels")?;
+    f.close()
+}
+
+/// The stored integers of an integer image: round((v - BZERO) / BSCALE), BLANK where masked.
+fn stored_values(
+    target: &Path,
+    image: &Image,
+    opts: &WriteOptions,
+    masked: &dyn Fn(usize) -> bool,
+) -> Result<Vec<i64>, ImageError> {
+    let bad = |reason: String| ImageError::BadWrite {
+        path: target.to_path_buf(),
+        reason,
+    };
+    let (lo, hi) = match opts.bitpix {
+        Bitpix::U8 => (0i64, 255i64),
+        Bitpix::I16 => (i16::MIN as i64, i16::MAX as i64),
+        Bitpix::I32 => (i32::MIN as i64, i32::MAX as i64),
+        _ => (i64::MIN, i64::MAX),
+    };
+    if let Some(b) = opts.blank
+        && !(lo..=hi).contains(&b)
+    {
+        return Err(bad(format!(
+            "BLANK {b} outside the range of BITPIX {}",
+            opts.bitpix.code()
+        )));
+    }
+    let mut out = Vec::with_capacity(image.data.len());
+    for (k, &v) in image.data.iter().enumerate() {
+        let (i, j) = (k % image.width, k / image.width);
+        if masked(k) {
+            out.push(opts.blank.unwrap_or_default());
+            continue;
+        }
+        let s = ((v - opts.bzero) / opts.bscale).round();
+        // i64::MAX as f64 rounds up to 2^63, so the upper test is strict.
+        if !(s >= lo as f64 && (s < hi as f64 || (hi < i64::MAX && s == hi as f64))) {
+            return Err(bad(format!(
+                "pixel ({i}, {j}) = {v} does not fit BITPIX {} with BZERO {} BSCALE {}",
+                opts.bitpix.code(),
+                opts.bzero,
+                opts.bscale
+            )));
+        }
+        let s = s as i64;
+        if opts.blank == Some(s) {
+            return Err(bad(format!(
+                "unmasked pixel ({i}, {j}) = {v} would be stored as BLANK {s}"
+            )));
+        }
+        out.push(s);
+    }
+    Ok(out)
+}
+
+/// Reads the first 2-D image HDU (`hdu = None`) or the chosen one, with its header.
+///
+/// An HDU counts as a 2-D image when it is an image (plain or tile-compressed) with NAXIS >= 2,
+/// NAXIS1, NAXIS2 > 0 and any further axes of length 1.
+pub fn read_image(path: &Path, hdu: Option<HduSelector>) -> Result<(Image, Header), ImageError> {
+    let mut f = Fits::open(path)?;
+    let nhdu = f.num_hdus()?;
+    let hdunum = match &hdu {
+        None => {
+            let mut found = None;
+            for k in 1..=nhdu {
+                f.move_to(k)?;
+                if f.image_shape()?.is_ok() {
+                    found = Some(k);
+                    break;
+                }
+            }
+            found.ok_or_else(|| ImageError::NoImageHdu {
+                path: path.to_path_buf(),
+            })?
+        }
+        Some(HduSelector::Index(i)) => {
+            if *i >= nhdu as usize {
+                return Err(ImageError::HduNotFound {
+                    path: path.to_path_buf(),
+                    hdu: format!(
+                        "{} (the file has {nhdu})",
+                        hdu.clone().unwrap_or(HduSelector::Index(0))
+                    ),
+                });
+            }
+            *i as c_int + 1
+        }
+        Some(HduSelector::Name(name)) => f.move_to_name(name)?,
+    };
+    f.move_to(hdunum)?;
+    let (width, height) = f.image_shape()?.map_err(|detail| ImageError::NotAnImage {
+        path: path.to_path_buf(),
+        hdu: format!("#{}", hdunum - 1),
+        detail,
+    })?;
+    let header = f.header(hdunum)?;
+    let image = f.read_pixels(width, height)?;
+    Ok((image, header))
+}
+
+/// An open cfitsio file, closed on drop.
+struct Fits {
+    ptr: *mut sys::fitsfile,
+    /// The path reported in errors.
+    path: PathBuf,
+}
+
+impl Drop for Fits {
+    fn drop(&mut self) {
+        if !self.ptr.is_null() {
+            let mut status = 0;
+            unsafe { sys::ffclos(self.ptr, &mut status) };
+        }
+    }
+}
+
+fn c_path(path: &Path) -> Result<CString, ImageError> {
+    CString::new(path.to_string_lossy().as_bytes()).map_err(|_| ImageError::NotFits {
+        path: path.to_path_buf(),
+        detail: "path contains a NUL byte".into(),
+    })
+}
+
+impl Fits {
+    fn open(path: &Path) -> Result<Self, ImageError> {
+        if !path.is_file() {
+            return Err(ImageError::NotFound {
+                path: path.to_path_buf(),
+            });
+        }
+        let c = c_path(path)?;
+        let mut ptr = ptr::null_mut();
+        let mut status = 0;
+        unsafe { sys::ffdkopn(&mut ptr, c.as_ptr(), sys::READONLY as c_int, &mut status) };
+        let f = Fits {
+            ptr,
+            path: path.to_path_buf(),
+        };
+        f.check(status, "opening")?;
+        Ok(f)
+    }
+
+    fn create(tmp: &Path, target: &Path) -> Result<Self, ImageError> {
+        let c = c_path(tmp)?;
+        let mut ptr = ptr::null_mut();
+        let mut status = 0;
+        unsafe { sys::ffdkinit(&mut ptr, c.as_ptr(), &mut status) };
+        let f = Fits {
+            ptr,
+            path: target.to_path_buf(),
+        };
+        f.check(status, "creating")?;
+        Ok(f)
+    }
+
+    fn close(mut self) -> Result<(), ImageError> {
+        let mut status = 0;
+        unsafe { sys::ffclos(self.ptr, &mut status) };
+        self.ptr = ptr::null_mut();
+        self.check(status, "closing")
+    }
+
+    fn check(&self, status: c_int, op: &str) -> Result<(), ImageError> {
+        if status == 0 {
+            return Ok(());
+        }
+        Err(translate(&self.path, op, status))
+    }
+
+    fn num_hdus(&mut self) -> Result<c_int, ImageError> {
+        let mut n = 0;
+        let mut status = 0;
+        unsafe { sys::ffthdu(self.ptr, &mut n, &mut status) };
+        self.check(status, "counting HDUs")?;
+        Ok(n)
+    }
+
+    /// Moves to HDU `k` (1-based, cfitsio's numbering).
+    fn move_to(&mut self, k: c_int) -> Result<(), ImageError> {
+        let mut status = 0;
+        let mut t = 0;
+        unsafe { sys::ffmahd(self.ptr, k, &mut t, &mut status) };
+        self.check(status, &format!("moving to HDU #{}", k - 1))
+    }
+
+    fn move_to_name(&mut self, name: &str) -> Result<c_int, ImageError> {
+        let c = CString::new(name).map_err(|_| ImageError::HduNotFound {
+            path: self.path.clone(),
+            hdu: format!("{name:?}"),
+        })?;
+        let mut status = 0;
+        unsafe {
+            sys::ffmnhd(
+                self.ptr,
+                sys::ANY_HDU,
+                c.as_ptr() as *mut c_char,
+                0,
+                &mut status,
+            )
+        };
+        if status == sys::BAD_HDU_NUM as c_int {
+            return Err(ImageError::HduNotFound {
+                path: self.path.clone(),
+                hdu: format!("'{name}'"),
+            });
+        }
+        self.check(status, &format!("moving to HDU '{name}'"))?;
+        let mut k = 0;
+        unsafe { sys::ffghdn(self.ptr, &mut k) };
+        Ok(k)
+    }
+
+    /// Width and height of the current HDU if it is a 2-D image, else why it is not.
+    fn image_shape(&mut self) -> Result<Result<(usize, usize), String>, ImageError> {
+        let mut status = 0;
+        let mut t = 0;
+        unsafe { sys::ffghdt(self.ptr, &mut t, &mut status) };
+        self.check(status, "reading the HDU type")?;
+        if t != sys::IMAGE_HDU as c_int {
+            return Ok(Err("it is a table".into()));
+        }
+        let mut naxis = 0;
+        unsafe { sys::ffgidm(self.ptr, &mut naxis, &mut status) };
+        self.check(status, "reading NAXIS")?;
+        if naxis < 2 {
+            return Ok(Err(format!("NAXIS = {naxis}")));
+        }
+        let mut dims = vec![0 as sys::LONGLONG; naxis as usize];
+        unsafe { sys::ffgiszll(self.ptr, naxis, dims.as_mut_ptr(), &mut status) };
+        self.check(status, "reading NAXISn")?;
+        if dims[0] <= 0 || dims[1] <= 0 || dims[2..].iter().any(|&d| d != 1) {
+            return Ok(Err(format!("axes {dims:?}")));
+        }
+        Ok(Ok((dims[0] as usize, dims[1] as usize)))
+    }
+
+    /// The current HDU's records and valued cards.
+    fn hdu_cards(&mut self) -> Result<(Vec<Card>, Vec<String>), ImageError> {
+        let mut status = 0;
+        let (mut nexist, mut nmore) = (0, 0);
+        unsafe { sys::ffghsp(self.ptr, &mut nexist, &mut nmore, &mut status) };
+        self.check(status, "reading the header size")?;
+        let mut records = Vec::with_capacity(nexist as usize);
+        let mut cards: Vec<Card> = Vec::new();
+        let mut rec = [0 as c_char; 128];
+        let mut name = [0 as c_char; 128];
+        let mut value = [0 as c_char; 128];
+        let mut comment = [0 as c_char; 128];
+        for k in 1..=nexist {
+            unsafe { sys::ffgrec(self.ptr, k, rec.as_mut_ptr(), &mut status) };
+            self.check(status, &format!("reading header record {k}"))?;
+            let record = cstr(&rec);
+            unsafe {
+                sys::ffgkyn(
+                    self.ptr,
+                    k,
+                    name.as_mut_ptr(),
+                    value.as_mut_ptr(),
+                    comment.as_mut_ptr(),
+                    &mut status,
+                )
+            };
+            if status != 0 {
+                // A record cfitsio cannot split (bad characters): keep it raw only.
+                status = 0;
+                unsafe { sys::ffcmsg() };
+                records.push(record);
+                continue;
+            }
+            let key = cstr(&name).trim().to_ascii_uppercase();
+            if key == "CONTINUE" {
+                // Long-string continuation (FITS 4.0 section 4.2.1.2) of the previous card.
+                if let Some(CardValue::Str(s)) = cards.last_mut().map(|c| &mut c.value)
+                    && let Some(stripped) = s.strip_suffix('&')
+                    && let Some(CardValue::Str(more)) = parse_value(record.get(8..).unwrap_or(""))
+                {
+                    *s = format!("{stripped}{more}");
+                }
+                records.push(record);
+                continue;
+            }
+            if !key.is_empty()
+                && !matches!(key.as_str(), "COMMENT" | "HISTORY")
+                && !is_structural(&key)
+                && let Some(v) = parse_value(&cstr(&value))
+            {
+                cards.push(Card {
+                    key,
+                    value: v,
+                    comment: cstr(&comment).trim().to_string(),
+                });
+            }
+            records.push(record);
+        }
+        Ok((cards, records))
+    }
+
+    /// The header of HDU `hdunum` (current), merged after the primary's when it inherits.
+    fn header(&mut self, hdunum: c_int) -> Result<Header, ImageError> {
+        let (cards, records) = self.hdu_cards()?;
+        let mut status = 0;
+        let mut bitpix = 0;
+        unsafe { sys::ffgidt(self.ptr, &mut bitpix, &mut status) };
+        self.check(status, "reading BITPIX")?;
+        let raw = Header::from_parts(Vec::new(), records.clone(), bitpix, 0.0, 1.0, None);
+        let find = |key: &str| -> Option<CardValue> {
+            raw.records()
+                .iter()
+                .find(|r| r.get(..8).map(str::trim_end) == Some(key) && r.get(8..10) == Some("= "))
+                .and_then(|r| parse_value(strip_comment(&r[10..])))
+        };
+        let num = |key: &str| match find(key) {
+            Some(CardValue::Float(v)) => Some(v),
+            Some(CardValue::Int(v)) => Some(v as f64),
+            _ => None,
+        };
+        let bzero = num("BZERO").unwrap_or(0.0);
+        let bscale = num("BSCALE").unwrap_or(1.0);
+        let blank = match find("ZBLANK").or_else(|| find("BLANK")) {
+            Some(CardValue::Int(b)) if bitpix > 0 => Some(b),
+            _ => None,
+        };
+        let inherit = cards
+            .iter()
+            .any(|c| c.key == "INHERIT" && c.value == CardValue::Bool(true));
+        if hdunum == 1 {
+            return Ok(Header::from_parts(
+                cards, records, bitpix, bzero, bscale, blank,
+            ));
+        }
+        self.move_to(1)?;
+        let mut naxis = 0;
+        unsafe { sys::ffgidm(self.ptr, &mut naxis, &mut status) };
+        self.check(status, "reading the primary NAXIS")?;
+        let (mut all_cards, mut all_records) = if inherit || naxis == 0 {
+            self.hdu_cards()?
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        self.move_to(hdunum)?;
+        all_cards.extend(cards);
+        all_records.extend(records);
+        Ok(Header::from_parts(
+            all_cards,
+            all_records,
+            bitpix,
+            bzero,
+            bscale,
+            blank,
+        ))
+    }
+
+    fn read_pixels(&mut self, width: usize, height: usize) -> Result<Image, ImageError> {
+        let n = width * height;
+        let mut data = vec![0.0f64; n];
+        let mut nul = vec![0 as c_char; n];
+        let mut anynul = 0;
+        let mut status = 0;
+        unsafe {
+            sys::ffgpfd(
+                self.ptr,
+                1,
+                1,
+                n as sys::LONGLONG,
+                data.as_mut_ptr(),
+                nul.as_mut_ptr(),
+                &mut anynul,
+                &mut status,
+            )
+        };
+        self.check(status, "reading pixels")?;
+        let mut mask = vec![false; n];
+        let mut any = false;
+        for k in 0..n {
+            if nul[k] != 0 || !data[k].is_finite() {
+                mask[k] = true;
+                data[k] = 0.0;
+                any = true;
+            }
+        }
+        if !any {
+            mask.clear();
+        }
+        Ok(Image {
+            width,
+            height,
+            data,
+            mask,
+        })
+    }
+
+    fn write_card(&mut self, c: &Card) -> Result<(), ImageError> {
+        let key = CString::new(c.key.as_str()).unwrap_or_default();
+        let comment = CString::new(c.comment.replace('\0', "")).unwrap_or_default();
+        let mut status = 0;
+        match &c.value {
+            CardValue::Str(s) => {
+                let v = CString::new(s.as_str()).unwrap_or_default();
+                unsafe {
+                    sys::ffpkls(
+                        self.ptr,
+                        key.as_ptr(),
+                        v.as_ptr(),
+                        comment.as_ptr(),
+                        &mut status,
+                    )
+                };
+            }
+            CardValue::Int(i) => unsafe {
+                sys::ffpkyj(self.ptr, key.as_ptr(), *i, comment.as_ptr(), &mut status);
+            },
+            CardValue::Bool(b) => unsafe {
+                sys::ffpkyl(
+                    self.ptr,
+                    key.as_ptr(),
+                    *b as c_int,
+                    comment.as_ptr(),
+                    &mut status,
+                );
+            },
+            CardValue::Float(v) => {
+                // Formatted here so that every f64 reads back bit-identical.
+                let rec = float_record(&c.key, *v, &c.comment);
+                let r = CString::new(rec).unwrap_or_default();
+                unsafe { sys::ffprec(self.ptr, r.as_ptr(), &mut status) };
+            }
+        }
+        self.check(status, &format!("writing keyword {}", c.key))
+    }
+}
+
+/// An 80-character card for a float, with the shortest decimal that round-trips.
+fn float_record(key: &str, v: f64, comment: &str) -> String {
+    let mut s = format!("{v:?}");
+    if let Some(pos) = s.find('e') {
+        let (m, e) = s.split_at(pos);
+        let m = if m.contains('.') {
+            m.to_string()
+        } else {
+            format!("{m}.0")
+        };
+        s = format!("{m}E{}", &e[1..]);
+    }
+    let mut rec = format!("{key:<8}= {s:>20}");
+    if !comment.is_empty() {
+        rec.push_str(" / ");
+        rec.push_str(comment);
+    }
+    rec.chars().take(80).collect()
+}
+
+/// The value part of a card's value field (before any `/ comment` outside quotes).
+fn strip_comment(field: &str) -> &str {
+    let mut in_str = false;
+    for (i, ch) in field.char_indices() {
+        match ch {
+            '\'' => in_str = !in_str,
+            '/' if !in_str => return &field[..i],
+            _ => {}
+        }
+    }
+    field
+}
+
+fn cstr(buf: &[c_char]) -> String {
+    unsafe { CStr::from_ptr(buf.as_ptr()) }
+        .to_string_lossy()
+        .into_owned()
+}
+
+/// cfitsio's status text plus the most recent message of its error stack (the detail).
+fn translate(path: &Path, op: &str, status: c_int) -> ImageError {
+    let mut text = [0 as c_char; 96];
+    unsafe { sys::ffgerr(status, text.as_mut_ptr()) };
+    let text = cstr(&text);
+    let mut msgs = Vec::new();
+    let mut m = [0 as c_char; 96];
+    while unsafe { sys::ffgmsg(m.as_mut_ptr()) } != 0 {
+        msgs.push(cstr(&m));
+    }
+    let detail = msgs
+        .into_iter()
+        .find(|s| !s.trim().is_empty())
+        .map(|s| format!("{text}: {}", s.trim()))
+        .unwrap_or(text.clone());
+    let path = path.to_path_buf();
+    match status as u32 {
+        sys::FILE_NOT_OPENED if !path.exists() => ImageError::NotFound { path },
+        sys::END_OF_FILE | sys::READ_ERROR | sys::NO_END | 254 | 255 => ImageError::Truncated {
+            path,
+            detail: format!("{op}: {detail}"),
+        },
+        252 | 221 | 225 => ImageError::NotFits { path, detail },
+        _ => ImageError::Fits {
+            path,
+            op: op.to_string(),
+            code: status,
+            message: detail,
+        },
+    }
+}
