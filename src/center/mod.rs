@@ -1,4 +1,474 @@
 //! Centering: least-squares fits of star images (science.md section 4).
+//!
+//! Every method starts from the same detections and builds its own window S around its own
+//! centre (science.md 4.1). `gauss` and `wgauss` fit a sampled circular Gaussian plus baseline
+//! (unit and 1/max(M, 1) weights, science.md 4.2); `moffat` fits a circular Moffat with free beta
+//! plus baseline (1/M weights). `epsf` and `true_epsf` live in `center::epsf` (built by the ePSF
+//! work) and are wired in by the pipeline.
 
+pub mod bound;
+pub mod fit;
 pub mod lsq;
+pub mod models;
 pub mod window;
+
+#[cfg(test)]
+mod tests_set1;
+
+pub use bound::{NoiseModel, cramer_rao, merline_howell_snr, predicted_snr};
+pub use fit::Scratch;
+pub use window::Weighting;
+
+use crate::detect::Detection;
+use crate::flags;
+use crate::image::Image;
+use crate::psf::Epsf;
+use bound::{SampledGaussian, SampledMoffat};
+use lsq::{LsqError, Options};
+use models::{Gaussian, Moffat, VarianceModel, moffat_fwhm};
+
+/// FWHM / sigma of a Gaussian, 2 sqrt(2 ln 2).
+pub const FWHM_PER_SIGMA: f64 = 2.354_820_045_030_949;
+
+/// A centering method (the `methods` key of the `center` stage).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Sampled Gaussian + baseline, unit weights (the paper's G).
+    Gauss,
+    /// Sampled Gaussian + baseline, w = 1/max(M, 1) (the paper's wG).
+    Wgauss,
+    /// Circular Moffat with free beta + baseline, w = 1/max(M, 1).
+    Moffat,
+    /// Fit of the ePSF built from the frame's stars (the paper's E).
+    Epsf,
+    /// Fit of the generating profile of a synthetic frame (the paper's T).
+    TrueEpsf,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Gauss => "gauss",
+            Method::Wgauss => "wgauss",
+            Method::Moffat => "moffat",
+            Method::Epsf => "epsf",
+            Method::TrueEpsf => "true_epsf",
+        }
+    }
+
+    /// The method's own weighting when `Params::weights` does not override it.
+    pub fn default_weighting(self) -> Weighting {
+        match self {
+            Method::Gauss => Weighting::Unit,
+            _ => Weighting::Counts,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("centering method `{0}` is not available in this build of the center stage")]
+    MethodUnavailable(&'static str),
+    #[error("center parameter `{key}`: {reason}")]
+    InvalidParam { key: &'static str, reason: String },
+}
+
+/// Parameters of the `center` stage (science.md 4.1 defaults).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    pub methods: Vec<Method>,
+    /// R_f = fit_radius_sigma x the frame sigma (unrounded), px.
+    pub fit_radius_sigma: f64,
+    /// Overrides every method's own weighting when set.
+    pub weights: Option<Weighting>,
+    pub max_iter: usize,
+    pub tol_position_px: f64,
+    pub tol_chi2_rel: f64,
+    /// Rebuilds of S around the new centre.
+    pub max_rebuilds: usize,
+    /// A centre that moves further than this from its detection is a failure.
+    pub max_shift_px: f64,
+    /// Allowed fitted width, in units of the frame sigma.
+    pub sigma_range: [f64; 2],
+    /// Include the background as a nuisance parameter of the Cramer-Rao bound.
+    pub crlb_background: bool,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            methods: vec![Method::Gauss, Method::Wgauss],
+            fit_radius_sigma: 2.5,
+            weights: None,
+            max_iter: 50,
+            tol_position_px: 1e-6,
+            tol_chi2_rel: 1e-10,
+            max_rebuilds: 3,
+            max_shift_px: 1.5,
+            sigma_range: [0.3, 3.0],
+            crlb_background: true,
+        }
+    }
+}
+
+impl Params {
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |key, reason: &str| {
+            Err(Error::InvalidParam {
+                key,
+                reason: reason.to_string(),
+            })
+        };
+        if !(self.fit_radius_sigma > 0.0 && self.fit_radius_sigma.is_finite()) {
+            return bad("fit_radius_sigma", "must be positive");
+        }
+        if self.max_iter == 0 {
+            return bad("max_iter", "must be at least 1");
+        }
+        if not_positive(self.max_shift_px) {
+            return bad("max_shift_px", "must be positive");
+        }
+        if !(self.sigma_range[0] < self.sigma_range[1] && self.sigma_range[0] >= 0.0) {
+            return bad("sigma_range", "needs 0 <= low < high");
+        }
+        Ok(())
+    }
+
+    fn options(&self) -> Options {
+        Options {
+            max_iter: self.max_iter,
+            tol_position_px: self.tol_position_px,
+            tol_chi2_rel: self.tol_chi2_rel,
+        }
+    }
+}
+
+/// One star's centre by one method. Positions are 0-based pixels (FITS adds 1 at I/O); a failed
+/// fit (any of `flags::FIT_FAILED`) has NaN position and errors.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Center {
+    /// The detection id within the frame.
+    pub star: usize,
+    pub method: Method,
+    pub x: f64,
+    pub y: f64,
+    /// Formal errors: diagonal of (J^T W J)^-1 times the reduced chi2 (px).
+    pub x_err: f64,
+    pub y_err: f64,
+    /// Total flux of the fitted profile (ADU).
+    pub flux: f64,
+    /// Fitted baseline (ADU).
+    pub background: f64,
+    /// Fitted Gaussian sigma (gauss, wgauss).
+    pub sigma_px: Option<f64>,
+    /// Fitted Moffat beta (moffat).
+    pub beta: Option<f64>,
+    /// FWHM of the fitted profile (px).
+    pub fwhm_px: f64,
+    pub chi2_reduced: f64,
+    /// LM iterations over all window rebuilds.
+    pub iterations: usize,
+    /// Pixels in the final window.
+    pub npix: usize,
+    /// Detection flags | fit flags (`crate::flags`).
+    pub flags: u32,
+    /// Predicted S/N of the fitted flux inside R_f (Merline & Howell, n_B -> infinity).
+    pub snr: f64,
+    /// Cramer-Rao bound per axis for this star's fitted profile, sqrt((var_x + var_y) / 2) (px).
+    pub crlb_px: f64,
+}
+
+/// Centres every detection by every method of `params`. `frame_sigma_px` is the frame's PSF sigma
+/// (FWHM / 2.35482 from detection, or sigma_P on synthetic sets). Deterministic and free of
+/// shared state, so frames can run in parallel; one pair of pixel buffers serves all stars.
+pub fn run(
+    image: &Image,
+    detections: &[Detection],
+    frame_sigma_px: f64,
+    noise: &NoiseModel,
+    params: &Params,
+) -> Result<Vec<Center>, Error> {
+    params.validate()?;
+    if !(frame_sigma_px > 0.0 && frame_sigma_px.is_finite()) {
+        return Err(Error::InvalidParam {
+            key: "frame_sigma_px",
+            reason: format!("must be positive, got {frame_sigma_px}"),
+        });
+    }
+    for &m in &params.methods {
+        match m {
+            Method::Gauss | Method::Wgauss | Method::Moffat => {}
+            // ---- ePSF methods: implemented in center::epsf (ePSF branch); the lead wires them here.
+            Method::Epsf | Method::TrueEpsf => return Err(Error::MethodUnavailable(m.name())),
+        }
+    }
+    let mut scratch = Scratch::default();
+    let mut out = Vec::with_capacity(detections.len() * params.methods.len());
+    for &m in &params.methods {
+        for d in detections {
+            out.push(center_one(
+                image,
+                d,
+                m,
+                frame_sigma_px,
+                noise,
+                params,
+                &mut scratch,
+            ));
+        }
+    }
+    Ok(out)
+}
+
+/// Centres one detection by one analytic method (gauss, wgauss, moffat).
+pub fn center_one(
+    image: &Image,
+    det: &Detection,
+    method: Method,
+    frame_sigma_px: f64,
+    noise: &NoiseModel,
+    params: &Params,
+    scratch: &mut Scratch,
+) -> Center {
+    let weighting = params.weights.unwrap_or(method.default_weighting());
+    let radius = params.fit_radius_sigma * frame_sigma_px;
+    let opts = params.options();
+    let sky = noise.sky_at(det.background);
+    let variance = (weighting == Weighting::Model).then(|| VarianceModel {
+        gain_e_per_adu: noise.gain_e_per_adu,
+        background_adu: det.background,
+        floor_adu2: noise.floor_adu2(sky),
+    });
+    let mut c = Center {
+        star: det.id,
+        method,
+        x: f64::NAN,
+        y: f64::NAN,
+        x_err: f64::NAN,
+        y_err: f64::NAN,
+        flux: f64::NAN,
+        background: f64::NAN,
+        sigma_px: None,
+        beta: None,
+        fwhm_px: f64::NAN,
+        chi2_reduced: f64::NAN,
+        iterations: 0,
+        npix: 0,
+        flags: det.flags,
+        snr: f64::NAN,
+        crlb_px: f64::NAN,
+    };
+    let amp0 = det.peak.max(1.0);
+    let summary = match method {
+        Method::Gauss | Method::Wgauss => {
+            let model = Gaussian { variance };
+            let p0 = [det.x, det.y, amp0, frame_sigma_px, det.background];
+            fit::fit_in_window(
+                &model,
+                image,
+                p0,
+                radius,
+                weighting,
+                &opts,
+                params.max_rebuilds,
+                scratch,
+            )
+            .map(|f| {
+                let p = f.solution.params;
+                let s = p[3].abs();
+                c.sigma_px = Some(s);
+                Summary {
+                    converged: f.solution.converged,
+                    xy: [p[0], p[1]],
+                    err: [f.solution.error(0), f.solution.error(1)],
+                    total: 2.0 * std::f64::consts::PI * p[2] * s * s,
+                    baseline: p[4],
+                    amplitude: p[2],
+                    fwhm: FWHM_PER_SIGMA * s,
+                    chi2_reduced: f.solution.reduced_chi2(),
+                    iterations: f.iterations,
+                    npix: f.npix,
+                    info: f.info,
+                    profile: Profile::Gauss(SampledGaussian { sigma: s }),
+                }
+            })
+        }
+        Method::Moffat => {
+            let model = Moffat { variance };
+            let beta0 = 2.5;
+            let r0 = FWHM_PER_SIGMA * frame_sigma_px / moffat_fwhm(1.0, beta0);
+            let p0 = [det.x, det.y, amp0, r0, beta0, det.background];
+            fit::fit_in_window(
+                &model,
+                image,
+                p0,
+                radius,
+                weighting,
+                &opts,
+                params.max_rebuilds,
+                scratch,
+            )
+            .map(|f| {
+                let p = f.solution.params;
+                c.beta = Some(p[4]);
+                // The total flux of a Moffat diverges for beta <= 1.
+                let total = if p[4] > 1.0 {
+                    std::f64::consts::PI * p[2] * p[3] * p[3] / (p[4] - 1.0)
+                } else {
+                    f64::INFINITY
+                };
+                Summary {
+                    converged: f.solution.converged,
+                    xy: [p[0], p[1]],
+                    err: [f.solution.error(0), f.solution.error(1)],
+                    total,
+                    baseline: p[5],
+                    amplitude: p[2],
+                    fwhm: moffat_fwhm(p[3], p[4]),
+                    chi2_reduced: f.solution.reduced_chi2(),
+                    iterations: f.iterations,
+                    npix: f.npix,
+                    info: f.info,
+                    profile: Profile::Moffat(SampledMoffat {
+                        r0: p[3],
+                        beta: p[4].max(1.0 + 1e-6),
+                    }),
+                }
+            })
+        }
+        Method::Epsf | Method::TrueEpsf => {
+            c.flags |= flags::FIT_NO_CONVERGENCE;
+            return c;
+        }
+    };
+    let Summary {
+        converged,
+        xy,
+        err,
+        total,
+        baseline: base,
+        amplitude: amp,
+        fwhm,
+        chi2_reduced: chi2r,
+        iterations: iters,
+        npix,
+        info,
+        profile: prof,
+    } = match summary {
+        Ok(r) => r,
+        Err(LsqError::TooFewPixels { .. }) => {
+            c.flags |= flags::FIT_TOO_FEW_PIXELS;
+            return c;
+        }
+        Err(_) => {
+            c.flags |= flags::FIT_NO_CONVERGENCE;
+            return c;
+        }
+    };
+    if info.leaves_frame {
+        c.flags |= flags::EDGE;
+    }
+    if info.masked > 0 {
+        c.flags |= flags::MASKED;
+    }
+    let mut fail = 0;
+    if !converged {
+        fail |= flags::FIT_NO_CONVERGENCE;
+    }
+    if (xy[0] - det.x).hypot(xy[1] - det.y) > params.max_shift_px {
+        fail |= flags::FIT_MOVED;
+    }
+    if not_positive(amp) || not_positive(total) {
+        fail |= flags::FIT_BAD_FLUX;
+    }
+    let width_sigma = fwhm / FWHM_PER_SIGMA;
+    if !(width_sigma >= params.sigma_range[0] * frame_sigma_px
+        && width_sigma <= params.sigma_range[1] * frame_sigma_px)
+    {
+        fail |= flags::FIT_BAD_WIDTH;
+    }
+    c.iterations = iters;
+    c.npix = npix;
+    c.chi2_reduced = chi2r;
+    c.flux = total;
+    c.background = base;
+    c.fwhm_px = fwhm;
+    if fail != 0 {
+        c.flags |= fail;
+        return c;
+    }
+    c.x = xy[0];
+    c.y = xy[1];
+    c.x_err = err[0];
+    c.y_err = err[1];
+    // Flux inside R_f of the fitted profile, for the predicted S/N of science.md 2.
+    let in_window: f64 = scratch
+        .current
+        .iter()
+        .map(|px| prof.value(px.x - xy[0], px.y - xy[1]))
+        .sum::<f64>()
+        * total;
+    c.snr = predicted_snr(noise, in_window, npix, sky);
+    c.crlb_px = cramer_rao(
+        &prof,
+        xy[0],
+        xy[1],
+        total,
+        sky,
+        noise,
+        radius,
+        params.crlb_background,
+    )
+    .map_or(f64::NAN, |(sx, sy)| ((sx * sx + sy * sy) / 2.0).sqrt());
+    c
+}
+
+/// What a finished analytic fit reports, whichever model it was.
+struct Summary {
+    converged: bool,
+    xy: [f64; 2],
+    err: [f64; 2],
+    total: f64,
+    baseline: f64,
+    amplitude: f64,
+    fwhm: f64,
+    chi2_reduced: f64,
+    iterations: usize,
+    npix: usize,
+    info: window::WindowInfo,
+    profile: Profile,
+}
+
+/// The fitted profile as a unit-flux ePSF, for the in-aperture flux and the Cramer-Rao bound.
+enum Profile {
+    Gauss(SampledGaussian),
+    Moffat(SampledMoffat),
+}
+
+impl crate::psf::Epsf for Profile {
+    fn value(&self, dx: f64, dy: f64) -> f64 {
+        match self {
+            Profile::Gauss(g) => g.value(dx, dy),
+            Profile::Moffat(m) => m.value(dx, dy),
+        }
+    }
+    fn value_grad(&self, dx: f64, dy: f64) -> (f64, f64, f64) {
+        match self {
+            Profile::Gauss(g) => g.value_grad(dx, dy),
+            Profile::Moffat(m) => m.value_grad(dx, dy),
+        }
+    }
+    fn support_radius(&self) -> f64 {
+        match self {
+            Profile::Gauss(g) => g.support_radius(),
+            Profile::Moffat(m) => m.support_radius(),
+        }
+    }
+}
+
+/// True for zero, negative and NaN values.
+fn not_positive(v: f64) -> bool {
+    v.is_nan() || v <= 0.0
+}

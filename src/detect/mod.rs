@@ -1,1 +1,430 @@
-//! (filled by the detect work)
+//! Detection (science.md 4): background mesh, matched filter, threshold, 8-connected segments,
+//! local maxima, first moments, flags and the frame's FWHM.
+
+pub mod background;
+pub mod filter;
+pub mod segment;
+
+#[cfg(test)]
+mod tests;
+
+pub use background::Background;
+
+use crate::center::fit::{self, Scratch};
+use crate::center::lsq::Options;
+use crate::center::models::Gaussian;
+use crate::center::{FWHM_PER_SIGMA, Weighting};
+use crate::flags;
+use crate::image::Image;
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("image is empty ({width} x {height})")]
+    EmptyImage { width: usize, height: usize },
+    #[error("detect parameter `{key}`: {reason}")]
+    InvalidParam { key: &'static str, reason: String },
+    #[error("no background could be estimated: every mesh cell is (mostly) masked")]
+    NoBackground,
+}
+
+/// Parameters of the `detect` stage; defaults from science.md 4.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// Background mesh cell (px).
+    pub mesh_px: usize,
+    /// Clipping threshold of the mesh statistics (sigma).
+    pub clip_sigma: f64,
+    pub clip_iter: usize,
+    /// Median filter of the mesh (cells).
+    pub mesh_filter: usize,
+    /// All mesh levels within this many sigma_bg of their median: the frame is flat and gets one
+    /// global level and noise.
+    pub flat_tolerance_sigma: f64,
+    /// Expected FWHM: the matched filter's width and the first fitting radius (px).
+    pub fwhm_px: f64,
+    /// Detection threshold in sigma of the smoothed image's noise above the local background.
+    pub threshold_sigma: f64,
+    /// Minimum area of a segment above threshold (px).
+    pub min_area_px: usize,
+    /// R_f = fit_radius_sigma x sigma, for the edge, mask and saturation flags.
+    pub fit_radius_sigma: f64,
+    /// A neighbour within isolation_radius_rf x R_f ...
+    pub isolation_radius_rf: f64,
+    /// ... with more than this fraction of the star's flux sets `flags::NEIGHBOUR`.
+    pub isolation_flux_ratio: f64,
+    /// A pixel at or above this fraction of the saturation level is saturated.
+    pub saturation_fraction: f64,
+    /// 1 - (mean of the 4 neighbours) / (peak pixel) above this: cosmic ray or hot pixel.
+    pub cosmic_sharpness: f64,
+    /// Stars whose G fits give the frame FWHM.
+    pub fwhm_stars: usize,
+    /// Measure the frame FWHM (false: report `fwhm_px`).
+    pub measure_fwhm: bool,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            mesh_px: 64,
+            clip_sigma: 3.0,
+            clip_iter: 10,
+            mesh_filter: 3,
+            flat_tolerance_sigma: 0.2,
+            fwhm_px: 3.0,
+            threshold_sigma: 5.0,
+            min_area_px: 5,
+            fit_radius_sigma: 2.5,
+            isolation_radius_rf: 2.0,
+            isolation_flux_ratio: 0.01,
+            saturation_fraction: 0.9,
+            cosmic_sharpness: 0.9,
+            fwhm_stars: 50,
+            measure_fwhm: true,
+        }
+    }
+}
+
+impl Params {
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |key, reason: &str| {
+            Err(Error::InvalidParam {
+                key,
+                reason: reason.to_string(),
+            })
+        };
+        if self.mesh_px < 8 {
+            return bad("mesh_px", "must be at least 8");
+        }
+        if !(self.fwhm_px > 0.3 && self.fwhm_px < 100.0) {
+            return bad("fwhm_px", "must lie in (0.3, 100) px");
+        }
+        if not_positive(self.threshold_sigma) {
+            return bad("threshold_sigma", "must be positive");
+        }
+        if not_positive(self.clip_sigma) {
+            return bad("clip_sigma", "must be positive");
+        }
+        if not_positive(self.fit_radius_sigma) {
+            return bad("fit_radius_sigma", "must be positive");
+        }
+        if not_positive(self.saturation_fraction) {
+            return bad("saturation_fraction", "must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// One detected star. Positions are 0-based pixels.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Detection {
+    /// Index in the frame's list (sorted by decreasing flux).
+    pub id: usize,
+    /// Intensity-weighted centroid in a (2 ceil(FWHM) + 1) box about the peak pixel.
+    pub x: f64,
+    pub y: f64,
+    /// Background-subtracted sum over the box (ADU).
+    pub flux: f64,
+    /// Highest background-subtracted pixel of the box (ADU).
+    pub peak: f64,
+    /// Local background level (ADU).
+    pub background: f64,
+    /// Pixels of the segment above threshold.
+    pub npix: usize,
+    pub flags: u32,
+    /// Matched-filter significance: smoothed peak / noise of the smoothed image.
+    pub snr: f64,
+}
+
+/// What detection finds on one frame.
+#[derive(Debug, Clone)]
+pub struct DetectOutput {
+    pub detections: Vec<Detection>,
+    pub background: Background,
+    /// The frame FWHM (px): 2.35482 x the median fitted sigma of the brightest unflagged stars,
+    /// or `Params::fwhm_px` when none could be measured.
+    pub fwhm_px: f64,
+    /// Stars whose fits gave `fwhm_px` (0: the expected value was kept).
+    pub fwhm_stars: usize,
+}
+
+/// Detects the stars of `image`. `saturation_adu` is the level (typically SATURATE) at which the
+/// detector saturates, `None` when unknown. Deterministic and free of shared state.
+pub fn run(
+    image: &Image,
+    saturation_adu: Option<f64>,
+    params: &Params,
+) -> Result<DetectOutput, Error> {
+    params.validate()?;
+    let (w, h) = (image.width, image.height);
+    if w == 0 || h == 0 || image.data.len() != w * h {
+        return Err(Error::EmptyImage {
+            width: w,
+            height: h,
+        });
+    }
+    let bg = Background::estimate(
+        image,
+        params.mesh_px,
+        params.clip_sigma,
+        params.clip_iter,
+        params.mesh_filter,
+        params.flat_tolerance_sigma,
+    )
+    .ok_or(Error::NoBackground)?;
+
+    let mut residual = vec![0.0f32; w * h];
+    let mut level_row = vec![0.0; w];
+    let mut rms_row = vec![0.0; w];
+    for j in 0..h {
+        bg.fill_row(j, &mut level_row, &mut rms_row);
+        for i in 0..w {
+            let p = j * w + i;
+            if !image.is_masked(i, j) {
+                residual[p] = (image.data[p] - level_row[i]) as f32;
+            }
+        }
+    }
+    let sigma_k = params.fwhm_px / FWHM_PER_SIGMA;
+    let taps = filter::gaussian_taps(sigma_k);
+    let nf = filter::noise_factor(&taps);
+    let mut smoothed = vec![0.0f32; w * h];
+    {
+        let mut tmp = vec![0.0f32; w * h];
+        filter::smooth(&residual, w, h, &taps, &mut tmp, &mut smoothed);
+    }
+    let mut above = vec![false; w * h];
+    for j in 0..h {
+        bg.fill_row(j, &mut level_row, &mut rms_row);
+        for i in 0..w {
+            let p = j * w + i;
+            let thr = (params.threshold_sigma * rms_row[i] * nf) as f32;
+            above[p] = smoothed[p] > thr && !image.is_masked(i, j);
+        }
+    }
+    let offsets = segment::disc_offsets((params.fwhm_px / 2.0).max(2.0));
+    let (peaks, comps) = segment::find_peaks(&above, &smoothed, w, h, params.min_area_px, &offsets);
+
+    let half = params.fwhm_px.ceil() as i64;
+    let mut dets: Vec<Detection> = Vec::with_capacity(peaks.len());
+    for pk in &peaks {
+        let (ip, jp) = (pk.i as i64, pk.j as i64);
+        let (mut sw, mut sx, mut sy, mut flux, mut peak) = (0.0, 0.0, 0.0, 0.0, f64::NEG_INFINITY);
+        for j in (jp - half).max(0)..=(jp + half).min(h as i64 - 1) {
+            for i in (ip - half).max(0)..=(ip + half).min(w as i64 - 1) {
+                let (iu, ju) = (i as usize, j as usize);
+                if image.is_masked(iu, ju) {
+                    continue;
+                }
+                let r = residual[ju * w + iu] as f64;
+                flux += r;
+                peak = peak.max(r);
+                if r > 0.0 {
+                    sw += r;
+                    sx += r * i as f64;
+                    sy += r * j as f64;
+                }
+            }
+        }
+        let (x, y) = if sw > 0.0 {
+            (sx / sw, sy / sw)
+        } else {
+            (pk.i as f64, pk.j as f64)
+        };
+        let rms = bg.rms_at(pk.i as f64, pk.j as f64);
+        let mut f = 0;
+        if comps[pk.component].peaks > 1 {
+            f |= flags::BLENDED;
+        }
+        if is_sharp(&residual, w, h, pk.i, pk.j, params.cosmic_sharpness) {
+            f |= flags::COSMIC;
+        }
+        dets.push(Detection {
+            id: 0,
+            x,
+            y,
+            flux,
+            peak,
+            background: bg.level_at(x, y),
+            npix: comps[pk.component].npix,
+            flags: f,
+            snr: if rms > 0.0 {
+                pk.smoothed as f64 / (rms * nf)
+            } else {
+                f64::INFINITY
+            },
+        });
+    }
+    dets.sort_by(|a, b| {
+        b.flux
+            .total_cmp(&a.flux)
+            .then(a.y.total_cmp(&b.y))
+            .then(a.x.total_cmp(&b.x))
+    });
+    for (k, d) in dets.iter_mut().enumerate() {
+        d.id = k;
+    }
+    let base_flags: Vec<u32> = dets.iter().map(|d| d.flags).collect();
+
+    // First pass of the geometric flags with the expected FWHM, to choose the FWHM stars.
+    let sat = saturation_adu.map(|s| s * params.saturation_fraction);
+    let sigma0 = params.fwhm_px / FWHM_PER_SIGMA;
+    set_geometric_flags(image, &mut dets, &base_flags, sigma0, sat, params);
+    let (fwhm_px, fwhm_stars) = if params.measure_fwhm {
+        measure_fwhm(image, &dets, sigma0, params)
+    } else {
+        (params.fwhm_px, 0)
+    };
+    if fwhm_stars > 0 {
+        set_geometric_flags(
+            image,
+            &mut dets,
+            &base_flags,
+            fwhm_px / FWHM_PER_SIGMA,
+            sat,
+            params,
+        );
+    }
+    Ok(DetectOutput {
+        detections: dets,
+        background: bg,
+        fwhm_px,
+        fwhm_stars,
+    })
+}
+
+/// A peak pixel whose four neighbours average less than (1 - limit) of it is sharper than any
+/// PSF sampled at FWHM >~ 1.5 px.
+fn is_sharp(res: &[f32], w: usize, h: usize, i: usize, j: usize, limit: f64) -> bool {
+    if i == 0 || j == 0 || i + 1 >= w || j + 1 >= h {
+        return false;
+    }
+    let c = res[j * w + i] as f64;
+    if c <= 0.0 {
+        return false;
+    }
+    let n = (res[j * w + i - 1] + res[j * w + i + 1] + res[(j - 1) * w + i] + res[(j + 1) * w + i])
+        as f64
+        / 4.0;
+    1.0 - n / c > limit
+}
+
+/// EDGE, MASKED, SATURATED and NEIGHBOUR for the fitting radius of `sigma`.
+fn set_geometric_flags(
+    image: &Image,
+    dets: &mut [Detection],
+    base: &[u32],
+    sigma: f64,
+    sat: Option<f64>,
+    params: &Params,
+) {
+    let rf = params.fit_radius_sigma * sigma;
+    let (w, h) = (image.width as i64, image.height as i64);
+    for (d, &b) in dets.iter_mut().zip(base) {
+        let mut f = b;
+        let (i0, i1) = ((d.x - rf).ceil() as i64, (d.x + rf).floor() as i64);
+        let (j0, j1) = ((d.y - rf).ceil() as i64, (d.y + rf).floor() as i64);
+        if i0 < 0 || j0 < 0 || i1 >= w || j1 >= h {
+            f |= flags::EDGE;
+        }
+        // Saturation is looked for one pixel beyond R_f: a pixel next to a saturated one has
+        // taken bleeding charge.
+        let rs = rf + 1.5;
+        for j in (d.y - rs).ceil().max(0.0) as i64..=((d.y + rs).floor() as i64).min(h - 1) {
+            for i in (d.x - rs).ceil().max(0.0) as i64..=((d.x + rs).floor() as i64).min(w - 1) {
+                let r2 = (i as f64 - d.x).powi(2) + (j as f64 - d.y).powi(2);
+                if r2 > rs * rs {
+                    continue;
+                }
+                let (iu, ju) = (i as usize, j as usize);
+                let masked = image.is_masked(iu, ju);
+                if masked && r2 <= rf * rf {
+                    f |= flags::MASKED;
+                }
+                if let Some(s) = sat
+                    && !masked
+                    && image.get(iu, ju) >= s
+                {
+                    f |= flags::SATURATED;
+                }
+            }
+        }
+        d.flags = f;
+    }
+    // Neighbours: sweep over the stars sorted by x.
+    let riso = params.isolation_radius_rf * rf;
+    let mut order: Vec<usize> = (0..dets.len()).collect();
+    order.sort_by(|&a, &b| dets[a].x.total_cmp(&dets[b].x));
+    let mut crowded = vec![false; dets.len()];
+    for (oa, &a) in order.iter().enumerate() {
+        for &b in &order[oa + 1..] {
+            if dets[b].x - dets[a].x > riso {
+                break;
+            }
+            let d2 = (dets[b].x - dets[a].x).powi(2) + (dets[b].y - dets[a].y).powi(2);
+            if d2 > riso * riso {
+                continue;
+            }
+            let (fa, fb) = (dets[a].flux, dets[b].flux);
+            if fb > params.isolation_flux_ratio * fa {
+                crowded[a] = true;
+            }
+            if fa > params.isolation_flux_ratio * fb {
+                crowded[b] = true;
+            }
+        }
+    }
+    for (d, c) in dets.iter_mut().zip(crowded) {
+        if c {
+            d.flags |= flags::NEIGHBOUR;
+        }
+    }
+}
+
+/// 2.35482 x the median sigma of unit-weight G fits to the brightest unflagged stars.
+fn measure_fwhm(image: &Image, dets: &[Detection], sigma0: f64, params: &Params) -> (f64, usize) {
+    let model = Gaussian { variance: None };
+    let opts = Options::default();
+    let mut scratch = Scratch::default();
+    let mut sigmas: Vec<f64> = Vec::new();
+    // `dets` is sorted by decreasing flux.
+    for d in dets.iter().filter(|d| d.flags == 0).take(params.fwhm_stars) {
+        let p0 = [d.x, d.y, d.peak.max(1.0), sigma0, d.background];
+        let radius = params.fit_radius_sigma * sigma0;
+        let Ok(f) = fit::fit_in_window(
+            &model,
+            image,
+            p0,
+            radius,
+            Weighting::Unit,
+            &opts,
+            3,
+            &mut scratch,
+        ) else {
+            continue;
+        };
+        let p = f.solution.params;
+        let s = p[3].abs();
+        let moved = (p[0] - d.x).hypot(p[1] - d.y);
+        if f.solution.converged && p[2] > 0.0 && moved < 1.5 && s > 0.3 * sigma0 && s < 3.0 * sigma0
+        {
+            sigmas.push(s);
+        }
+    }
+    if sigmas.is_empty() {
+        return (params.fwhm_px, 0);
+    }
+    sigmas.sort_by(|a, b| a.total_cmp(b));
+    let n = sigmas.len();
+    let med = if n % 2 == 1 {
+        sigmas[n / 2]
+    } else {
+        0.5 * (sigmas[n / 2 - 1] + sigmas[n / 2])
+    };
+    (FWHM_PER_SIGMA * med, n)
+}
+
+/// True for zero, negative and NaN values.
+fn not_positive(v: f64) -> bool {
+    v.is_nan() || v <= 0.0
+}
