@@ -14,6 +14,8 @@ pub mod window;
 
 #[cfg(test)]
 mod tests_set1;
+#[cfg(test)]
+pub(crate) mod testsim;
 
 pub use bound::{NoiseModel, cramer_rao, merline_howell_snr, predicted_snr};
 pub use fit::Scratch;

@@ -1,1 +1,148 @@
+//! science.md 11 item 3: set 1 (pixel-integrated Gaussian, sigma = 3) against the reference table
+//! of section 6.2, G and wG fitted to the same detected stars of seeded frames.
 
+use super::testsim::{grid_frame, nearest, std_mean};
+use super::*;
+use crate::detect;
+use crate::simulate::profile::PixelGaussian;
+
+const SIGMA_P: f64 = 3.0;
+
+/// Residuals x_meas - x_true of gauss and wgauss over `frames` frames of 15 x 15 stars, and the
+/// mean per-star Cramer-Rao bound of the wgauss fits.
+pub(super) struct Level {
+    pub g: Vec<f64>,
+    pub wg: Vec<f64>,
+    pub crlb_mean: f64,
+}
+
+pub(super) fn run_level(flux: f64, sigma_b: f64, rf_sigma: f64, frames: usize, seed: u64) -> Level {
+    let psf = PixelGaussian::new(SIGMA_P);
+    let dparams = detect::Params {
+        fwhm_px: FWHM_PER_SIGMA * SIGMA_P,
+        ..Default::default()
+    };
+    let cparams = Params {
+        methods: vec![Method::Gauss, Method::Wgauss],
+        fit_radius_sigma: rf_sigma,
+        ..Default::default()
+    };
+    let noise = NoiseModel::synthetic(sigma_b);
+    let (mut g, mut wg, mut crlb) = (Vec::new(), Vec::new(), Vec::new());
+    for f in 0..frames {
+        // Spacing 44 px: R_f <= 10.5 px and the Gaussian's light beyond 22 px is < 1e-11.
+        let (img, truth) = grid_frame(&psf, flux, sigma_b, 15, 44.0, seed + f as u64, true);
+        let det = detect::run(&img, None, &dparams).expect("detection runs");
+        let found: Vec<usize> = det
+            .detections
+            .iter()
+            .filter_map(|d| nearest(&truth, d.x, d.y, 2.0))
+            .collect();
+        assert_eq!(
+            found.len(),
+            truth.len(),
+            "F {flux} sigma_B {sigma_b}: every star detected once"
+        );
+        let centers = run(&img, &det.detections, SIGMA_P, &noise, &cparams).expect("center runs");
+        let n = det.detections.len();
+        for (k, d) in det.detections.iter().enumerate() {
+            let (cg, cw) = (&centers[k], &centers[n + k]);
+            assert_eq!((cg.star, cw.star), (d.id, d.id));
+            // The same stars for both methods: a star counts only if both fits succeeded.
+            if (cg.flags | cw.flags) & flags::FIT_FAILED != 0 {
+                continue;
+            }
+            let t = truth[found[k]];
+            g.push(cg.x - t.0);
+            wg.push(cw.x - t.0);
+            crlb.push(cw.crlb_px * cw.crlb_px);
+        }
+    }
+    let crlb_mean = (crlb.iter().sum::<f64>() / crlb.len() as f64).sqrt();
+    Level { g, wg, crlb_mean }
+}
+
+/// 3 x the Monte-Carlo error of a std from n residuals (science.md 11 item 3).
+fn tolerance(n: usize) -> f64 {
+    3.0 / (2.0 * (n as f64 - 1.0)).sqrt()
+}
+
+fn top_flux() -> f64 {
+    // F_top = 60000 / psi_max (science.md 3.1).
+    60000.0 / PixelGaussian::new(SIGMA_P).value(0.0, 0.0)
+}
+
+#[test]
+fn set1_reference_table_g_and_wg() {
+    let f_top = top_flux();
+    // (sigma_B, F, R_f / sigma, G, wG) from science.md 6.2.
+    let table = [
+        (1.0, 1e4, 2.5, 0.0410, 0.0403),
+        (1.0, 1e5, 2.5, 0.01289, 0.01170),
+        (1.0, 1e6, 2.5, 0.00407, 0.00338),
+        (1.0, f_top, 2.5, 0.00220, 0.00181),
+        (1.0, 1e6, 3.5, 0.00402, 0.00321),
+        (1.0, f_top, 3.5, 0.00217, 0.00168),
+        (10.0, 1e6, 2.5, 0.00410, 0.00343),
+        (100.0, 1e5, 2.5, 0.04764, 0.04847),
+        (100.0, 1e6, 2.5, 0.00613, 0.00637),
+    ];
+    let mut report = String::new();
+    let mut bad = Vec::new();
+    for (row, &(sb, f, rf, want_g, want_wg)) in table.iter().enumerate() {
+        let lv = run_level(f, sb, rf, 4, 1000 + 100 * row as u64);
+        assert!(
+            lv.g.len() >= 4 * 220,
+            "row {row}: only {} stars fitted",
+            lv.g.len()
+        );
+        let (sg, mg) = std_mean(&lv.g);
+        let (sw, mw) = std_mean(&lv.wg);
+        let tol = tolerance(lv.g.len());
+        report += &format!(
+            "sigma_B {sb} F {f:.3e} R_f {rf}: G {sg:.5} ({:+.1} %) wG {sw:.5} ({:+.1} %) mean G {mg:+.5} wG {mw:+.5} n {} tol {:.1} %\n",
+            100.0 * (sg / want_g - 1.0),
+            100.0 * (sw / want_wg - 1.0),
+            lv.g.len(),
+            100.0 * tol
+        );
+        if (sg / want_g - 1.0).abs() > tol || (sw / want_wg - 1.0).abs() > tol {
+            bad.push(row);
+        }
+        // No systematic offset for a symmetric profile: the mean is within 4 standard errors.
+        let se = 4.0 / (lv.g.len() as f64).sqrt();
+        if mg.abs() > se * sg || mw.abs() > se * sw {
+            bad.push(row);
+        }
+    }
+    eprintln!("{report}");
+    assert!(bad.is_empty(), "rows {bad:?} outside tolerance:\n{report}");
+}
+
+#[test]
+fn set1_brightest_level_ratio_and_bound() {
+    let f_top = top_flux();
+    // (R_f / sigma, std(G)/std(wG) target, tolerance, full bound of science.md 6.1)
+    for (rf, want, tol, bound) in [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)] {
+        let lv = run_level(f_top, 1.0, rf, 8, 5000 + (rf * 10.0) as u64);
+        let ratio = std_mean(&lv.g).0 / std_mean(&lv.wg).0;
+        eprintln!(
+            "R_f {rf}: std(G)/std(wG) = {ratio:.4}, mean CR bound {:.5}",
+            lv.crlb_mean
+        );
+        assert!((ratio - want).abs() <= tol, "R_f {rf}: ratio {ratio}");
+        // The per-star bound for the fitted (sampled) profile reproduces the full bound of
+        // the generating profile within 3 %.
+        assert!(
+            (lv.crlb_mean / bound - 1.0).abs() < 0.03,
+            "R_f {rf}: bound {}",
+            lv.crlb_mean
+        );
+        // wG (= E for a Gaussian profile) lies within 10 % of the bound at the top level.
+        let sw = std_mean(&lv.wg).0;
+        assert!(
+            sw / bound < 1.10 && sw / bound > 0.9,
+            "R_f {rf}: wG {sw} vs bound {bound}"
+        );
+    }
+}
