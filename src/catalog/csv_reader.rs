@@ -47,6 +47,7 @@ pub(crate) fn read_delimited<R: std::io::Read>(
             .map(|h| ColumnInfo {
                 name: h.to_string(),
                 unit: None,
+                kind: Default::default(),
             })
             .collect()
     } else {

@@ -14,7 +14,9 @@
 //! [`CatalogStar::no_pm`] reports them so the plate stage can down-weight or exclude them; `drop` removes them.
 
 mod csv_reader;
+mod ecsv;
 mod error;
+mod fits_table;
 mod params;
 pub mod projection;
 pub mod propagate;
@@ -121,8 +123,8 @@ pub fn read(path: &Path, params: &Params) -> Result<Catalog, Error> {
     };
     let (stars, stats) = match format {
         Format::Csv | Format::Auto => csv_reader::read_csv(path, params)?,
-        Format::Ecsv => unimplemented_format(path, "ECSV")?,
-        Format::Fits => unimplemented_format(path, "FITS")?,
+        Format::Ecsv => ecsv::read_ecsv(path, params)?,
+        Format::Fits => fits_table::read_fits(path, params)?,
         Format::Votable => unimplemented_format(path, "VOTable")?,
     };
     Ok(Catalog::new(stars, path, stats))

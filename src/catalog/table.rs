@@ -147,11 +147,42 @@ impl Field {
     }
 }
 
+/// A column's declared storage type, where the format declares one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub(crate) enum Kind {
+    #[default]
+    Unknown,
+    Integer,
+    Float,
+    Text,
+    Bool,
+    /// Several values per row (FITS repeat > 1, VOTable arraysize on a number).
+    Array,
+}
+
+impl Kind {
+    pub(crate) fn from_ecsv(datatype: &str) -> Kind {
+        let t = datatype.trim();
+        if t.starts_with("int") || t.starts_with("uint") {
+            Kind::Integer
+        } else if t.starts_with("float") {
+            Kind::Float
+        } else if t == "string" {
+            Kind::Text
+        } else if t == "bool" {
+            Kind::Bool
+        } else {
+            Kind::Unknown
+        }
+    }
+}
+
 /// A column as the header declares it.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct ColumnInfo {
     pub name: String,
     pub unit: Option<String>,
+    pub kind: Kind,
 }
 
 /// Which file column holds each field, and the unit factor to apply.
@@ -192,6 +223,7 @@ impl Layout {
             };
             match found {
                 Some(i) => {
+                    check_kind(path, f, &columns[i])?;
                     if let Some(unit) = &columns[i].unit {
                         scale[f.index()] = f.unit_scale(unit).map_err(|expected| Error::Unit {
                             path: path.to_path_buf(),
@@ -229,6 +261,28 @@ impl Layout {
             scale,
             names,
         })
+    }
+}
+
+/// A source_id declared as floating point has lost digits; numbers declared as text or booleans are a
+/// wrong mapping.
+fn check_kind(path: &Path, f: Field, c: &ColumnInfo) -> Result<(), Error> {
+    let problem = match (f, c.kind) {
+        (_, Kind::Array) => Some("holds several values per row"),
+        (_, Kind::Bool) => Some("is boolean"),
+        (Field::SourceId, Kind::Float) => {
+            Some("is floating point, which cannot hold a 64-bit source_id exactly")
+        }
+        (Field::SourceId, _) => None,
+        (_, Kind::Text) => Some("is declared as text"),
+        _ => None,
+    };
+    match problem {
+        Some(p) => Err(Error::Format {
+            path: path.to_path_buf(),
+            message: format!("column '{}' (read as {}) {p}", c.name.trim(), f.key()),
+        }),
+        None => Ok(()),
     }
 }
 
