@@ -52,7 +52,7 @@ pub(crate) fn read_ecsv(
     read_delimited(
         path,
         params,
-        text[body_offset..].as_bytes(),
+        &text.as_bytes()[body_offset..],
         header.delimiter,
         header_lines as u64,
         declared,

@@ -151,7 +151,8 @@ fn dr2_fits_chunks_from_legacypipe() {
     }
     // Values decoded independently (Python struct on the raw big-endian rows of chunk-05611.fits);
     // the float32 columns appear as their exact double values.
-    let rows: [(i64, f64, f64, Option<f64>, Option<f64>, f64, f64); 3] = [
+    type Row = (i64, f64, f64, Option<f64>, Option<f64>, f64, f64);
+    let rows: [Row; 3] = [
         (
             3094913473122795264,
             121.08947878296934,
