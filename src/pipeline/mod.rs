@@ -8,9 +8,11 @@ pub mod compare;
 pub mod config;
 pub mod describe;
 pub mod error;
+pub mod frames;
 pub mod keys;
 pub mod log;
 pub mod products;
+pub mod rows;
 pub mod runner;
 pub mod validate;
 

@@ -1,0 +1,117 @@
+//! Row types of the CSV products (interface.md names the required columns; the others are
+//! extras). Pixel coordinates are FITS 1-based here and only here.
+
+use serde::{Deserialize, Serialize};
+
+use crate::center::Center;
+
+/// Converts a 0-based coordinate to the FITS convention.
+pub fn fits(v: f64) -> f64 {
+    v + 1.0
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CenterRow {
+    pub frame: String,
+    pub star: usize,
+    pub method: String,
+    pub x: f64,
+    pub y: f64,
+    pub flux: f64,
+    pub background: f64,
+    pub flags: u32,
+    pub x_err: f64,
+    pub y_err: f64,
+    pub fwhm_px: f64,
+    pub chi2_reduced: f64,
+    pub snr: f64,
+    pub crlb_px: f64,
+}
+
+pub const CENTER_COLUMNS: &[&str] = &[
+    "frame", "star", "method", "x", "y", "flux", "background", "flags", "x_err", "y_err", "fwhm_px",
+    "chi2_reduced", "snr", "crlb_px",
+];
+
+impl CenterRow {
+    pub fn new(frame: &str, c: &Center) -> Self {
+        CenterRow {
+            frame: frame.to_string(),
+            star: c.star,
+            method: c.method.name().to_string(),
+            x: fits(c.x),
+            y: fits(c.y),
+            flux: c.flux,
+            background: c.background,
+            flags: c.flags,
+            x_err: c.x_err,
+            y_err: c.y_err,
+            fwhm_px: c.fwhm_px,
+            chi2_reduced: c.chi2_reduced,
+            snr: c.snr,
+            crlb_px: c.crlb_px,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AstrometryRow {
+    pub frame: String,
+    pub star: usize,
+    pub method: String,
+    pub source_id: i64,
+    pub x: f64,
+    pub y: f64,
+    pub g: f64,
+    pub ra: f64,
+    pub dec: f64,
+    pub dxi_mas: f64,
+    pub deta_mas: f64,
+    pub used: bool,
+    pub mag_inst: f64,
+    pub flags: u32,
+}
+
+pub const ASTROMETRY_COLUMNS: &[&str] = &[
+    "frame", "star", "method", "source_id", "x", "y", "g", "ra", "dec", "dxi_mas", "deta_mas", "used",
+    "mag_inst", "flags",
+];
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PlateRow {
+    pub frame: String,
+    pub method: String,
+    pub order: u8,
+    pub magnitude_term: bool,
+    pub n_used: usize,
+    pub n_rejected: usize,
+    pub rms_xi_mas: f64,
+    pub rms_eta_mas: f64,
+    pub requested_order: u8,
+    pub n_matched: usize,
+    pub epoch_jyear: f64,
+    pub tangent_ra: f64,
+    pub tangent_dec: f64,
+}
+
+pub const PLATE_COLUMNS: &[&str] = &[
+    "frame", "method", "order", "magnitude_term", "n_used", "n_rejected", "rms_xi_mas", "rms_eta_mas",
+    "requested_order", "n_matched", "epoch_jyear", "tangent_ra", "tangent_dec",
+];
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PremiumRow {
+    pub method: String,
+    pub sep_lo_arcsec: f64,
+    pub sep_hi_arcsec: f64,
+    pub n_pairs: usize,
+    pub std_mas: f64,
+    pub mean_mas: f64,
+    pub std_xi_mas: f64,
+    pub std_eta_mas: f64,
+}
+
+pub const PREMIUM_COLUMNS: &[&str] = &[
+    "method", "sep_lo_arcsec", "sep_hi_arcsec", "n_pairs", "std_mas", "mean_mas", "std_xi_mas",
+    "std_eta_mas",
+];

@@ -1,0 +1,6 @@
+//! One integration-test binary for the command line and the shipped pipelines. A new test goes
+//! into the module of what it exercises.
+
+mod bad_input;
+mod check;
+mod support;

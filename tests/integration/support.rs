@@ -1,0 +1,32 @@
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+/// The crate root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs the built `astroplate` binary with `args` in `dir`.
+pub fn astroplate(dir: &Path, args: &[&str]) -> Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_astroplate"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("the astroplate binary runs")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Asserts a failure with exactly one line on stderr that contains every one of `parts`.
+pub fn assert_one_line_failure(o: &Output, parts: &[&str]) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "expected failure, got success; stderr: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected one line on stderr, got: {err}");
+    for p in parts {
+        assert!(lines[0].contains(p), "stderr line lacks {p:?}: {}", lines[0]);
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
