@@ -21,6 +21,8 @@ mod params;
 pub mod projection;
 pub mod propagate;
 mod table;
+mod votable;
+mod xml;
 
 use std::path::{Path, PathBuf};
 
@@ -125,16 +127,9 @@ pub fn read(path: &Path, params: &Params) -> Result<Catalog, Error> {
         Format::Csv | Format::Auto => csv_reader::read_csv(path, params)?,
         Format::Ecsv => ecsv::read_ecsv(path, params)?,
         Format::Fits => fits_table::read_fits(path, params)?,
-        Format::Votable => unimplemented_format(path, "VOTable")?,
+        Format::Votable => votable::read_votable(path, params)?,
     };
     Ok(Catalog::new(stars, path, stats))
-}
-
-fn unimplemented_format(path: &Path, name: &str) -> Result<(Vec<CatalogStar>, ReadStats), Error> {
-    Err(Error::Format {
-        path: path.to_path_buf(),
-        message: format!("{name} reading is not available yet"),
-    })
 }
 
 fn check_params(path: &Path, p: &Params) -> Result<(), Error> {

@@ -195,3 +195,145 @@ fn dr2_fits_chunks_from_legacypipe() {
     let b5 = read(&dir.join("chunk-05611.fits"), &Params::default()).unwrap();
     assert_eq!(b5.stars.len(), 9);
 }
+
+#[test]
+fn dr3_votable_tabledata_from_the_archive() {
+    let path = real_data().join("gaia_format_samples_astroquery/1710099405832VAL-result.vot");
+    let cat = read(&path, &Params::default()).unwrap();
+    assert_eq!(cat.stars.len(), 2);
+    assert_eq!(cat.ref_epoch_jyear, Some(2016.0));
+    // Values as the TD elements give them.
+    let s = &cat.stars[0];
+    assert_eq!(s.source_id, 4583627001381815936);
+    assert_eq!(
+        (s.ra_deg, s.dec_deg),
+        (268.0676646661466, 26.50748605871529)
+    );
+    assert_eq!(
+        (s.ra_error_mas, s.dec_error_mas),
+        (Some(0.020685712), Some(0.026818542))
+    );
+    assert_eq!(s.parallax_mas, Some(2.3034086430210925));
+    assert_eq!(
+        (s.pmra_mas_yr, s.pmdec_mas_yr),
+        (Some(-8.5440331309214), Some(-27.67299135507808))
+    );
+    assert_eq!(
+        (s.g_mag, s.ruwe, s.n_params),
+        (Some(7.0120187), Some(1.0828559), Some(5))
+    );
+    let s = &cat.stars[1];
+    assert_eq!(s.source_id, 5348723816842275584);
+    assert_eq!(
+        (s.ra_deg, s.dec_deg),
+        (171.55081173633306, -51.3606309660715)
+    );
+    assert_eq!(
+        (s.pmra_mas_yr, s.pmdec_mas_yr),
+        (Some(-12.518990461622858), Some(2.7709983154619877))
+    );
+    assert_eq!((s.g_mag, s.ruwe), (Some(7.0179033), Some(1.03767)));
+
+    // The same file with the second row's pmdec emptied and its ref_epoch removed: nulls read as None, the
+    // epoch then comes from the COOSYS the ra FIELD references (J2016.0).
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text
+        .replacen("<TD>2.7709983154619877</TD>", "<TD></TD>", 1)
+        .replacen("<TD>2016.0</TD>", "<TD/>", 2);
+    let dir = tempfile::tempdir().unwrap();
+    let p2 = dir.path().join("nulls.vot");
+    std::fs::write(&p2, text).unwrap();
+    let cat = read(&p2, &all_rows()).unwrap();
+    assert_eq!(cat.stars[1].pmdec_mas_yr, None);
+    assert!(cat.stars[1].no_pm());
+    assert_eq!(cat.stars[1].ref_epoch_jyear, 2016.0);
+    // A hint that contradicts the declared epoch is refused.
+    let dr2 = Params {
+        data_release: Some(DataRelease::Dr2),
+        ..all_rows()
+    };
+    assert!(matches!(read(&p2, &dr2), Err(Error::Params { .. })));
+}
+
+/// A BINARY2 table written by an independent encoder (Python struct + base64): variable-length char,
+/// long, double, float, short with VALUES null = -1, boolean; nulls by the row mask and by NaN.
+const BINARY2_VOT: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<VOTABLE version="1.4" xmlns="http://www.ivoa.net/xml/VOTable/v1.3">
+<RESOURCE type="results">
+<COOSYS ID="GAIADR3" epoch="J2016.0" system="ICRS"/>
+<TABLE>
+<FIELD name="designation" datatype="char" arraysize="*"/>
+<FIELD name="SOURCE_ID" datatype="long"/>
+<FIELD name="ref_epoch" datatype="double" unit="yr"/>
+<FIELD name="ra" datatype="double" unit="deg" ref="GAIADR3"/>
+<FIELD name="dec" datatype="double" unit="deg" ref="GAIADR3"/>
+<FIELD name="pmra" datatype="double" unit="mas.yr**-1"/>
+<FIELD name="pmdec" datatype="double" unit="mas.yr**-1"/>
+<FIELD name="phot_g_mean_mag" datatype="float" unit="mag"/>
+<FIELD name="astrometric_params_solved" datatype="short"><VALUES null="-1"/></FIELD>
+<FIELD name="flag" datatype="boolean"/>
+<FIELD name="ruwe" datatype="float"/>
+<DATA><BINARY2><STREAM encoding="base64">
+AAAAAAAKR2FpYSBEUjMgMQ3gtrOnZAABQJ+AAAAAAABAVwzMzMzMzUA4TMzMzMzNP/QAAAAAAADA
+BAAAAAAAAEFIAAAAH1Q/gUeuBiAAAAALR2FpYSBEUjMgMjIN4Lazp2QAAkCfgAAAAAAAQFcTMzMz
+MzNAOGZmZmZmZgAAAAAAAAAAAAAAAAAAAABBpgAAAANGf8AAACEAAAAAAA3gtrOnZAADf/gAAAAA
+AABAVxmZmZmZmkA4gAAAAAAAQAgAAAAAAABAEAAAAAAAAAAAAAD//z8/wAAA
+</STREAM></BINARY2></DATA>
+</TABLE>
+</RESOURCE>
+</VOTABLE>
+"#;
+
+#[test]
+fn votable_binary2_with_nulls() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("b2.vot");
+    std::fs::write(&path, BINARY2_VOT).unwrap();
+    let cat = read(&path, &all_rows()).unwrap();
+    assert_eq!(cat.stars.len(), 3);
+    let s = &cat.stars[0];
+    assert_eq!(s.source_id, 1000000000000000001);
+    assert_eq!(
+        (s.ra_deg, s.dec_deg, s.ref_epoch_jyear),
+        (92.2, 24.3, 2016.0)
+    );
+    assert_eq!((s.pmra_mas_yr, s.pmdec_mas_yr), (Some(1.25), Some(-2.5)));
+    assert_eq!((s.g_mag, s.n_params), (Some(12.5), Some(5)));
+    assert_eq!(s.ruwe, Some(1.01f32 as f64));
+    let s = &cat.stars[1];
+    assert_eq!(s.source_id, 1000000000000000002);
+    assert_eq!((s.pmra_mas_yr, s.pmdec_mas_yr, s.ruwe), (None, None, None));
+    assert_eq!((s.g_mag, s.n_params), (Some(20.75), Some(2)));
+    let s = &cat.stars[2];
+    assert_eq!(s.source_id, 1000000000000000003);
+    // ref_epoch masked: the COOSYS epoch. astrometric_params_solved = -1 is the VALUES null. G masked.
+    assert_eq!(
+        (s.ref_epoch_jyear, s.n_params, s.g_mag),
+        (2016.0, None, None)
+    );
+    assert_eq!(
+        (s.pmra_mas_yr, s.pmdec_mas_yr, s.ruwe),
+        (Some(3.0), Some(4.0), Some(1.5))
+    );
+    // Default filter: row 2 (3 = 2-parameter) goes, row 3 (no params value, has pm) stays.
+    let ids: Vec<i64> = read(&path, &Params::default())
+        .unwrap()
+        .stars
+        .iter()
+        .map(|s| s.source_id)
+        .collect();
+    assert_eq!(ids, [1000000000000000001, 1000000000000000003]);
+
+    // Cut the stream inside the third row: the error names the file and the row.
+    let cut = BINARY2_VOT.replace(
+        "AABAVxmZmZmZmkA4gAAAAAAAQAgAAAAAAABAEAAAAAAAAAAAAAD//z8/wAAA\n",
+        "AABAVxmZ\n",
+    );
+    let p2 = dir.path().join("cut.vot");
+    std::fs::write(&p2, cut).unwrap();
+    let msg = read(&p2, &all_rows()).unwrap_err().to_string();
+    assert!(
+        msg.contains("cut.vot") && msg.contains("BINARY2 row 3"),
+        "{msg}"
+    );
+}
