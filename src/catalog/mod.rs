@@ -17,6 +17,7 @@ mod csv_reader;
 mod ecsv;
 mod error;
 mod fits_table;
+pub mod kdtree;
 mod params;
 pub mod projection;
 pub mod propagate;
@@ -27,6 +28,7 @@ mod xml;
 use std::path::{Path, PathBuf};
 
 pub use error::Error;
+pub use kdtree::{KdTree, Neighbour};
 pub use params::{ColumnMap, DataRelease, Format, NoPmPolicy, Params};
 pub use table::ReadStats;
 
