@@ -13,6 +13,8 @@ pub mod models;
 pub mod window;
 
 #[cfg(test)]
+mod tests_profiles;
+#[cfg(test)]
 mod tests_set1;
 #[cfg(test)]
 pub(crate) mod testsim;

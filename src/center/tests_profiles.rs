@@ -1,0 +1,209 @@
+//! science.md 11 items 4, 6 and 7: the Moffat beta = 1.2 pixel-phase bias, set 2 at sigma_P = 3,
+//! and the flux-dependent offset of wG for the asymmetric set-4 stand-in.
+
+use super::testsim::{PEDESTAL, grid_frame, nearest, std_mean};
+use super::*;
+use crate::detect::{self, Detection};
+use crate::psf::Epsf;
+use crate::simulate::profile::{self as prof, Mixture};
+use std::sync::Arc;
+
+/// A noise-free frame of one star at (x, y): pedestal + F psi.
+fn stamp(psf: &dyn Epsf, flux: f64, x: f64, y: f64, size: usize) -> Image {
+    let mut img = Image::filled(size, size, PEDESTAL);
+    for j in 0..size {
+        for i in 0..size {
+            img.data[j * size + i] += flux * psf.value(i as f64 - x, j as f64 - y);
+        }
+    }
+    img
+}
+
+/// A detection at (x, y) as the pipeline would hand it over (peak above background).
+fn start(img: &Image, x: f64, y: f64) -> Detection {
+    let peak = img.get(x.round() as usize, y.round() as usize) - PEDESTAL;
+    Detection {
+        id: 0,
+        x,
+        y,
+        flux: 0.0,
+        peak,
+        background: PEDESTAL,
+        npix: 0,
+        flags: 0,
+        snr: f64::INFINITY,
+    }
+}
+
+fn fit_x(img: &Image, det: &Detection, method: Method, sigma: f64, scratch: &mut Scratch) -> f64 {
+    let c = center_one(
+        img,
+        det,
+        method,
+        sigma,
+        &NoiseModel::synthetic(1.0),
+        &Params::default(),
+        scratch,
+    );
+    assert_eq!(
+        c.flags & flags::FIT_FAILED,
+        0,
+        "fit failed: {}",
+        flags::describe(c.flags)
+    );
+    c.x
+}
+
+#[test]
+fn item4_moffat_pixel_phase_bias_of_g() {
+    // (FWHM, max |bias| range, rms over phase) from science.md 11 item 4, the one-digit entries
+    // widened by their rounding interval.
+    let cases = [
+        (2.0, (0.0070, 0.0072), Some(0.0048)),
+        (2.5, (0.0013, 0.0014), Some(0.0009)),
+        (3.0, (0.00045, 0.00055), None),
+        (5.0, (0.00025, 0.00035), None),
+    ];
+    let mut scratch = Scratch::default();
+    let n = 200;
+    for (fwhm, (lo, hi), rms_want) in cases {
+        let psf = prof::Moffat::new(prof::paper_set2(fwhm));
+        let sp = prof::sigma_p(&psf, fwhm);
+        let (x0, y0) = (32.0, 32.0);
+        let mut bias = Vec::with_capacity(n);
+        for k in 0..n {
+            let phase = -0.5 + k as f64 / n as f64;
+            let img = stamp(&psf, 1e6, x0 + phase, y0, 65);
+            let det = start(&img, x0 + phase, y0);
+            bias.push(fit_x(&img, &det, Method::Gauss, sp, &mut scratch) - (x0 + phase));
+        }
+        let max = bias.iter().fold(0.0f64, |m, b| m.max(b.abs()));
+        let rms = (bias.iter().map(|b| b * b).sum::<f64>() / n as f64).sqrt();
+        eprintln!("FWHM {fwhm}: sigma_P {sp:.4} max bias {max:.5} rms {rms:.5}");
+        assert!(
+            max >= lo * 0.95 && max <= hi * 1.05,
+            "FWHM {fwhm}: max bias {max}"
+        );
+        if let Some(r) = rms_want {
+            assert!((rms / r - 1.0).abs() < 0.06, "FWHM {fwhm}: rms {rms}");
+        }
+        // Odd in phase: b(phi) = -b(-phi) (phase -1/2 has no mirror inside the scan).
+        for k in 1..n / 2 {
+            assert!(
+                (bias[n / 2 + k] + bias[n / 2 - k]).abs() < 0.05 * max + 1e-6,
+                "FWHM {fwhm}: not odd"
+            );
+        }
+        // For FWHM <= 3 the centre is pulled towards the pixel centre.
+        if fwhm <= 3.0 {
+            let k = bias
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+                .map(|e| e.0)
+                .unwrap_or(0);
+            let phase = -0.5 + k as f64 / n as f64;
+            assert!(
+                bias[k] * phase < 0.0,
+                "FWHM {fwhm}: largest bias {} at phase {phase}",
+                bias[k]
+            );
+        }
+    }
+}
+
+#[test]
+fn item6_set2_sigma_p3_g_and_wg() {
+    let psf = prof::Moffat::new(prof::paper_set2(5.0));
+    let sp = prof::sigma_p(&psf, 5.0);
+    let dparams = detect::Params {
+        fwhm_px: 5.0,
+        ..Default::default()
+    };
+    let cparams = Params::default();
+    let noise = NoiseModel::synthetic(1.0);
+    let (mut g, mut wg) = (Vec::new(), Vec::new());
+    for f in 0..4 {
+        // 52 px apart: the R_s = 25 px truncation discs do not overlap.
+        let (img, truth) = grid_frame(&psf, 2e6, 1.0, 15, 52.0, 600 + f, true);
+        let det = detect::run(&img, None, &dparams).expect("detection");
+        let centers = run(&img, &det.detections, sp, &noise, &cparams).expect("center");
+        let n = det.detections.len();
+        assert_eq!(n, truth.len(), "every star detected once");
+        for (k, d) in det.detections.iter().enumerate() {
+            let (cg, cw) = (&centers[k], &centers[n + k]);
+            if (cg.flags | cw.flags) & flags::FIT_FAILED != 0 {
+                continue;
+            }
+            let t = truth[nearest(&truth, d.x, d.y, 2.0).expect("matched")];
+            g.push(cg.x - t.0);
+            wg.push(cw.x - t.0);
+        }
+    }
+    let (sg, sw) = (std_mean(&g).0, std_mean(&wg).0);
+    // 3 x the Monte-Carlo error, plus the rounding of the two-digit reference values.
+    let tol = 3.0 / (2.0 * (g.len() as f64 - 1.0)).sqrt();
+    eprintln!(
+        "set 2, sigma_P {sp:.4}: G {sg:.5} wG {sw:.5} (n {}, tol {:.1} %)",
+        g.len(),
+        100.0 * tol
+    );
+    assert!(g.len() >= 880);
+    assert!((sg / 0.0041 - 1.0).abs() < tol + 0.00005 / 0.0041, "G {sg}");
+    assert!(
+        (sw / 0.0038 - 1.0).abs() < tol + 0.00005 / 0.0038,
+        "wG {sw}"
+    );
+}
+
+#[test]
+fn item7_set4_wg_offset_drifts_with_flux_g_does_not() {
+    let parts: Vec<(f64, f64, f64, Arc<dyn Epsf>)> = prof::paper_set4()
+        .into_iter()
+        .map(|(w, ox, oy, s)| (w, ox, oy, Arc::new(prof::Moffat::new(s)) as Arc<dyn Epsf>))
+        .collect();
+    let psf = Mixture::new(parts);
+    let sp = 1.944; // sigma_P of the stand-in (science.md 3.2)
+    let pmax = prof::psi_max(&psf);
+    let mut scratch = Scratch::default();
+    // Peaks 60000 * 10^(-0.2 k) and the faint end of the claim, 30.
+    let mut peaks: Vec<f64> = (0..17)
+        .map(|k| 60000.0 * 10f64.powf(-0.2 * k as f64))
+        .collect();
+    peaks.push(30.0);
+    let phases: Vec<f64> = (0..6).map(|k| -0.5 + (k as f64 + 0.5) / 6.0).collect();
+    let (mut g_mean, mut wg_mean) = (Vec::new(), Vec::new());
+    for &peak in &peaks {
+        let (mut sg, mut sw, mut n) = (0.0, 0.0, 0.0);
+        for &px in &phases {
+            for &py in &phases {
+                let (x, y) = (30.0 + px, 30.0 + py);
+                let img = stamp(&psf, peak / pmax, x, y, 61);
+                let det = start(&img, x, y);
+                sg += fit_x(&img, &det, Method::Gauss, sp, &mut scratch) - x;
+                sw += fit_x(&img, &det, Method::Wgauss, sp, &mut scratch) - x;
+                n += 1.0;
+            }
+        }
+        g_mean.push(sg / n);
+        wg_mean.push(sw / n);
+    }
+    eprintln!("peaks {peaks:?}\nG  {g_mean:?}\nwG {wg_mean:?}");
+    let (top, faint) = (wg_mean[0], wg_mean[peaks.len() - 1]);
+    assert!((faint - 0.100).abs() < 0.003, "wG at peak 30: {faint}");
+    assert!((top - 0.124).abs() < 0.003, "wG at peak 60000: {top}");
+    // Monotonic: the offset grows with the peak (the list runs from bright to faint).
+    for k in 1..peaks.len() {
+        assert!(
+            wg_mean[k] <= wg_mean[k - 1] + 1e-6,
+            "wG not monotonic at peak {}",
+            peaks[k]
+        );
+    }
+    for m in &g_mean {
+        assert!(
+            (m - g_mean[0]).abs() < 1e-5,
+            "G offset depends on flux: {g_mean:?}"
+        );
+    }
+}
