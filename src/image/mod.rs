@@ -4,6 +4,9 @@ mod error;
 pub mod fits;
 mod frame;
 mod header;
+mod meta;
+pub mod time;
+pub mod wcs;
 
 pub use error::ImageError;
 pub use fits::{
@@ -11,6 +14,10 @@ pub use fits::{
 };
 pub use frame::Image;
 pub use header::{Card, CardValue, Header};
+pub use meta::{Frame, FrameMeta, MetaOverrides, parse_sexagesimal, read_frame};
+pub use wcs::{Projection, Sip, Tpv, Wcs};
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_real;

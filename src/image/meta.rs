@@ -1,0 +1,493 @@
+//! Typed frame metadata from a FITS header (see docs/frames.md for keys and precedence).
+
+use std::path::{Path, PathBuf};
+
+use chrono::NaiveDateTime;
+use serde::{Deserialize, Serialize};
+
+use super::error::ImageError;
+use super::fits::{HduSelector, read_image};
+use super::frame::Image;
+use super::header::{CardValue, Header};
+use super::time::{self, FitsDate};
+use super::wcs::Wcs;
+
+/// What the pipeline knows about one frame. Times are UTC or TT as the name says; pixel
+/// quantities are those of the stored (BZERO/BSCALE-applied) values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameMeta {
+    pub path: PathBuf,
+    pub width: usize,
+    pub height: usize,
+    /// Start of the exposure.
+    pub date_obs_utc: Option<NaiveDateTime>,
+    pub exptime_s: Option<f64>,
+    /// Mid-exposure: DATE-OBS + EXPTIME/2 (DATE-OBS itself when the exposure time is unknown).
+    pub mid_utc: Option<NaiveDateTime>,
+    /// `mid_utc` on the TT scale (TT = UTC + TAI-UTC + 32.184 s); `None` before 1972.
+    pub mid_tt: Option<NaiveDateTime>,
+    /// Julian epoch of `mid_tt`: J = 2000 + (JD_TT - 2451545) / 365.25.
+    pub epoch_tt_jyear: Option<f64>,
+    pub gain_e_per_adu: Option<f64>,
+    pub read_noise_e: Option<f64>,
+    pub saturation_adu: Option<f64>,
+    /// Pointing: the WCS sky position of the frame centre, else RA/DEC, else OBJCTRA/OBJCTDEC.
+    pub ra_deg: Option<f64>,
+    pub dec_deg: Option<f64>,
+    pub object: Option<String>,
+    pub filter: Option<String>,
+    pub telescope: Option<String>,
+    /// From the WCS (sqrt |det CD| at the reference point) unless overridden.
+    pub scale_arcsec_per_px: Option<f64>,
+    pub wcs: Option<Wcs>,
+}
+
+/// Values that replace (or supply) header metadata: the pipeline's `[instrument]` section.
+/// A value given here wins over the header.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MetaOverrides {
+    /// Exposure start, UTC, in any DATE-OBS form (`2015-04-24T16:00:00`).
+    pub date_obs_utc: Option<String>,
+    pub exptime_s: Option<f64>,
+    pub gain_e_per_adu: Option<f64>,
+    pub read_noise_e: Option<f64>,
+    pub saturation_adu: Option<f64>,
+    pub ra_deg: Option<f64>,
+    pub dec_deg: Option<f64>,
+    pub object: Option<String>,
+    pub filter: Option<String>,
+    pub telescope: Option<String>,
+    pub scale_arcsec_per_px: Option<f64>,
+}
+
+/// A frame as read: pixels, the full header and the typed metadata.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub image: Image,
+    pub header: Header,
+    pub meta: FrameMeta,
+}
+
+/// Reads a frame's pixels and metadata (see [`read_image`] for `hdu`).
+pub fn read_frame(
+    path: &Path,
+    hdu: Option<HduSelector>,
+    overrides: &MetaOverrides,
+) -> Result<Frame, ImageError> {
+    let (image, header) = read_image(path, hdu)?;
+    let meta = FrameMeta::from_header(path, image.width, image.height, &header, overrides)?;
+    Ok(Frame {
+        image,
+        header,
+        meta,
+    })
+}
+
+impl FrameMeta {
+    pub fn from_header(
+        path: &Path,
+        width: usize,
+        height: usize,
+        h: &Header,
+        o: &MetaOverrides,
+    ) -> Result<FrameMeta, ImageError> {
+        let bad = |key: &str, value: String, reason: String| ImageError::BadKeyword {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            value,
+            reason,
+        };
+        let date_obs_utc = match &o.date_obs_utc {
+            Some(s) => Some(match time::parse_fits_date(s) {
+                Ok(FitsDate::DateTime(t)) => t,
+                Ok(FitsDate::Date(d)) => d.and_hms_opt(0, 0, 0).unwrap_or_default(),
+                Err(e) => return Err(bad("date_obs_utc (override)", s.clone(), e)),
+            }),
+            None => header_date_utc(h).map_err(|(k, v, r)| bad(&k, v, r))?,
+        };
+        let exptime_s = pick(o.exptime_s, h, &["EXPTIME", "EXPOSURE"], 0.0, path)?;
+        let mid_utc =
+            date_obs_utc.map(|t| t + time::duration_from_s(exptime_s.unwrap_or(0.0) / 2.0));
+        let mid_tt = mid_utc.and_then(time::utc_to_tt);
+        let epoch_tt_jyear = mid_tt.map(|t| time::julian_epoch(time::julian_date(t)));
+        let wcs = Wcs::from_header(h).map_err(|reason| ImageError::BadWcs {
+            path: path.to_path_buf(),
+            reason,
+        })?;
+        let centre = wcs
+            .as_ref()
+            .map(|w| w.pixel_to_world((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0));
+        let (mut ra_deg, mut dec_deg) = match centre {
+            Some((r, d)) if r.is_finite() && d.is_finite() => (Some(r), Some(d)),
+            _ => header_pointing(h).map_err(|(k, v, r)| bad(&k, v, r))?,
+        };
+        if o.ra_deg.is_some() {
+            ra_deg = o.ra_deg;
+        }
+        if o.dec_deg.is_some() {
+            dec_deg = o.dec_deg;
+        }
+        let text = |ov: &Option<String>, key: &str| {
+            ov.clone().or_else(|| {
+                h.get_str(key)
+                    .map(|s| s.trim().to_string())
+                    .filter(|s| !s.is_empty())
+            })
+        };
+        Ok(FrameMeta {
+            path: path.to_path_buf(),
+            width,
+            height,
+            date_obs_utc,
+            exptime_s,
+            mid_utc,
+            mid_tt,
+            epoch_tt_jyear,
+            gain_e_per_adu: pick(
+                o.gain_e_per_adu,
+                h,
+                &["GAIN", "EGAIN"],
+                f64::MIN_POSITIVE,
+                path,
+            )?,
+            read_noise_e: pick(o.read_noise_e, h, &["RDNOISE", "READNOIS"], 0.0, path)?,
+            saturation_adu: pick(
+                o.saturation_adu,
+                h,
+                &["SATURATE", "SATLEVEL"],
+                f64::MIN,
+                path,
+            )?,
+            ra_deg,
+            dec_deg,
+            object: text(&o.object, "OBJECT"),
+            filter: text(&o.filter, "FILTER"),
+            telescope: text(&o.telescope, "TELESCOP"),
+            scale_arcsec_per_px: o
+                .scale_arcsec_per_px
+                .or_else(|| wcs.as_ref().map(Wcs::scale_arcsec_per_px)),
+            wcs,
+        })
+    }
+}
+
+/// The override, else the first of `keys` present; values below `min` are errors. A string
+/// value that reads as a number is accepted ('NaN' means absent).
+fn pick(
+    ov: Option<f64>,
+    h: &Header,
+    keys: &[&str],
+    min: f64,
+    path: &Path,
+) -> Result<Option<f64>, ImageError> {
+    if ov.is_some() {
+        return Ok(ov);
+    }
+    for &k in keys {
+        let Some(v) = h.get(k) else { continue };
+        let err = |reason: &str| ImageError::BadKeyword {
+            path: path.to_path_buf(),
+            key: k.to_string(),
+            value: value_text(v),
+            reason: reason.to_string(),
+        };
+        let x = match v {
+            CardValue::Float(x) => *x,
+            CardValue::Int(i) => *i as f64,
+            CardValue::Str(s) => match s.trim().parse::<f64>() {
+                Ok(x) => x,
+                Err(_) => return Err(err("not a number")),
+            },
+            CardValue::Bool(_) => return Err(err("not a number")),
+        };
+        if x.is_nan() {
+            continue;
+        }
+        if !x.is_finite() || x < min {
+            return Err(err(if min > 0.0 {
+                "must be positive"
+            } else {
+                "out of range"
+            }));
+        }
+        return Ok(Some(x));
+    }
+    Ok(None)
+}
+
+fn value_text(v: &CardValue) -> String {
+    match v {
+        CardValue::Str(s) => s.clone(),
+        CardValue::Float(x) => x.to_string(),
+        CardValue::Int(i) => i.to_string(),
+        CardValue::Bool(b) => if *b { "T" } else { "F" }.to_string(),
+    }
+}
+
+type KeyErr = (String, String, String);
+
+/// Exposure start in UTC from DATE-OBS (+ TIME-OBS or UT when DATE-OBS has no time), else
+/// MJD-OBS, else the 2MASS pair UT_DATE (yymmdd) + UT. TIMESYS TT/TAI/GPS/TDB is converted.
+fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
+    let err = |k: &str, v: &str, r: String| (k.to_string(), v.to_string(), r);
+    let time_of_day = |date: chrono::NaiveDate| -> Result<NaiveDateTime, KeyErr> {
+        for key in ["TIME-OBS", "UT", "UTSTART"] {
+            if let Some(v) = h.get_str(key) {
+                let t = time::parse_time_of_day(v).map_err(|e| err(key, v, e))?;
+                return Ok(date.and_time(t));
+            }
+        }
+        // A bare date: midnight. Off by hours at most, 1e-3 yr in the epoch.
+        Ok(date.and_hms_opt(0, 0, 0).unwrap_or_default())
+    };
+    let raw = if let Some(v) = h.get("DATE-OBS") {
+        let CardValue::Str(s) = v else {
+            return Err(err("DATE-OBS", &value_text(v), "not a string".into()));
+        };
+        Some(
+            match time::parse_fits_date(s).map_err(|e| err("DATE-OBS", s, e))? {
+                FitsDate::DateTime(t) => t,
+                FitsDate::Date(d) => time_of_day(d)?,
+            },
+        )
+    } else if let Some(v) = h.get("MJD-OBS") {
+        let mjd = match v {
+            CardValue::Float(x) => *x,
+            CardValue::Int(i) => *i as f64,
+            _ => f64::NAN,
+        };
+        Some(
+            time::from_mjd(mjd)
+                .ok_or_else(|| err("MJD-OBS", &value_text(v), "not an MJD".into()))?,
+        )
+    } else if let Some(v) = h.get_str("UT_DATE") {
+        let d = time::parse_yymmdd(v).map_err(|e| err("UT_DATE", v, e))?;
+        Some(time_of_day(d)?)
+    } else {
+        None
+    };
+    let Some(t) = raw else { return Ok(None) };
+    let sys = h
+        .get_str("TIMESYS")
+        .unwrap_or("UTC")
+        .trim()
+        .to_ascii_uppercase();
+    // TT/TAI/GPS instants to UTC: TAI-UTC taken at the instant itself (exact except within a
+    // minute of a leap second).
+    let to_utc = |offset_from_tai_s: f64| -> Result<NaiveDateTime, KeyErr> {
+        let dat = time::tai_minus_utc_s(t)
+            .ok_or_else(|| err("TIMESYS", &sys, "no TAI-UTC before 1972".into()))?;
+        Ok(t - time::duration_from_s(dat + offset_from_tai_s))
+    };
+    match sys.as_str() {
+        "UTC" | "UT" | "UT1" | "" => Ok(Some(t)),
+        // TDB differs from TT by < 2 ms.
+        "TT" | "TDT" | "ET" | "TDB" => to_utc(time::TT_MINUS_TAI_S).map(Some),
+        "TAI" | "IAT" => to_utc(0.0).map(Some),
+        "GPS" => to_utc(-19.0).map(Some),
+        other => Err(err(
+            "TIMESYS",
+            other,
+            "time scale not supported (UTC, TT, TAI, GPS, TDB)".into(),
+        )),
+    }
+}
+
+/// RA/DEC, else OBJCTRA/OBJCTDEC: numbers in degrees, strings in degrees or sexagesimal
+/// (RA in hours, Dec in degrees).
+fn header_pointing(h: &Header) -> Result<(Option<f64>, Option<f64>), KeyErr> {
+    for (rk, dk) in [("RA", "DEC"), ("OBJCTRA", "OBJCTDEC")] {
+        if let (Some(r), Some(d)) = (h.get(rk), h.get(dk)) {
+            let ra = angle(r, true).map_err(|e| (rk.to_string(), value_text(r), e))?;
+            let dec = angle(d, false).map_err(|e| (dk.to_string(), value_text(d), e))?;
+            if !(0.0..360.0).contains(&ra) {
+                return Err((rk.into(), value_text(r), "RA outside [0, 360) deg".into()));
+            }
+            if !(-90.0..=90.0).contains(&dec) {
+                return Err((dk.into(), value_text(d), "Dec outside [-90, 90] deg".into()));
+            }
+            return Ok((Some(ra), Some(dec)));
+        }
+    }
+    Ok((None, None))
+}
+
+/// Degrees from a number (degrees) or a string: `hh:mm:ss.s` / `hh mm ss.s` (RA, hours),
+/// `[+-]dd:mm:ss.s` (Dec, degrees), or a plain decimal string (degrees).
+pub fn angle(v: &CardValue, is_ra: bool) -> Result<f64, String> {
+    match v {
+        CardValue::Float(x) => Ok(*x),
+        CardValue::Int(i) => Ok(*i as f64),
+        CardValue::Bool(_) => Err("not an angle".into()),
+        CardValue::Str(s) => parse_sexagesimal(s, is_ra),
+    }
+}
+
+pub fn parse_sexagesimal(s: &str, is_ra: bool) -> Result<f64, String> {
+    let t = s.trim();
+    let fields: Vec<&str> = t
+        .split(|c: char| c == ':' || c.is_whitespace() || "hmsd'\"".contains(c))
+        .filter(|f| !f.is_empty())
+        .collect();
+    if fields.is_empty() {
+        return Err("empty angle".into());
+    }
+    if fields.len() == 1 {
+        return fields[0]
+            .parse::<f64>()
+            .map_err(|_| "not an angle".to_string());
+    }
+    if fields.len() > 3 {
+        return Err("expected at most three fields".into());
+    }
+    // The sign belongs to the whole angle: '-00:30:00' is minus half a degree.
+    let negative = t.starts_with('-');
+    let mut value = 0.0;
+    for (k, f) in fields.iter().enumerate() {
+        let x: f64 = f
+            .trim_start_matches(['+', '-'])
+            .parse()
+            .map_err(|_| format!("{f:?} is not a number"))?;
+        if k > 0 && !(0.0..60.0).contains(&x) {
+            return Err(format!("{f:?} is not below 60"));
+        }
+        value += x / 60f64.powi(k as i32);
+    }
+    if negative {
+        value = -value;
+    }
+    Ok(if is_ra { value * 15.0 } else { value })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::header::Card;
+
+    fn meta(cards: Vec<Card>) -> Result<FrameMeta, ImageError> {
+        FrameMeta::from_header(
+            Path::new("night1/f001.fits"),
+            100,
+            80,
+            &Header::from_cards(cards),
+            &MetaOverrides::default(),
+        )
+    }
+
+    fn dt(s: &str) -> NaiveDateTime {
+        NaiveDateTime::parse_from_str(s, "%Y-%m-%dT%H:%M:%S%.f").unwrap()
+    }
+
+    #[test]
+    fn mid_exposure_in_utc_and_tt() {
+        let m = meta(vec![
+            Card::str("DATE-OBS", "2011-02-24T11:59:00", ""),
+            Card::float("EXPTIME", 120.0, ""),
+        ])
+        .unwrap();
+        assert_eq!(m.mid_utc, Some(dt("2011-02-24T12:00:00")));
+        assert_eq!(m.mid_tt, Some(dt("2011-02-24T12:01:06.184")));
+        // JD_TT = 2455617.0 + 66.184/86400; J = 2000 + (JD_TT - 2451545)/365.25.
+        let jd = 2_455_617.0 + 66.184 / 86_400.0;
+        let j = 2000.0 + (jd - 2_451_545.0) / 365.25;
+        assert!((m.epoch_tt_jyear.unwrap() - j).abs() < 1e-11);
+    }
+
+    #[test]
+    fn date_forms_with_time_keywords() {
+        let m = meta(vec![
+            Card::str("DATE-OBS", "24/02/98", ""),
+            Card::str("TIME-OBS", "03:04:05.5", ""),
+            Card::int("EXPOSURE", 10, ""),
+        ])
+        .unwrap();
+        assert_eq!(m.date_obs_utc, Some(dt("1998-02-24T03:04:05.5")));
+        assert_eq!(m.mid_utc, Some(dt("1998-02-24T03:04:10.5")));
+        let m = meta(vec![
+            Card::str("DATE-OBS", "24/02/1998", ""),
+            Card::str("UT", "03:04:05", ""),
+        ])
+        .unwrap();
+        assert_eq!(m.date_obs_utc, Some(dt("1998-02-24T03:04:05")));
+        assert_eq!(m.mid_utc, m.date_obs_utc);
+        let m = meta(vec![Card::str("DATE-OBS", "1998-02-24", "")]).unwrap();
+        assert_eq!(m.date_obs_utc, Some(dt("1998-02-24T00:00:00")));
+        let m = meta(vec![Card::float("MJD-OBS", 58070.25, "")]).unwrap();
+        assert_eq!(m.date_obs_utc, Some(dt("2017-11-13T06:00:00")));
+        let m = meta(vec![
+            Card::str("DATE-OBS", "2011-02-24T12:01:06.184", ""),
+            Card::str("TIMESYS", "TT", ""),
+        ])
+        .unwrap();
+        assert_eq!(m.date_obs_utc, Some(dt("2011-02-24T12:00:00")));
+    }
+
+    #[test]
+    fn bad_date_names_file_key_and_value() {
+        let e = meta(vec![Card::str("DATE-OBS", "2011-02-30T12:00:00", "")]).unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.contains("f001.fits") && s.contains("DATE-OBS") && s.contains("2011-02-30T12:00:00"),
+            "{s}"
+        );
+        let e = meta(vec![
+            Card::str("DATE-OBS", "2011-02-24", ""),
+            Card::str("TIME-OBS", "noon", ""),
+        ])
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("TIME-OBS") && e.to_string().contains("noon"),
+            "{e}"
+        );
+        let e = meta(vec![Card::str("EXPTIME", "long", "")]).unwrap_err();
+        assert!(e.to_string().contains("EXPTIME"), "{e}");
+    }
+
+    #[test]
+    fn instrument_pointing_and_overrides() {
+        let cards = vec![
+            Card::str("DATE-OBS", "2015-04-24T16:00:00", ""),
+            Card::float("GAIN", 1.5, ""),
+            Card::float("READNOIS", 7.0, ""),
+            Card::float("SATLEVEL", 60000.0, ""),
+            Card::str("OBJCTRA", "06 08 54.0", ""),
+            Card::str("OBJCTDEC", "-00 30 00", ""),
+            Card::str("OBJECT", "M35  ", ""),
+            Card::str("FILTER", "R", ""),
+            Card::str("TELESCOP", "1m", ""),
+        ];
+        let m = meta(cards.clone()).unwrap();
+        assert_eq!(
+            (m.gain_e_per_adu, m.read_noise_e, m.saturation_adu),
+            (Some(1.5), Some(7.0), Some(60000.0))
+        );
+        assert!((m.ra_deg.unwrap() - 92.225).abs() < 1e-12);
+        assert!((m.dec_deg.unwrap() + 0.5).abs() < 1e-12);
+        assert_eq!(m.object.as_deref(), Some("M35"));
+        assert_eq!(m.exptime_s, None);
+        assert_eq!(m.wcs, None);
+        let o: MetaOverrides = toml::from_str(
+            "gain_e_per_adu = 2.0\nra_deg = 10.0\ndate_obs_utc = \"2015-04-25T01:00:00\"\nscale_arcsec_per_px = 0.58",
+        )
+        .unwrap();
+        let m = FrameMeta::from_header(Path::new("x.fits"), 10, 10, &Header::from_cards(cards), &o)
+            .unwrap();
+        assert_eq!(m.gain_e_per_adu, Some(2.0));
+        assert_eq!(m.ra_deg, Some(10.0));
+        assert!((m.dec_deg.unwrap() + 0.5).abs() < 1e-12);
+        assert_eq!(m.date_obs_utc, Some(dt("2015-04-25T01:00:00")));
+        assert_eq!(m.scale_arcsec_per_px, Some(0.58));
+        let e = toml::from_str::<MetaOverrides>("gain = 2.0").unwrap_err();
+        assert!(e.to_string().contains("gain"), "{e}");
+    }
+
+    #[test]
+    fn sexagesimal_forms() {
+        assert!((parse_sexagesimal("08:01:17.760", true).unwrap() - 120.324).abs() < 1e-12);
+        assert!((parse_sexagesimal("+05:09:03.600", false).unwrap() - 5.151).abs() < 1e-12);
+        assert!((parse_sexagesimal("-00:30:00", false).unwrap() + 0.5).abs() < 1e-12);
+        assert!((parse_sexagesimal("120.5", true).unwrap() - 120.5).abs() < 1e-12);
+        assert!(parse_sexagesimal("12:75:00", true).is_err());
+    }
+}

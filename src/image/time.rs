@@ -1,0 +1,285 @@
+//! Time scales (UTC -> TAI -> TT), Julian dates and epochs, and the date forms of FITS headers.
+//!
+//! Times are `chrono::NaiveDateTime` values labelled by their scale in the name (`_utc`, `_tt`);
+//! chrono knows nothing of scales, so a TT time is a calendar reading of the TT clock.
+
+use chrono::{Duration, NaiveDate, NaiveDateTime, NaiveTime, Timelike};
+
+/// TT - TAI, exactly (IAU 1991 definition of TT).
+pub const TT_MINUS_TAI_S: f64 = 32.184;
+
+/// JD of J2000.0 (2000-01-01T12:00:00 TT).
+pub const JD_J2000: f64 = 2_451_545.0;
+
+/// The UTC dates from which TAI - UTC took each value, in seconds.
+///
+/// Source: IERS Bulletin C (the leap-second announcements; the same table as USNO's
+/// `tai-utc.dat` and the IERS file `Leap_Second.dat`). The last step, 36 -> 37 s, was at
+/// 2017-01-01T00:00:00 UTC (Bulletin C 52); no leap second has been announced since. Before
+/// 1972 UTC had fractional "rubber" seconds and this table does not apply.
+const LEAP_SECONDS: &[(i32, u32, f64)] = &[
+    (1972, 1, 10.0),
+    (1972, 7, 11.0),
+    (1973, 1, 12.0),
+    (1974, 1, 13.0),
+    (1975, 1, 14.0),
+    (1976, 1, 15.0),
+    (1977, 1, 16.0),
+    (1978, 1, 17.0),
+    (1979, 1, 18.0),
+    (1980, 1, 19.0),
+    (1981, 7, 20.0),
+    (1982, 7, 21.0),
+    (1983, 7, 22.0),
+    (1985, 7, 23.0),
+    (1988, 1, 24.0),
+    (1990, 1, 25.0),
+    (1991, 1, 26.0),
+    (1992, 7, 27.0),
+    (1993, 7, 28.0),
+    (1994, 7, 29.0),
+    (1996, 1, 30.0),
+    (1997, 7, 31.0),
+    (1999, 1, 32.0),
+    (2006, 1, 33.0),
+    (2009, 1, 34.0),
+    (2012, 7, 35.0),
+    (2015, 7, 36.0),
+    (2017, 1, 37.0),
+];
+
+/// TAI - UTC in seconds at a UTC instant; `None` before 1972-01-01 (no integer-second UTC).
+pub fn tai_minus_utc_s(utc: NaiveDateTime) -> Option<f64> {
+    let d = utc.date();
+    LEAP_SECONDS
+        .iter()
+        .rev()
+        .find(|&&(y, m, _)| NaiveDate::from_ymd_opt(y, m, 1).is_some_and(|start| d >= start))
+        .map(|&(_, _, s)| s)
+}
+
+/// TT - UTC in seconds (TAI - UTC + 32.184 s); `None` before 1972.
+pub fn tt_minus_utc_s(utc: NaiveDateTime) -> Option<f64> {
+    tai_minus_utc_s(utc).map(|s| s + TT_MINUS_TAI_S)
+}
+
+/// The TT reading at a UTC instant; `None` before 1972.
+pub fn utc_to_tt(utc: NaiveDateTime) -> Option<NaiveDateTime> {
+    let dt = tt_minus_utc_s(utc)?;
+    Some(utc + duration_from_s(dt))
+}
+
+/// A chrono duration from seconds, to the nanosecond.
+pub fn duration_from_s(s: f64) -> Duration {
+    Duration::nanoseconds((s * 1e9).round() as i64)
+}
+
+/// The Julian date of a calendar reading, in the same time scale as the reading.
+/// Computed from whole days and the fraction separately; f64 resolution near JD 2.45e6 is ~40 us.
+pub fn julian_date(t: NaiveDateTime) -> f64 {
+    let days = (t.date() - NaiveDate::from_ymd_opt(2000, 1, 1).unwrap_or_default()).num_days();
+    // Leap-second readings (second 60) are counted within the day they belong to.
+    let secs = t.num_seconds_from_midnight() as f64 + t.nanosecond() as f64 * 1e-9;
+    (JD_J2000 - 0.5 + days as f64) + secs / 86_400.0
+}
+
+/// Julian epoch J = 2000 + (JD_TT - 2451545) / 365.25 (science.md section 7).
+pub fn julian_epoch(jd_tt: f64) -> f64 {
+    2000.0 + (jd_tt - JD_J2000) / 365.25
+}
+
+/// The calendar reading of an MJD (MJD = JD - 2400000.5), same time scale.
+pub fn from_mjd(mjd: f64) -> Option<NaiveDateTime> {
+    if !mjd.is_finite() || mjd.abs() > 1e7 {
+        return None;
+    }
+    let base = NaiveDate::from_ymd_opt(1858, 11, 17)?.and_hms_opt(0, 0, 0)?;
+    let day = mjd.floor();
+    Some(base + Duration::days(day as i64) + duration_from_s((mjd - day) * 86_400.0))
+}
+
+/// A header date: either a full instant or a calendar date whose time of day comes elsewhere.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FitsDate {
+    DateTime(NaiveDateTime),
+    Date(NaiveDate),
+}
+
+/// Parses the forms of DATE-OBS met in practice:
+/// `YYYY-MM-DD`, `YYYY-MM-DDThh:mm:ss[.fff...]` (also with a blank instead of `T`, with or
+/// without seconds, with a trailing `Z`), the pre-2000 FITS form `DD/MM/YY` (19YY, FITS
+/// standard 4.0 section 9.1.1) and `DD/MM/YYYY`.
+pub fn parse_fits_date(value: &str) -> Result<FitsDate, String> {
+    let v = value.trim();
+    let v = v.strip_suffix('Z').unwrap_or(v);
+    if v.is_empty() {
+        return Err("empty date".into());
+    }
+    if v.contains('/') {
+        let parts: Vec<&str> = v.split('/').collect();
+        if parts.len() != 3 {
+            return Err("expected DD/MM/YY or DD/MM/YYYY".into());
+        }
+        let num = |s: &str| {
+            s.trim()
+                .parse::<u32>()
+                .map_err(|_| format!("{s:?} is not a number"))
+        };
+        let (d, m, y) = (num(parts[0])?, num(parts[1])?, num(parts[2])?);
+        let year = match parts[2].trim().len() {
+            2 => 1900 + y as i32,
+            4 => y as i32,
+            _ => return Err("the year must have 2 or 4 digits".into()),
+        };
+        return NaiveDate::from_ymd_opt(year, m, d)
+            .map(FitsDate::Date)
+            .ok_or_else(|| format!("no such date {d}/{m}/{year}"));
+    }
+    let (date_part, time_part) = match v.find(['T', ' ']) {
+        Some(k) => (&v[..k], Some(v[k + 1..].trim())),
+        None => (v, None),
+    };
+    let date = NaiveDate::parse_from_str(date_part, "%Y-%m-%d")
+        .map_err(|e| format!("date {date_part:?}: {e}"))?;
+    match time_part {
+        None | Some("") => Ok(FitsDate::Date(date)),
+        Some(t) => Ok(FitsDate::DateTime(date.and_time(parse_time_of_day(t)?))),
+    }
+}
+
+/// Parses `hh:mm[:ss[.fff...]]` (TIME-OBS, UT, UTSTART). Fractions are kept to the nanosecond.
+pub fn parse_time_of_day(value: &str) -> Result<NaiveTime, String> {
+    let v = value.trim();
+    let fields: Vec<&str> = v.split(':').collect();
+    if fields.len() < 2 || fields.len() > 3 {
+        return Err(format!("time {v:?}: expected hh:mm:ss"));
+    }
+    let int = |s: &str, what: &str| -> Result<u32, String> {
+        if s.is_empty() || !s.bytes().all(|b| b.is_ascii_digit()) {
+            return Err(format!("time {v:?}: bad {what} {s:?}"));
+        }
+        s.parse::<u32>()
+            .map_err(|_| format!("time {v:?}: bad {what} {s:?}"))
+    };
+    let h = int(fields[0], "hour")?;
+    let m = int(fields[1], "minute")?;
+    let (s, ns) = match fields.get(2) {
+        None => (0, 0),
+        Some(sec) => {
+            let (whole, frac) = match sec.split_once('.') {
+                Some((w, f)) => (w, f),
+                None => (*sec, ""),
+            };
+            let s = int(whole, "second")?;
+            let ns = if frac.is_empty() {
+                0
+            } else {
+                if !frac.bytes().all(|b| b.is_ascii_digit()) {
+                    return Err(format!("time {v:?}: bad fraction {frac:?}"));
+                }
+                let mut digits: String = frac.chars().take(9).collect();
+                while digits.len() < 9 {
+                    digits.push('0');
+                }
+                digits.parse::<u32>().unwrap_or(0)
+            };
+            (s, ns)
+        }
+    };
+    if h > 23 || m > 59 || s > 60 {
+        return Err(format!("time {v:?}: out of range"));
+    }
+    // Second 60 (a leap second) is chrono's nanosecond >= 1e9 on second 59.
+    let (s, ns) = if s == 60 {
+        (59, ns + 1_000_000_000)
+    } else {
+        (s, ns)
+    };
+    NaiveTime::from_hms_nano_opt(h, m, s, ns).ok_or_else(|| format!("time {v:?}: out of range"))
+}
+
+/// The 2MASS form `yymmdd` of UT_DATE/ORDATE; two-digit years 50-99 are 19xx, 00-49 20xx.
+pub fn parse_yymmdd(value: &str) -> Result<NaiveDate, String> {
+    let v = value.trim();
+    if v.len() != 6 || !v.bytes().all(|b| b.is_ascii_digit()) {
+        return Err("expected yymmdd".into());
+    }
+    let n = |a: usize| v[a..a + 2].parse::<u32>().unwrap_or(0);
+    let yy = n(0) as i32;
+    let year = if yy >= 50 { 1900 + yy } else { 2000 + yy };
+    NaiveDate::from_ymd_opt(year, n(2), n(4)).ok_or_else(|| format!("no such date {v}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dt(s: &str) -> NaiveDateTime {
+        NaiveDateTime::parse_from_str(s, "%Y-%m-%dT%H:%M:%S%.f").unwrap()
+    }
+
+    #[test]
+    fn tt_minus_utc_matches_the_leap_second_table() {
+        // 2011: TAI - UTC = 34 s (since 2009-01-01), so TT - UTC = 66.184 s.
+        let tt = utc_to_tt(dt("2011-02-24T12:00:00")).unwrap();
+        assert_eq!(tt, dt("2011-02-24T12:01:06.184"));
+        assert_eq!(tt_minus_utc_s(dt("2017-01-01T00:00:00")), Some(69.184));
+        assert_eq!(tt_minus_utc_s(dt("2016-12-31T23:59:59")), Some(68.184));
+        assert_eq!(tt_minus_utc_s(dt("1999-05-02T09:22:50")), Some(64.184));
+        assert_eq!(tai_minus_utc_s(dt("1972-01-01T00:00:00")), Some(10.0));
+        assert_eq!(tai_minus_utc_s(dt("1971-12-31T23:59:59")), None);
+    }
+
+    #[test]
+    fn julian_dates_and_epochs() {
+        assert_eq!(julian_date(dt("2000-01-01T12:00:00")), JD_J2000);
+        // MJD 58070.25254673 is DECam's MJD-OBS for DATE-OBS 2017-11-13T06:03:40.037227.
+        let jd = julian_date(dt("2017-11-13T06:03:40.037227"));
+        assert!((jd - 2_400_000.5 - 58070.25254673).abs() < 1e-8, "{jd}");
+        // J2015.5 = JD 2457206.375 (Gaia DR2 reference epoch).
+        assert!((julian_epoch(2_457_206.375) - 2015.5).abs() < 1e-12);
+        let back = from_mjd(58070.25254673).unwrap();
+        assert!((julian_date(back) - jd).abs() < 1e-8);
+    }
+
+    #[test]
+    fn every_date_form_parses() {
+        let full = |s: &str| match parse_fits_date(s).unwrap() {
+            FitsDate::DateTime(t) => t,
+            FitsDate::Date(d) => panic!("{s} gave date only {d}"),
+        };
+        let date = |s: &str| match parse_fits_date(s).unwrap() {
+            FitsDate::Date(d) => d,
+            FitsDate::DateTime(t) => panic!("{s} gave {t}"),
+        };
+        assert_eq!(full("2013-05-05T04:09:39"), dt("2013-05-05T04:09:39"));
+        assert_eq!(
+            full("2017-11-13T06:03:40.037227"),
+            dt("2017-11-13T06:03:40.037227")
+        );
+        assert_eq!(full("2011-02-24T12:00:00.5Z"), dt("2011-02-24T12:00:00.5"));
+        assert_eq!(full("2011-02-24 12:00"), dt("2011-02-24T12:00:00"));
+        let d = NaiveDate::from_ymd_opt(1994, 3, 14).unwrap();
+        assert_eq!(date("1994-03-14"), d);
+        assert_eq!(date("14/03/94"), d);
+        assert_eq!(date("14/03/1994"), d);
+        assert_eq!(
+            parse_yymmdd("990502").unwrap(),
+            NaiveDate::from_ymd_opt(1999, 5, 2).unwrap()
+        );
+        assert_eq!(
+            parse_time_of_day("09:22:50.09").unwrap(),
+            NaiveTime::from_hms_milli_opt(9, 22, 50, 90).unwrap()
+        );
+        for bad in [
+            "2011-13-01",
+            "32/01/99",
+            "yesterday",
+            "2011-02-24T25:00:00",
+            "1/2/345",
+        ] {
+            assert!(parse_fits_date(bad).is_err(), "{bad} accepted");
+        }
+        assert!(parse_time_of_day("12:3x:00").is_err());
+    }
+}

@@ -1,0 +1,42 @@
+#!/usr/bin/env python3
+"""Regenerates the astropy reference sky positions hard-coded in src/image/tests_real.rs.
+
+Usage (from the crate root, with the shared data folder beside the repository):
+    python3 -m venv /tmp/venv-astropy && /tmp/venv-astropy/bin/pip install astropy
+    /tmp/venv-astropy/bin/python tests/reference/wcs_reference.py ../shared/data/real
+
+For every file it prints, as Rust tuples (x0, y0, ra_deg, dec_deg), the result of
+`WCS(header).all_pix2world(x, y, 0)` (0-based pixels) at the four corner pixels, the centre and
+one off-centre pixel.
+"""
+import sys
+import warnings
+from pathlib import Path
+
+import astropy
+import numpy as np
+from astropy.io import fits
+from astropy.wcs import WCS
+
+warnings.simplefilter("ignore")
+
+root = Path(sys.argv[1] if len(sys.argv) > 1 else "../shared/data/real")
+files = [
+    (f"2mass_m17_ks_tiles_astropy_data/aK_asky_990502s{s}.fits.gz", 0)
+    for s in ["1350080", "1350092", "1420186", "1420198", "1430080", "1430092", "1440186", "1440198"]
+] + [("legacysurvey_decam_cutout_gaia_dr2/c4d_171113_060340_ooi_r_ls9.N6.fits", "N6")]
+
+print(f"// astropy {astropy.__version__}, numpy {np.__version__}: WCS(header).all_pix2world(x, y, 0)")
+for name, hdu in files:
+    with fits.open(root / name) as hdul:
+        h = hdul[hdu].header
+        w = WCS(h)
+        nx, ny = h.get("ZNAXIS1", h["NAXIS1"]), h.get("ZNAXIS2", h["NAXIS2"])
+    pix = [(0, 0), (nx - 1, 0), (0, ny - 1), (nx - 1, ny - 1), ((nx - 1) / 2, (ny - 1) / 2), (0.3 * nx, 0.7 * ny)]
+    x = np.array([p[0] for p in pix], dtype=float)
+    y = np.array([p[1] for p in pix], dtype=float)
+    ra, dec = w.all_pix2world(x, y, 0)
+    print(f'    ("{name}", &[')
+    for xi, yi, r, d in zip(x, y, ra, dec):
+        print(f"        ({float(xi)!r}, {float(yi)!r}, {float(r)!r}, {float(d)!r}),")
+    print("    ]),")
