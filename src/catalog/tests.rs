@@ -337,3 +337,286 @@ fn votable_binary2_with_nulls() {
         "{msg}"
     );
 }
+
+#[test]
+fn filters_on_m67() {
+    // Expected counts from an independent pass over the file (Python csv module).
+    let path = real_data().join("m67_gaia_dr3_djk272/NGC2682_M67-result.csv");
+    let g = Params {
+        g_min: Some(12.0),
+        g_max: Some(16.0),
+        ..all_rows()
+    };
+    let cat = read(&path, &g).unwrap();
+    assert_eq!(cat.stars.len(), 1690);
+    assert_eq!(cat.stats.kept_no_pm, 11);
+    assert!(
+        cat.stars
+            .iter()
+            .all(|s| s.g_mag.is_some_and(|g| (12.0..=16.0).contains(&g)))
+    );
+    let g5 = Params {
+        five_or_six_param_only: true,
+        ..g.clone()
+    };
+    assert_eq!(read(&path, &g5).unwrap().stars.len(), 1679);
+    let ruwe = Params {
+        ruwe_max: Some(1.4),
+        ..Params::default()
+    };
+    let cat = read(&path, &ruwe).unwrap();
+    assert_eq!(cat.stars.len(), 8776);
+    assert_eq!(cat.stats.dropped_ruwe, 9131 - 8776);
+    assert!(cat.stars.iter().all(|s| s.ruwe.is_some_and(|r| r < 1.4)));
+    let drop = Params {
+        no_pm: NoPmPolicy::Drop,
+        ..all_rows()
+    };
+    let cat = read(&path, &drop).unwrap();
+    assert_eq!(
+        (cat.stars.len(), cat.stats.dropped_no_pm),
+        (9131, 10_718 - 9131)
+    );
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn refcat_like_columns_and_the_column_map() {
+    let dir = tempfile::tempdir().unwrap();
+    // VizieR-style names resolve through the built-in candidates (case-insensitive).
+    let text = "objid,RA_ICRS,DE_ICRS,e_RA_ICRS,e_DE_ICRS,pmRA,pmDE,Plx,Gmag\n\
+                17,92.2250000,24.3330000,0.05,0.06,1.5,-2.5,0.9,14.25\n\
+                18,92.2260000,24.3340000,,,,,,15.5\n";
+    let p = write(dir.path(), "refcat.csv", text);
+    let params = Params {
+        data_release: Some(DataRelease::Dr3),
+        five_or_six_param_only: false,
+        ..Params::default()
+    };
+    let cat = read(&p, &params).unwrap();
+    assert_eq!(cat.stars.len(), 2);
+    let s = &cat.stars[0];
+    assert_eq!((s.source_id, s.ra_deg, s.dec_deg), (17, 92.225, 24.333));
+    assert_eq!((s.ra_error_mas, s.dec_error_mas), (Some(0.05), Some(0.06)));
+    assert_eq!(
+        (s.pmra_mas_yr, s.pmdec_mas_yr, s.parallax_mas, s.g_mag),
+        (Some(1.5), Some(-2.5), Some(0.9), Some(14.25))
+    );
+    assert_eq!(s.ref_epoch_jyear, 2016.0);
+    assert!(cat.stars[1].no_pm());
+    // Without an epoch anywhere, reading fails and says what to set.
+    let msg = read(&p, &Params::default()).unwrap_err().to_string();
+    assert!(
+        msg.contains("refcat.csv") && msg.contains("data_release"),
+        "{msg}"
+    );
+
+    // Arbitrary names through the mapping, e.g. from the pipeline file.
+    let text = "ID,RAdeg,DEdeg,pmx,pmy,mag,ep\n5,10.0,-5.0,3.0,4.0,12.0,2015.5\n";
+    let p = write(dir.path(), "other.csv", text);
+    let toml_text = r#"
+        five_or_six_param_only = false
+        columns = { source_id = "ID", ra = "RAdeg", dec = "DEdeg", pmra = "pmx", pmdec = "pmy", g_mag = "mag", ref_epoch = "ep" }
+    "#;
+    let params: Params = toml::from_str(toml_text).unwrap();
+    let cat = read(&p, &params).unwrap();
+    let s = &cat.stars[0];
+    assert_eq!(
+        (s.source_id, s.ra_deg, s.dec_deg, s.ref_epoch_jyear),
+        (5, 10.0, -5.0, 2015.5)
+    );
+    assert_eq!(
+        (s.pmra_mas_yr, s.pmdec_mas_yr, s.g_mag),
+        (Some(3.0), Some(4.0), Some(12.0))
+    );
+    // A mapped name that is not in the file is an error naming the file and the column.
+    let bad: Params = toml::from_str("columns = { ra = \"RA_J2000\" }").unwrap();
+    let msg = read(&p, &bad).unwrap_err().to_string();
+    assert!(
+        msg.contains("other.csv") && msg.contains("RA_J2000"),
+        "{msg}"
+    );
+    // Unknown keys are refused.
+    assert!(toml::from_str::<Params>("g_mx = 3").is_err());
+    assert!(toml::from_str::<Params>("columns = { Ra = \"x\" }").is_err());
+    assert!(toml::from_str::<Params>("no_pm = \"ignore\"").is_err());
+    let p: Params =
+        toml::from_str("no_pm = \"drop\"\ndata_release = \"edr3\"\nformat = \"votable\"").unwrap();
+    assert_eq!(
+        (p.no_pm, p.data_release, p.format),
+        (NoPmPolicy::Drop, Some(DataRelease::Edr3), Format::Votable)
+    );
+}
+
+#[test]
+fn malformed_files_name_the_file_row_and_column() {
+    let dir = tempfile::tempdir().unwrap();
+    let head = "source_id,ref_epoch,ra,dec,pmra,pmdec,phot_g_mean_mag\n";
+    let good = "1,2016.0,10.0,20.0,1.0,2.0,15.0\n";
+    // Row 3 has a field too few.
+    let p = write(
+        dir.path(),
+        "short_row.csv",
+        &format!("{head}{good}{good}2,2016.0,10.0,20.0,1.0,2.0\n"),
+    );
+    let msg = read(&p, &Params::default()).unwrap_err().to_string();
+    assert!(
+        msg.contains("short_row.csv") && msg.contains("line 4") && msg.contains("data row 3"),
+        "{msg}"
+    );
+    // A non-number in pmdec on data row 2.
+    let p = write(
+        dir.path(),
+        "bad_value.csv",
+        &format!("{head}{good}3,2016.0,10.0,20.0,1.0,abc,15.0\n"),
+    );
+    let msg = read(&p, &Params::default()).unwrap_err().to_string();
+    assert!(
+        msg.contains("bad_value.csv")
+            && msg.contains("data row 2")
+            && msg.contains("'pmdec'")
+            && msg.contains("abc"),
+        "{msg}"
+    );
+    // A null position.
+    let p = write(
+        dir.path(),
+        "null_ra.csv",
+        &format!("{head}4,2016.0,,20.0,1.0,2.0,15.0\n"),
+    );
+    let msg = read(&p, &Params::default()).unwrap_err().to_string();
+    assert!(
+        msg.contains("null_ra.csv") && msg.contains("data row 1") && msg.contains("'ra'"),
+        "{msg}"
+    );
+    // A missing required column.
+    let p = write(dir.path(), "no_dec.csv", "source_id,ra\n1,2\n");
+    let msg = read(&p, &Params::default()).unwrap_err().to_string();
+    assert!(msg.contains("no_dec.csv") && msg.contains("dec"), "{msg}");
+    // ECSV: a header row that does not repeat the declared columns, and a float source_id.
+    let ecsv = "# %ECSV 1.0\n# ---\n# delimiter: ','\n# datatype:\n# - {name: source_id, datatype: int64}\n\
+                # - {name: ra, unit: deg, datatype: float64}\n# - {name: dec, unit: deg, datatype: float64}\n\
+                # - {name: ref_epoch, unit: yr, datatype: float64}\n";
+    let p = write(
+        dir.path(),
+        "h.ecsv",
+        &format!("{ecsv}source_id,ra,decl,ref_epoch\n1,2,3,2016\n"),
+    );
+    let msg = read(&p, &all_rows()).unwrap_err().to_string();
+    assert!(msg.contains("h.ecsv") && msg.contains("line 9"), "{msg}");
+    let p = write(
+        dir.path(),
+        "r.ecsv",
+        &format!("{ecsv}source_id,ra,dec,ref_epoch\n1,2,3,2016\n1,2,x,2016\n"),
+    );
+    let msg = read(&p, &all_rows()).unwrap_err().to_string();
+    assert!(
+        msg.contains("r.ecsv") && msg.contains("line 11 (data row 2)") && msg.contains("'dec'"),
+        "{msg}"
+    );
+    let p = write(
+        dir.path(),
+        "f.ecsv",
+        &format!(
+            "{}source_id,ra,dec,ref_epoch\n",
+            ecsv.replace("source_id, datatype: int64", "source_id, datatype: float64")
+        ),
+    );
+    let msg = read(&p, &all_rows()).unwrap_err().to_string();
+    assert!(
+        msg.contains("f.ecsv") && msg.contains("floating point"),
+        "{msg}"
+    );
+    // A unit that is not what the column should hold.
+    let p = write(
+        dir.path(),
+        "u.ecsv",
+        &format!(
+            "{}source_id,ra,dec,ref_epoch\n",
+            ecsv.replace("name: ra, unit: deg", "name: ra, unit: h")
+        ),
+    );
+    let msg = read(&p, &all_rows()).unwrap_err().to_string();
+    assert!(msg.contains("u.ecsv") && msg.contains("unit 'h'"), "{msg}");
+    // VOTable TABLEDATA with a missing TD in row 2.
+    let vot = "<VOTABLE><RESOURCE><TABLE><FIELD name=\"source_id\" datatype=\"long\"/>\
+               <FIELD name=\"ra\" datatype=\"double\"/><FIELD name=\"dec\" datatype=\"double\"/>\
+               <FIELD name=\"ref_epoch\" datatype=\"double\"/><DATA><TABLEDATA>\n\
+               <TR><TD>1</TD><TD>2</TD><TD>3</TD><TD>2016</TD></TR>\n\
+               <TR><TD>1</TD><TD>2</TD><TD>2016</TD></TR>\n</TABLEDATA></DATA></TABLE></RESOURCE></VOTABLE>";
+    let p = write(dir.path(), "t.vot", vot);
+    let msg = read(&p, &all_rows()).unwrap_err().to_string();
+    assert!(
+        msg.contains("t.vot")
+            && msg.contains("TABLEDATA row 2 (line 3)")
+            && msg.contains("3 TD cells"),
+        "{msg}"
+    );
+    // Not a FITS file, but named like one.
+    let p = write(dir.path(), "x.fits", "hello");
+    let msg = read(&p, &all_rows()).unwrap_err().to_string();
+    assert!(msg.contains("x.fits"), "{msg}");
+    // A missing file.
+    let msg = read(&dir.path().join("absent.csv"), &all_rows())
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("absent.csv"), "{msg}");
+}
+
+#[test]
+fn format_detection_by_extension_and_content() {
+    let dir = tempfile::tempdir().unwrap();
+    let ecsv = std::fs::read_to_string(
+        real_data().join("gaia_format_samples_astroquery/1712337806100O-result.ecsv"),
+    )
+    .unwrap();
+    // ECSV saved as .csv, and with no extension at all.
+    for name in ["saved_as.csv", "noext"] {
+        let p = write(dir.path(), name, &ecsv);
+        assert_eq!(read(&p, &all_rows()).unwrap().stars.len(), 5, "{name}");
+    }
+    let vot = std::fs::read_to_string(
+        real_data().join("gaia_format_samples_astroquery/1710099405832VAL-result.vot"),
+    )
+    .unwrap();
+    let p = write(dir.path(), "votable_no_ext", &vot);
+    assert_eq!(read(&p, &all_rows()).unwrap().stars.len(), 2);
+    let fits = real_data().join("legacysurvey_decam_cutout_gaia_dr2/chunk-05611.fits");
+    let p = dir.path().join("chunk.dat");
+    std::fs::copy(&fits, &p).unwrap();
+    assert_eq!(read(&p, &all_rows()).unwrap().stars.len(), 10);
+}
+
+#[test]
+fn epoch_propagation_and_projection_of_a_catalogue() {
+    let dir = tempfile::tempdir().unwrap();
+    // Star 1 moves 100 mas/yr north; star 2 has no proper motion; star 3 is at the other side of the sky.
+    let text = "source_id,ref_epoch,ra,dec,pmra,pmdec\n\
+                1,2015.5,92.225,24.333,0.0,100.0\n\
+                2,2015.5,92.235,24.333,,\n\
+                3,2015.5,272.225,-24.333,0.0,0.0\n";
+    let p = write(dir.path(), "m.csv", text);
+    let cat = read(&p, &all_rows()).unwrap();
+    assert_eq!(cat.ref_epoch_jyear, Some(2015.5));
+    let pos = cat.at_epoch(2011.1);
+    // dt = -4.4 yr: 440 mas south.
+    assert!((pos[0].1 - (24.333 - 0.44 / 3600.0)).abs() < 1e-12);
+    assert!((pos[0].0 - 92.225).abs() < 1e-12);
+    assert_eq!(pos[1], (92.235, 24.333));
+    let (a0, d0) = (92.225_f64.to_radians(), 24.333_f64.to_radians());
+    let xy = cat.project(a0, d0, 2011.1);
+    let mas = propagate::MAS_TO_RAD;
+    assert!(
+        xy[0].0.abs() < 1e-15 && (xy[0].1 / mas + 440.0).abs() < 1e-6,
+        "{:?}",
+        xy[0]
+    );
+    // 0.01 deg of RA at dec 24.333: xi = 36000 mas * cos(dec) to first order.
+    assert!((xy[1].0 / mas - 36000.0 * 24.333_f64.to_radians().cos()).abs() < 0.1);
+    assert!(xy[2].0.is_nan() && xy[2].1.is_nan());
+}
