@@ -23,6 +23,7 @@ pub mod projection;
 pub mod propagate;
 mod table;
 mod votable;
+mod write;
 mod xml;
 
 use std::path::{Path, PathBuf};
@@ -31,6 +32,7 @@ pub use error::Error;
 pub use kdtree::{KdTree, Neighbour};
 pub use params::{ColumnMap, DataRelease, Format, NoPmPolicy, Params};
 pub use table::ReadStats;
+pub use write::{GAIA_CSV_COLUMNS, write_gaia_csv};
 
 /// One reference star as the catalogue gives it, at its own reference epoch.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
