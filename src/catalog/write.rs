@@ -72,8 +72,8 @@ mod tests {
         let stars = vec![
             CatalogStar {
                 source_id: 3094913473122795264,
-                ra_deg: 92.225_123_456_789_01,
-                dec_deg: 24.333_000_000_000_1,
+                ra_deg: 92.225_123_456_789,
+                dec_deg: 24.333_000_000_001,
                 ra_error_mas: Some(0.0206857),
                 dec_error_mas: Some(0.1),
                 pmra_mas_yr: Some(-1.0 / 3.0),
