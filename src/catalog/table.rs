@@ -75,7 +75,7 @@ impl Field {
             Field::Pmra => &["pmra"],
             Field::Pmdec => &["pmdec", "pmde"],
             Field::Parallax => &["parallax", "plx"],
-            Field::GMag => &["phot_g_mean_mag", "gmag", "g"],
+            Field::GMag => &["phot_g_mean_mag", "=Gmag", "=GMAG"],
             Field::RefEpoch => &["ref_epoch", "epoch"],
             Field::ParamsSolved => &["astrometric_params_solved", "solved"],
             Field::Ruwe => &["ruwe"],
@@ -202,10 +202,27 @@ impl Layout {
         let mut column = [None; N_FIELDS];
         let mut scale = [1.0; N_FIELDS];
         let mut names: [String; N_FIELDS] = Default::default();
-        let find = |name: &str| {
-            columns
+        // An exact match wins; otherwise a unique case-insensitive one. A candidate written "=Name" must
+        // match exactly (Gmag is Gaia G in VizieR tables, gmag is often Pan-STARRS g).
+        let find = |name: &str| -> Option<usize> {
+            let (name, exact_only) = match name.strip_prefix('=') {
+                Some(n) => (n, true),
+                None => (name.trim(), false),
+            };
+            if let Some(i) = columns.iter().position(|c| c.name.trim() == name) {
+                return Some(i);
+            }
+            if exact_only {
+                return None;
+            }
+            let mut ci = columns
                 .iter()
-                .position(|c| c.name.trim().eq_ignore_ascii_case(name.trim()))
+                .enumerate()
+                .filter(|(_, c)| c.name.trim().eq_ignore_ascii_case(name));
+            match (ci.next(), ci.next()) {
+                (Some((i, _)), None) => Some(i),
+                _ => None,
+            }
         };
         for f in FIELDS {
             let found = match f.mapped(map) {

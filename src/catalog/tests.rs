@@ -409,6 +409,19 @@ fn refcat_like_columns_and_the_column_map() {
     );
     assert_eq!(s.ref_epoch_jyear, 2016.0);
     assert!(cat.stars[1].no_pm());
+    // Gaia G is "Gmag"; a lower-case "gmag" (Pan-STARRS g in RefCat2-like tables) is not taken for it.
+    let p2 = write(
+        dir.path(),
+        "ps1.csv",
+        "objid,RA_ICRS,DE_ICRS,gmag,Gmag\n1,1.0,2.0,17.5,16.25\n",
+    );
+    assert_eq!(read(&p2, &params).unwrap().stars[0].g_mag, Some(16.25));
+    let p2 = write(
+        dir.path(),
+        "ps1only.csv",
+        "objid,RA_ICRS,DE_ICRS,gmag\n1,1.0,2.0,17.5\n",
+    );
+    assert_eq!(read(&p2, &params).unwrap().stars[0].g_mag, None);
     // Without an epoch anywhere, reading fails and says what to set.
     let msg = read(&p, &Params::default()).unwrap_err().to_string();
     assert!(
