@@ -189,8 +189,9 @@ fn check_card(c: &Card) -> Result<(), String> {
             "keyword {key:?}: only A-Z, 0-9, '-' and '_' are allowed"
         ));
     }
-    if key.len() > 8 {
-        return Err(format!("keyword {key:?} is longer than 8 characters"));
+    // Longer keys are written with the HIERARCH convention, as cfitsio and astropy read them.
+    if key.len() > 60 {
+        return Err(format!("keyword {key:?} is too long for a card"));
     }
     if is_structural(key) || matches!(key, "COMMENT" | "HISTORY" | "CONTINUE") {
         return Err(format!(
@@ -482,6 +483,8 @@ impl Fits {
         let c = c_path(path)?;
         let mut ptr = ptr::null_mut();
         let mut status = 0;
+        // Stale messages from earlier calls would otherwise show up as this file's detail.
+        unsafe { sys::ffcmsg() };
         unsafe { sys::ffdkopn(&mut ptr, c.as_ptr(), sys::READONLY as c_int, &mut status) };
         let f = Fits {
             ptr,
@@ -792,7 +795,11 @@ fn float_record(key: &str, v: f64, comment: &str) -> String {
         };
         s = format!("{m}E{}", &e[1..]);
     }
-    let mut rec = format!("{key:<8}= {s:>20}");
+    let mut rec = if key.len() > 8 {
+        format!("HIERARCH {key} = {s}")
+    } else {
+        format!("{key:<8}= {s:>20}")
+    };
     if !comment.is_empty() {
         rec.push_str(" / ");
         rec.push_str(comment);
@@ -832,7 +839,7 @@ fn translate(path: &Path, op: &str, status: c_int) -> ImageError {
     let detail = msgs
         .into_iter()
         .find(|s| !s.trim().is_empty())
-        .map(|s| format!("{text}: {}", s.trim()))
+        .map(|s| format!("{text}: {}", s.trim().trim_end_matches(':')))
         .unwrap_or(text.clone());
     let path = path.to_path_buf();
     match status as u32 {

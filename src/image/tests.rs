@@ -285,6 +285,7 @@ fn truncated_file_is_an_error_naming_the_file() {
         std::fs::write(&path, &bytes[..cut]).unwrap();
         let e = read_image(&path, None).unwrap_err();
         let s = e.to_string();
+        eprintln!("cut at {cut}: {s}");
         assert!(s.contains("cut.fits"), "{s}");
         assert!(
             s.contains("truncated") || s.contains("not a FITS"),

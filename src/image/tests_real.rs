@@ -306,3 +306,123 @@ fn m13_frames_metadata() {
         assert_eq!(f.header.get_i64("PEDESTAL"), Some(-500));
     }
 }
+
+/// astropy 8.0.3 `WCS(header).all_pix2world(x, y, 0)` for the synthetic TAN-SIP header at the
+/// end of tests/reference/wcs_reference.py (its last printed block).
+const ASTROPY_SIP: &[SkyPoint] = &[
+    (0.0, 0.0, 92.29010734766506, 24.275073818590634),
+    (2047.0, 0.0, 92.15968085674594, 24.27551604163993),
+    (0.0, 2047.0, 92.28989036347163, 24.39335664186485),
+    (2047.0, 2047.0, 92.15960890982392, 24.393799037813803),
+    (1023.5, 999.25, 92.225, 24.333),
+    (300.7, 1800.2, 92.27091950824608, 24.379200389663),
+];
+
+#[test]
+fn sip_wcs_agrees_with_astropy_and_survives_a_file() {
+    let cards = vec![
+        Card::str("CTYPE1", "RA---TAN-SIP", ""),
+        Card::str("CTYPE2", "DEC--TAN-SIP", ""),
+        Card::float("CRVAL1", 92.225, ""),
+        Card::float("CRVAL2", 24.333, ""),
+        Card::float("CRPIX1", 1024.5, ""),
+        Card::float("CRPIX2", 1000.25, ""),
+        Card::float("CD1_1", -5.8e-05, ""),
+        Card::float("CD1_2", 1.2e-07, ""),
+        Card::float("CD2_1", 2.1e-07, ""),
+        Card::float("CD2_2", 5.79e-05, ""),
+        Card::int("A_ORDER", 3, ""),
+        Card::float("A_2_0", 2.0e-06, ""),
+        Card::float("A_1_1", -1.0e-06, ""),
+        Card::float("A_0_2", 5.0e-07, ""),
+        Card::float("A_3_0", 4.0e-10, ""),
+        Card::float("A_0_3", 3.0e-09, ""),
+        Card::int("B_ORDER", 3, ""),
+        Card::float("B_2_0", -7.0e-07, ""),
+        Card::float("B_0_2", 1.5e-06, ""),
+        Card::float("B_2_1", -2.0e-09, ""),
+        Card::float("B_1_2", 1.0e-10, ""),
+        Card::int("AP_ORDER", 3, ""),
+        Card::float("AP_2_0", -2.0e-06, ""),
+        Card::float("AP_1_1", 1.0e-06, ""),
+        Card::float("AP_0_2", -5.0e-07, ""),
+        Card::int("BP_ORDER", 3, ""),
+        Card::float("BP_2_0", 7.0e-07, ""),
+        Card::float("BP_0_2", -1.5e-06, ""),
+    ];
+    let wcs = Wcs::from_header(&Header::from_cards(cards))
+        .unwrap()
+        .unwrap();
+    // Written with to_cards into a FITS file and read back: the same WCS, bit for bit.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("plate.fits");
+    write_image(&path, &Image::filled(8, 8, 0.0), &wcs.to_cards()).unwrap();
+    let back = read_frame(&path, None, &MetaOverrides::default())
+        .unwrap()
+        .meta
+        .wcs
+        .unwrap();
+    assert_eq!(back, wcs);
+    for &(x, y, ra, dec) in ASTROPY_SIP {
+        let (r, d) = back.pixel_to_world(x, y);
+        let s = sep_mas(r, d, ra, dec);
+        assert!(
+            s < 1.0,
+            "({x}, {y}): ({r}, {d}) vs astropy ({ra}, {dec}): {s} mas"
+        );
+        let (xb, yb) = back.world_to_pixel(ra, dec);
+        assert!(
+            (xb - x).hypot(yb - y) < 1e-5,
+            "inverse ({x}, {y}) -> ({xb}, {yb})"
+        );
+    }
+}
+
+#[test]
+fn frames_read_in_parallel_match_serial_reads() {
+    let names: Vec<String> = (1..=5)
+        .map(|k| format!("m13_amateur_5frames_astropy_data/M13_blue_000{k}.fits"))
+        .collect();
+    let serial: Vec<Image> = names
+        .iter()
+        .map(|n| read_image(&real(n), None).unwrap().0)
+        .collect();
+    let parallel: Vec<Image> = std::thread::scope(|s| {
+        let handles: Vec<_> = names
+            .iter()
+            .map(|n| s.spawn(move || read_image(&real(n), None).unwrap().0))
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(serial == parallel);
+}
+
+#[test]
+fn a_real_header_survives_a_write() {
+    let src = real("legacysurvey_decam_cutout_gaia_dr2/c4d_171113_060340_ooi_r_ls9.N6.fits");
+    let (img, h) = read_image(&src, None).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("copy.fits");
+    // Dequantized Rice pixels are doubles that float32 cannot hold: write BITPIX -64.
+    let opts = WriteOptions {
+        bitpix: Bitpix::F64,
+        ..Default::default()
+    };
+    write_image_with(&path, &img, h.cards(), &opts).unwrap();
+    let (img2, h2) = read_image(&path, None).unwrap();
+    assert!(img == img2, "pixels differ");
+    assert_eq!(h.cards().len(), h2.cards().len());
+    for (a, b) in h.cards().iter().zip(h2.cards()) {
+        assert_eq!((&a.key, &a.value), (&b.key, &b.value));
+    }
+    assert_eq!(
+        h2.get_str("TIME_RECORDED"),
+        Some("2017-11-13T06:04:46.304193")
+    );
+    let m1 =
+        FrameMeta::from_header(&src, img.width, img.height, &h, &MetaOverrides::default()).unwrap();
+    let m2 = read_frame(&path, None, &MetaOverrides::default())
+        .unwrap()
+        .meta;
+    assert_eq!(FrameMeta { path: src, ..m2 }, m1);
+}

@@ -40,3 +40,27 @@ for name, hdu in files:
     for xi, yi, r, d in zip(x, y, ra, dec):
         print(f"        ({float(xi)!r}, {float(yi)!r}, {float(r)!r}, {float(d)!r}),")
     print("    ]),")
+
+# A synthetic TAN-SIP WCS (order-3 A/B, order-3 AP/BP), the kind the plate stage writes; the same
+# numbers are in sip_wcs_agrees_with_astropy (src/image/tests_real.rs).
+sip = {
+    "CTYPE1": "RA---TAN-SIP", "CTYPE2": "DEC--TAN-SIP",
+    "CRVAL1": 92.225, "CRVAL2": 24.333, "CRPIX1": 1024.5, "CRPIX2": 1000.25,
+    "CD1_1": -5.8e-05, "CD1_2": 1.2e-07, "CD2_1": 2.1e-07, "CD2_2": 5.79e-05,
+    "A_ORDER": 3, "A_2_0": 2.0e-06, "A_1_1": -1.0e-06, "A_0_2": 5.0e-07, "A_3_0": 4.0e-10, "A_0_3": 3.0e-09,
+    "B_ORDER": 3, "B_2_0": -7.0e-07, "B_0_2": 1.5e-06, "B_2_1": -2.0e-09, "B_1_2": 1.0e-10,
+    "AP_ORDER": 3, "AP_2_0": -2.0e-06, "AP_1_1": 1.0e-06, "AP_0_2": -5.0e-07,
+    "BP_ORDER": 3, "BP_2_0": 7.0e-07, "BP_0_2": -1.5e-06,
+}
+h = fits.Header()
+for k, v in sip.items():
+    h[k] = v
+w = WCS(h)
+pix = [(0.0, 0.0), (2047.0, 0.0), (0.0, 2047.0), (2047.0, 2047.0), (1023.5, 999.25), (300.7, 1800.2)]
+x = np.array([p[0] for p in pix])
+y = np.array([p[1] for p in pix])
+ra, dec = w.all_pix2world(x, y, 0)
+print('    ("synthetic TAN-SIP", &[')
+for xi, yi, r, d in zip(x, y, ra, dec):
+    print(f"        ({float(xi)!r}, {float(yi)!r}, {float(r)!r}, {float(d)!r}),")
+print("    ]),")
