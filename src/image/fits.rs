@@ -132,6 +132,15 @@ pub fn write_image_with(
             opts.bscale, opts.bzero
         )));
     }
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("gz"))
+    {
+        // A plain FITS file under a .gz name would mislead every other tool.
+        return Err(bad(
+            "gzip output is not supported; use tile compression (Compression::Rice, .fz)".into(),
+        ));
+    }
     for c in cards {
         check_card(c).map_err(&bad)?;
     }

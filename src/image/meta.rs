@@ -427,6 +427,7 @@ mod tests {
     fn bad_date_names_file_key_and_value() {
         let e = meta(vec![Card::str("DATE-OBS", "2011-02-30T12:00:00", "")]).unwrap_err();
         let s = e.to_string();
+        eprintln!("{s}");
         assert!(
             s.contains("f001.fits") && s.contains("DATE-OBS") && s.contains("2011-02-30T12:00:00"),
             "{s}"

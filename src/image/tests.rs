@@ -261,7 +261,15 @@ fn writer_refuses_what_it_cannot_store() {
     assert!(e.to_string().contains("does not fit BITPIX 8"), "{e}");
     let e = write_image(&path, &big, &[Card::int("NAXIS1", 3, "")]).unwrap_err();
     assert!(e.to_string().contains("NAXIS1"), "{e}");
-    assert!(!path.exists());
+    let gz = dir.path().join("x.fits.gz");
+    let e = write_image(&gz, &big, &[]).unwrap_err();
+    assert!(e.to_string().contains("gzip output"), "{e}");
+    assert!(!path.exists() && !gz.exists());
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "temporary files left"
+    );
 }
 
 #[test]
@@ -365,4 +373,19 @@ fn real_files_open_gzip_fpack_and_bzero() {
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     assert!((450.0..600.0).contains(&median), "median {median}");
+}
+
+#[test]
+fn a_failed_overwrite_leaves_the_old_file_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("keep.fits");
+    let good = ramp(|i, j| (i + 10 * j) as f64, &[]);
+    write_image(&path, &good, &meta_cards()).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    // Fails while converting pixels, after the temporary file has been created.
+    let big = ramp(|i, _| i as f64 * 100.0, &[]);
+    let opts = int_opts(Bitpix::U8, 0.0, 1.0, None);
+    assert!(write_image_with(&path, &big, &[], &opts).is_err());
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
 }
