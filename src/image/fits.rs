@@ -438,10 +438,7 @@ pub fn read_image(path: &Path, hdu: Option<HduSelector>) -> Result<(Image, Heade
             if *i >= nhdu as usize {
                 return Err(ImageError::HduNotFound {
                     path: path.to_path_buf(),
-                    hdu: format!(
-                        "{} (the file has {nhdu})",
-                        hdu.clone().unwrap_or(HduSelector::Index(0))
-                    ),
+                    hdu: format!("#{i} (the file has {nhdu})"),
                 });
             }
             *i as c_int + 1
@@ -665,9 +662,9 @@ impl Fits {
         let mut bitpix = 0;
         unsafe { sys::ffgidt(self.ptr, &mut bitpix, &mut status) };
         self.check(status, "reading BITPIX")?;
-        let raw = Header::from_parts(Vec::new(), records.clone(), bitpix, 0.0, 1.0, None);
+        // Scaling keywords are structural (not in `cards`), so they are taken from the records.
         let find = |key: &str| -> Option<CardValue> {
-            raw.records()
+            records
                 .iter()
                 .find(|r| r.get(..8).map(str::trim_end) == Some(key) && r.get(8..10) == Some("= "))
                 .and_then(|r| parse_value(strip_comment(&r[10..])))
