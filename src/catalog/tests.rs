@@ -633,3 +633,20 @@ fn epoch_propagation_and_projection_of_a_catalogue() {
     assert!((xy[1].0 / mas - 36000.0 * 24.333_f64.to_radians().cos()).abs() < 0.1);
     assert!(xy[2].0.is_nan() && xy[2].1.is_nan());
 }
+
+#[test]
+fn params_serialise_for_the_resolved_pipeline_file() {
+    let p = Params {
+        g_max: Some(18.0),
+        data_release: Some(DataRelease::Dr2),
+        columns: ColumnMap {
+            g_mag: Some("Gmag".into()),
+            ..ColumnMap::default()
+        },
+        ..Params::default()
+    };
+    let text = toml::to_string(&p).unwrap();
+    let back: Params = toml::from_str(&text).unwrap();
+    assert_eq!(back, p, "{text}");
+    assert_eq!(toml::from_str::<Params>("").unwrap(), Params::default());
+}
