@@ -381,10 +381,11 @@ pub(crate) struct Builder<'p> {
     pub stats: ReadStats,
 }
 
-/// The epoch for rows without their own, from the parameters and what the file declares.
+/// The epoch for rows without their own, from the parameters and what the file says.
 ///
-/// `declared` is the file's own statement (VOTable COOSYS epoch, a RELEASE parameter, FITS header);
-/// `inferred` is a release recognised from columns that exist only in EDR3/DR3.
+/// `declared` is the file's own statement (VOTable COOSYS epoch or RELEASE parameter); `inferred` is a
+/// release recognised from columns that exist only in EDR3/DR3. A parameter that contradicts either is an
+/// error rather than a silent choice.
 pub(crate) fn fallback_epoch(
     path: &Path,
     params: &Params,
@@ -394,17 +395,21 @@ pub(crate) fn fallback_epoch(
     let hint = params
         .ref_epoch_jyear
         .or(params.data_release.map(DataRelease::ref_epoch_jyear));
-    if let (Some(h), Some(d)) = (hint, declared)
-        && (h - d).abs() > 1e-9
-    {
-        return Err(Error::Params {
-            path: path.to_path_buf(),
-            message: format!("the parameters give epoch J{h} but the file declares J{d}"),
-        });
+    let inferred = inferred.map(DataRelease::ref_epoch_jyear);
+    for (file, how) in [
+        (declared, "declares"),
+        (inferred, "has columns of Gaia EDR3/DR3, epoch"),
+    ] {
+        if let (Some(h), Some(d)) = (hint, file)
+            && (h - d).abs() > 1e-9
+        {
+            return Err(Error::Params {
+                path: path.to_path_buf(),
+                message: format!("the parameters give epoch J{h} but the file {how} J{d}"),
+            });
+        }
     }
-    Ok(hint
-        .or(declared)
-        .or(inferred.map(DataRelease::ref_epoch_jyear)))
+    Ok(hint.or(declared).or(inferred))
 }
 
 /// A release recognised from columns that exist only in Gaia EDR3/DR3 `gaia_source` (all at J2016.0).

@@ -68,6 +68,21 @@ fn m67_dr3_archive_csv() {
     assert_eq!(cat5.stars.len(), 9_131);
     assert_eq!(cat5.stats.dropped_solution, 10_718 - 9_131);
     assert!(cat5.stars.iter().all(|s| !s.no_pm()));
+    // Saying DR2 for a file with DR3-only columns is refused; DR3 is accepted.
+    let dr2 = Params {
+        data_release: Some(DataRelease::Dr2),
+        ..Params::default()
+    };
+    let msg = read(&path, &dr2).unwrap_err().to_string();
+    assert!(
+        msg.contains("NGC2682_M67-result.csv") && msg.contains("J2015.5"),
+        "{msg}"
+    );
+    let dr3 = Params {
+        data_release: Some(DataRelease::Dr3),
+        ..Params::default()
+    };
+    assert_eq!(read(&path, &dr3).unwrap().stars.len(), 9_131);
 }
 
 #[test]
