@@ -68,6 +68,21 @@ fn m67_dr3_archive_csv() {
     assert_eq!(cat5.stars.len(), 9_131);
     assert_eq!(cat5.stats.dropped_solution, 10_718 - 9_131);
     assert!(cat5.stars.iter().all(|s| !s.no_pm()));
+    // Saying DR2 for a file with DR3-only columns is refused; DR3 is accepted.
+    let dr2 = Params {
+        data_release: Some(DataRelease::Dr2),
+        ..Params::default()
+    };
+    let msg = read(&path, &dr2).unwrap_err().to_string();
+    assert!(
+        msg.contains("NGC2682_M67-result.csv") && msg.contains("J2015.5"),
+        "{msg}"
+    );
+    let dr3 = Params {
+        data_release: Some(DataRelease::Dr3),
+        ..Params::default()
+    };
+    assert_eq!(read(&path, &dr3).unwrap().stars.len(), 9_131);
 }
 
 #[test]
@@ -632,4 +647,21 @@ fn epoch_propagation_and_projection_of_a_catalogue() {
     // 0.01 deg of RA at dec 24.333: xi = 36000 mas * cos(dec) to first order.
     assert!((xy[1].0 / mas - 36000.0 * 24.333_f64.to_radians().cos()).abs() < 0.1);
     assert!(xy[2].0.is_nan() && xy[2].1.is_nan());
+}
+
+#[test]
+fn params_serialise_for_the_resolved_pipeline_file() {
+    let p = Params {
+        g_max: Some(18.0),
+        data_release: Some(DataRelease::Dr2),
+        columns: ColumnMap {
+            g_mag: Some("Gmag".into()),
+            ..ColumnMap::default()
+        },
+        ..Params::default()
+    };
+    let text = toml::to_string(&p).unwrap();
+    let back: Params = toml::from_str(&text).unwrap();
+    assert_eq!(back, p, "{text}");
+    assert_eq!(toml::from_str::<Params>("").unwrap(), Params::default());
 }
