@@ -16,6 +16,9 @@ pub struct PipelineFile {
     pub input: InputSection,
     #[serde(default)]
     pub instrument: InstrumentSection,
+    /// `[catalog]`: reading and filtering the reference catalogue.
+    #[serde(default)]
+    pub catalog: crate::catalog::Params,
     #[serde(default, rename = "stage")]
     pub stages: Vec<Stage>,
     #[serde(default)]
@@ -78,6 +81,15 @@ pub enum HduKey {
     Name(String),
 }
 
+impl HduKey {
+    pub fn selector(&self) -> crate::image::HduSelector {
+        match self {
+            HduKey::Index(i) => crate::image::HduSelector::Index(*i),
+            HduKey::Name(n) => crate::image::HduSelector::Name(n.clone()),
+        }
+    }
+}
+
 /// An angle given in degrees or as a sexagesimal string ("06:08:54.0", "+24 20 00").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
@@ -129,6 +141,10 @@ impl Default for OutputSection {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "stage", rename_all = "snake_case")]
 pub enum Stage {
+    Detect(crate::detect::Params),
+    Center(crate::center::Params),
+    Match(crate::crossmatch::Params),
+    Plate(crate::plate::Params),
     Premium(crate::premium::Params),
 }
 
@@ -136,18 +152,32 @@ impl Stage {
     /// The stage's name as written in the file.
     pub fn name(&self) -> &'static str {
         match self {
+            Stage::Detect(_) => "detect",
+            Stage::Center(_) => "center",
+            Stage::Match(_) => "match",
+            Stage::Plate(_) => "plate",
             Stage::Premium(_) => "premium",
         }
     }
 
     /// One of each stage with its defaults (for documentation and its test).
     pub fn defaults() -> Vec<Stage> {
-        vec![Stage::Premium(Default::default())]
+        vec![
+            Stage::Detect(Default::default()),
+            Stage::Center(Default::default()),
+            Stage::Match(Default::default()),
+            Stage::Plate(Default::default()),
+            Stage::Premium(Default::default()),
+        ]
     }
 
     /// Range checks of the stage's own parameters.
     pub fn validate(&self, _file: &PipelineFile) -> Result<(), String> {
         match self {
+            Stage::Detect(p) => p.validate().map_err(|e| e.to_string()),
+            Stage::Center(p) => p.validate().map_err(|e| e.to_string()),
+            Stage::Match(p) => p.validate().map_err(|e| e.to_string()),
+            Stage::Plate(p) => p.validate().map_err(|e| e.to_string()),
             Stage::Premium(p) => p.validate(),
         }
     }

@@ -6,12 +6,16 @@
 pub mod cli;
 pub mod compare;
 pub mod config;
+pub mod context;
 pub mod describe;
 pub mod error;
 pub mod frames;
+pub mod job;
 pub mod keys;
 pub mod log;
+pub mod methods;
 pub mod products;
+pub mod progress;
 pub mod rows;
 pub mod runner;
 pub mod validate;

@@ -26,11 +26,28 @@ pub struct CenterRow {
     pub chi2_reduced: f64,
     pub snr: f64,
     pub crlb_px: f64,
+    /// Measured position through the method's plate (NaN without one).
+    pub ra: f64,
+    pub dec: f64,
 }
 
 pub const CENTER_COLUMNS: &[&str] = &[
-    "frame", "star", "method", "x", "y", "flux", "background", "flags", "x_err", "y_err", "fwhm_px",
-    "chi2_reduced", "snr", "crlb_px",
+    "frame",
+    "star",
+    "method",
+    "x",
+    "y",
+    "flux",
+    "background",
+    "flags",
+    "x_err",
+    "y_err",
+    "fwhm_px",
+    "chi2_reduced",
+    "snr",
+    "crlb_px",
+    "ra",
+    "dec",
 ];
 
 impl CenterRow {
@@ -50,6 +67,8 @@ impl CenterRow {
             chi2_reduced: c.chi2_reduced,
             snr: c.snr,
             crlb_px: c.crlb_px,
+            ra: f64::NAN,
+            dec: f64::NAN,
         }
     }
 }
@@ -73,8 +92,20 @@ pub struct AstrometryRow {
 }
 
 pub const ASTROMETRY_COLUMNS: &[&str] = &[
-    "frame", "star", "method", "source_id", "x", "y", "g", "ra", "dec", "dxi_mas", "deta_mas", "used",
-    "mag_inst", "flags",
+    "frame",
+    "star",
+    "method",
+    "source_id",
+    "x",
+    "y",
+    "g",
+    "ra",
+    "dec",
+    "dxi_mas",
+    "deta_mas",
+    "used",
+    "mag_inst",
+    "flags",
 ];
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -95,8 +126,19 @@ pub struct PlateRow {
 }
 
 pub const PLATE_COLUMNS: &[&str] = &[
-    "frame", "method", "order", "magnitude_term", "n_used", "n_rejected", "rms_xi_mas", "rms_eta_mas",
-    "requested_order", "n_matched", "epoch_jyear", "tangent_ra", "tangent_dec",
+    "frame",
+    "method",
+    "order",
+    "magnitude_term",
+    "n_used",
+    "n_rejected",
+    "rms_xi_mas",
+    "rms_eta_mas",
+    "requested_order",
+    "n_matched",
+    "epoch_jyear",
+    "tangent_ra",
+    "tangent_dec",
 ];
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -112,6 +154,12 @@ pub struct PremiumRow {
 }
 
 pub const PREMIUM_COLUMNS: &[&str] = &[
-    "method", "sep_lo_arcsec", "sep_hi_arcsec", "n_pairs", "std_mas", "mean_mas", "std_xi_mas",
+    "method",
+    "sep_lo_arcsec",
+    "sep_hi_arcsec",
+    "n_pairs",
+    "std_mas",
+    "mean_mas",
+    "std_xi_mas",
     "std_eta_mas",
 ];

@@ -1,10 +1,18 @@
 //! Runs a validated pipeline file: run-level stages (simulate, premium) around one parallel pass
 //! over the frames for the per-frame stages.
 
+use std::collections::HashMap;
 use std::path::Path;
 
-use super::log::RunLog;
+use rayon::prelude::*;
+
+use super::config::{OnFrameError, Stage};
+use super::frames::{self, FrameInput};
+use super::job::{self, FrameResult, Plan};
+use super::log::{FrameLog, RunLog};
+use super::rows::{ASTROMETRY_COLUMNS, CENTER_COLUMNS, PLATE_COLUMNS, PREMIUM_COLUMNS, PremiumRow};
 use super::{PipelineError, PipelineFile, products};
+use crate::{catalog, premium};
 
 /// Runs `file` with outputs in `out`.
 pub fn run(file: &PipelineFile, out: &Path, threads: Option<usize>) -> Result<(), PipelineError> {
@@ -31,12 +39,240 @@ pub fn run(file: &PipelineFile, out: &Path, threads: Option<usize>) -> Result<()
         stage: "run".into(),
         message: format!("cannot start {threads:?} threads: {e}"),
     })?;
-    pool.install(|| execute(file, out, &log))
+    let result = pool.install(|| execute(file, out, &log));
+    if let Err(e) = &result {
+        let _ = log.line(format!("failed: {e}"));
+    }
+    result
 }
 
-fn execute(file: &PipelineFile, _out: &Path, log: &RunLog) -> Result<(), PipelineError> {
-    for stage in &file.stages {
-        log.line(format!("stage {}", stage.name()))?;
+fn stage_err(stage: &str, e: impl std::fmt::Display) -> PipelineError {
+    PipelineError::Stage {
+        stage: stage.into(),
+        message: e.to_string(),
+    }
+}
+
+fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), PipelineError> {
+    let inputs = if file.input.frames.is_empty() {
+        Vec::new()
+    } else {
+        frames::expand(file)?
+    };
+    let catalog_path = file.input.catalog.as_ref().map(|c| file.resolve(c));
+    let find = |name: &str| file.stages.iter().find(|s| s.name() == name);
+
+    // SIMULATE-BLOCK
+    let plan_detect = match find("detect") {
+        Some(Stage::Detect(p)) => Some(p),
+        _ => None,
+    };
+    let plan_center = match find("center") {
+        Some(Stage::Center(p)) => Some(p),
+        _ => None,
+    };
+    let plan_match = match find("match") {
+        Some(Stage::Match(p)) => Some(p),
+        _ => None,
+    };
+    let plan_plate = match find("plate") {
+        Some(Stage::Plate(p)) => Some(p),
+        _ => None,
+    };
+    let catalog = match (plan_match, &catalog_path) {
+        (Some(_), Some(path)) => {
+            let c = catalog::read(path, &file.catalog).map_err(|e| stage_err("match", e))?;
+            log.line(format!(
+                "catalogue {}: {} stars",
+                path.display(),
+                c.stars.len()
+            ))?;
+            Some(c)
+        }
+        _ => None,
+    };
+    if plan_detect.is_none() {
+        return Ok(());
+    }
+    let plan = Plan {
+        file,
+        detect: plan_detect,
+        center: plan_center,
+        matching: plan_match,
+        plate: plan_plate,
+        catalog: catalog.as_ref(),
+        parts_dir: out.join("frames"),
+    };
+    let results = run_frames(&plan, &inputs, file.run.on_frame_error, log)?;
+    write_products(out, &results)?;
+    if let Some(Stage::Premium(p)) = find("premium") {
+        run_premium(out, &inputs, &results, catalog.as_ref(), p, log)?;
+    }
+    let failed = results.iter().filter(|r| r.is_none()).count();
+    log.line(format!(
+        "done: {} frames reduced, {failed} failed",
+        results.len() - failed
+    ))?;
+    Ok(())
+}
+
+/// The per-frame pass, in parallel; results in frame order (None for a failed frame).
+fn run_frames(
+    plan: &Plan,
+    inputs: &[FrameInput],
+    policy: OnFrameError,
+    log: &RunLog,
+) -> Result<Vec<Option<FrameResult>>, PipelineError> {
+    let progress = super::progress::Progress::new(inputs.len());
+    let outcomes: Vec<(FrameLog, Result<FrameResult, PipelineError>)> = inputs
+        .par_iter()
+        .map(|f| {
+            let mut flog = FrameLog::default();
+            let r = job::process(plan, f, &mut flog);
+            progress.done(&f.name, r.is_ok());
+            (flog, r)
+        })
+        .collect();
+    progress.finish();
+    let mut results = Vec::with_capacity(inputs.len());
+    let mut failures = Vec::new();
+    for (f, (flog, r)) in inputs.iter().zip(outcomes) {
+        log.frame(&f.name, &flog)?;
+        match r {
+            Ok(res) => results.push(Some(res)),
+            Err(e) => {
+                log.warn(format!("failed: {e}"))?;
+                failures.push(e.to_string());
+                results.push(None);
+            }
+        }
+    }
+    if !failures.is_empty() && (policy == OnFrameError::Fail || failures.len() == inputs.len()) {
+        return Err(PipelineError::FramesFailed {
+            failed: failures.len(),
+            total: inputs.len(),
+            first: failures[0].clone(),
+        });
+    }
+    Ok(results)
+}
+
+fn write_products(out: &Path, results: &[Option<FrameResult>]) -> Result<(), PipelineError> {
+    let ok = || results.iter().flatten();
+    let centers: Vec<_> = ok().flat_map(|r| r.centers.iter()).collect();
+    products::write_csv(&out.join("centers.csv"), CENTER_COLUMNS, &centers)?;
+    if ok().any(|r| !r.plates.is_empty()) {
+        let astrometry: Vec<_> = ok().flat_map(|r| r.astrometry.iter()).collect();
+        let plates: Vec<_> = ok().flat_map(|r| r.plates.iter()).collect();
+        products::write_csv(&out.join("astrometry.csv"), ASTROMETRY_COLUMNS, &astrometry)?;
+        products::write_csv(&out.join("plates.csv"), PLATE_COLUMNS, &plates)?;
     }
     Ok(())
+}
+
+fn run_premium(
+    out: &Path,
+    inputs: &[FrameInput],
+    results: &[Option<FrameResult>],
+    catalog: Option<&catalog::Catalog>,
+    params: &premium::Params,
+    log: &RunLog,
+) -> Result<(), PipelineError> {
+    let catalog = catalog.ok_or_else(|| stage_err("premium", "no catalogue"))?;
+    let epochs: Vec<f64> = results
+        .iter()
+        .flatten()
+        .filter_map(|r| r.epoch_jyear)
+        .collect();
+    if epochs.is_empty() {
+        return Err(stage_err("premium", "no frame has an observation epoch"));
+    }
+    let mean_epoch = epochs.iter().sum::<f64>() / epochs.len() as f64;
+    let stars: HashMap<i64, premium::StarInfo> = catalog
+        .stars
+        .iter()
+        .map(|s| {
+            let (ra, dec) = s.at_epoch(mean_epoch);
+            let info = premium::StarInfo {
+                ra_deg: ra,
+                dec_deg: dec,
+                g_mag: s.g_mag.unwrap_or(f64::NAN),
+            };
+            (s.source_id, info)
+        })
+        .collect();
+    let mut methods: Vec<String> = Vec::new();
+    for r in results.iter().flatten() {
+        for p in &r.plates {
+            if !methods.contains(&p.method) {
+                methods.push(p.method.clone());
+            }
+        }
+    }
+    let mut rows = Vec::new();
+    let mut series = Vec::new();
+    for m in &methods {
+        let residuals: Vec<premium::Residual> = inputs
+            .iter()
+            .zip(results)
+            .filter_map(|(f, r)| r.as_ref().map(|r| (f.index, r)))
+            .flat_map(|(k, r)| {
+                r.astrometry
+                    .iter()
+                    .filter(|a| &a.method == m && a.used && a.flags & crate::flags::UNUSABLE == 0)
+                    .map(move |a| premium::Residual {
+                        frame: k,
+                        source_id: a.source_id,
+                        dxi_mas: a.dxi_mas,
+                        deta_mas: a.deta_mas,
+                    })
+            })
+            .collect();
+        let p = premium::run(&residuals, &stars, inputs.len(), params);
+        log.line(format!(
+            "premium: {m}: {} pairs, {} bins{}",
+            p.pairs.len(),
+            p.bins.len(),
+            match (&p.curve, p.bins.first()) {
+                (Some(c), _) => format!(
+                    ", curve S_0 {:.2} mas, S_inf {:.2} mas, s_0 {:.0}\", w {:.0}\"",
+                    c.s_0_mas, c.s_inf_mas, c.s0_arcsec, c.w_arcsec
+                ),
+                (None, Some(b)) => format!(", first bin {:.2} mas", b.median_mas),
+                _ => String::new(),
+            }
+        ))?;
+        if p.bins.is_empty() {
+            log.warn(format!(
+                "premium: {m}: no separation bin has {} pairs (stars brighter than G = {} measured on enough frames)",
+                params.min_pairs_per_bin, params.g_max
+            ))?;
+        }
+        series.push(crate::report::lines::Series {
+            label: m.clone(),
+            points: p
+                .bins
+                .iter()
+                .map(|b| (0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec), b.median_mas))
+                .collect(),
+        });
+        rows.extend(p.bins.iter().map(|b| PremiumRow {
+            method: m.clone(),
+            sep_lo_arcsec: b.sep_lo_arcsec,
+            sep_hi_arcsec: b.sep_hi_arcsec,
+            n_pairs: b.n_pairs,
+            std_mas: b.median_mas,
+            mean_mas: b.mean_mas,
+            std_xi_mas: b.median_xi_mas,
+            std_eta_mas: b.median_eta_mas,
+        }));
+    }
+    products::write_csv(&out.join("premium.csv"), PREMIUM_COLUMNS, &rows)?;
+    let labels = crate::report::lines::Labels {
+        title: "precision premium",
+        x: "pair separation (arcsec)",
+        y: "std of separation residual (mas)",
+    };
+    crate::report::lines::write(&out.join("premium"), &series, &labels)
+        .map_err(|e| stage_err("premium", e))
 }
