@@ -32,7 +32,9 @@ pub fn expand(file: &PipelineFile) -> Result<Vec<FrameInput>, PipelineError> {
             .filter(|p| p.is_file())
             .collect();
         if matches.is_empty() {
-            return Err(invalid(format!("[input] frames: {pattern:?} matches no file ({text})")));
+            return Err(invalid(format!(
+                "[input] frames: {pattern:?} matches no file ({text})"
+            )));
         }
         paths.extend(matches);
     }

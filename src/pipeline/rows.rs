@@ -29,8 +29,20 @@ pub struct CenterRow {
 }
 
 pub const CENTER_COLUMNS: &[&str] = &[
-    "frame", "star", "method", "x", "y", "flux", "background", "flags", "x_err", "y_err", "fwhm_px",
-    "chi2_reduced", "snr", "crlb_px",
+    "frame",
+    "star",
+    "method",
+    "x",
+    "y",
+    "flux",
+    "background",
+    "flags",
+    "x_err",
+    "y_err",
+    "fwhm_px",
+    "chi2_reduced",
+    "snr",
+    "crlb_px",
 ];
 
 impl CenterRow {
@@ -73,8 +85,20 @@ pub struct AstrometryRow {
 }
 
 pub const ASTROMETRY_COLUMNS: &[&str] = &[
-    "frame", "star", "method", "source_id", "x", "y", "g", "ra", "dec", "dxi_mas", "deta_mas", "used",
-    "mag_inst", "flags",
+    "frame",
+    "star",
+    "method",
+    "source_id",
+    "x",
+    "y",
+    "g",
+    "ra",
+    "dec",
+    "dxi_mas",
+    "deta_mas",
+    "used",
+    "mag_inst",
+    "flags",
 ];
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -95,8 +119,19 @@ pub struct PlateRow {
 }
 
 pub const PLATE_COLUMNS: &[&str] = &[
-    "frame", "method", "order", "magnitude_term", "n_used", "n_rejected", "rms_xi_mas", "rms_eta_mas",
-    "requested_order", "n_matched", "epoch_jyear", "tangent_ra", "tangent_dec",
+    "frame",
+    "method",
+    "order",
+    "magnitude_term",
+    "n_used",
+    "n_rejected",
+    "rms_xi_mas",
+    "rms_eta_mas",
+    "requested_order",
+    "n_matched",
+    "epoch_jyear",
+    "tangent_ra",
+    "tangent_dec",
 ];
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -112,6 +147,12 @@ pub struct PremiumRow {
 }
 
 pub const PREMIUM_COLUMNS: &[&str] = &[
-    "method", "sep_lo_arcsec", "sep_hi_arcsec", "n_pairs", "std_mas", "mean_mas", "std_xi_mas",
+    "method",
+    "sep_lo_arcsec",
+    "sep_hi_arcsec",
+    "n_pairs",
+    "std_mas",
+    "mean_mas",
+    "std_xi_mas",
     "std_eta_mas",
 ];

@@ -36,7 +36,8 @@ fn check_text(text: &str) -> std::process::Output {
 
 #[test]
 fn misspelt_key_is_one_line_naming_it() {
-    let o = check_text("[input]\nframes = [\"a.fits\"]\n\n[[stage]]\nstage = \"premium\"\ng_mx = 14\n");
+    let o =
+        check_text("[input]\nframes = [\"a.fits\"]\n\n[[stage]]\nstage = \"premium\"\ng_mx = 14\n");
     assert_one_line_failure(&o, &["p.toml", "g_mx", "line"]);
 }
 
@@ -49,5 +50,8 @@ fn unknown_stage_is_one_line_naming_it() {
 #[test]
 fn stage_out_of_order_is_one_line_saying_what_to_do() {
     let o = check_text("[input]\nframes = [\"a.fits\"]\n\n[[stage]]\nstage = \"premium\"\n");
-    assert_one_line_failure(&o, &["p.toml", "`premium` needs plates: put `plate` before it"]);
+    assert_one_line_failure(
+        &o,
+        &["p.toml", "`premium` needs plates: put `plate` before it"],
+    );
 }

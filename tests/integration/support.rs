@@ -22,11 +22,18 @@ pub fn stderr(o: &Output) -> String {
 /// Asserts a failure with exactly one line on stderr that contains every one of `parts`.
 pub fn assert_one_line_failure(o: &Output, parts: &[&str]) {
     let err = stderr(o);
-    assert!(!o.status.success(), "expected failure, got success; stderr: {err}");
+    assert!(
+        !o.status.success(),
+        "expected failure, got success; stderr: {err}"
+    );
     let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "expected one line on stderr, got: {err}");
     for p in parts {
-        assert!(lines[0].contains(p), "stderr line lacks {p:?}: {}", lines[0]);
+        assert!(
+            lines[0].contains(p),
+            "stderr line lacks {p:?}: {}",
+            lines[0]
+        );
     }
     assert!(!err.contains("panicked"), "{err}");
 }

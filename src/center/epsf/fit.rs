@@ -3,48 +3,12 @@
 //! the built ePSF (`epsf`) and the exact generating profile (`true_epsf`).
 
 use super::stats::clipped_median_std;
+use crate::center::bound::NoiseModel;
 use crate::center::lsq::{self, Model, Options, Pixel};
 use crate::center::window::{Weighting, gather, same_pixels};
 use crate::flags;
 use crate::image::Image;
 use crate::psf::{Epsf, PsfField};
-
-/// The pixel variance model of the `model` weights: V = (model - B + sky)/gain + read^2, with
-/// sky = B when the background is Poisson (real data) and 0 for a noiseless pedestal
-/// (the synthetic frames, where V = lambda + sigma_B^2).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct NoiseModel {
-    pub gain_e_per_adu: f64,
-    /// Gaussian noise per pixel (ADU rms): read noise, or sigma_B on synthetic frames.
-    pub read_noise_adu: f64,
-    /// Whether the local background is photon noise (true on real frames).
-    pub background_is_poisson: bool,
-}
-
-impl Default for NoiseModel {
-    fn default() -> Self {
-        NoiseModel {
-            gain_e_per_adu: 1.0,
-            read_noise_adu: 10.0,
-            background_is_poisson: true,
-        }
-    }
-}
-
-impl NoiseModel {
-    /// Expected variance (ADU^2) of a pixel whose model value is `model` over background `b`.
-    #[inline]
-    pub fn variance(&self, model: f64, b: f64) -> f64 {
-        let g = self.gain_e_per_adu.max(1e-12);
-        let sky = if self.background_is_poisson {
-            b.max(0.0)
-        } else {
-            0.0
-        };
-        ((model - b).max(0.0) + sky) / g + self.read_noise_adu * self.read_noise_adu
-    }
-}
 
 /// Settings of one E/T fit.
 #[derive(Debug, Clone, Copy)]
@@ -147,6 +111,12 @@ pub fn local_background(
     clipped_median_std(&mut v, 3.0, 10)
 }
 
+/// V = max(model - B, 0)/G + the frame's variance floor at B (science.md 4.1 model weights).
+#[inline]
+fn variance(noise: &NoiseModel, model: f64, b: f64) -> f64 {
+    (model - b).max(0.0) / noise.gain_e_per_adu + noise.floor_adu2(noise.sky_at(b))
+}
+
 struct FixedB<'a> {
     psf: &'a dyn Epsf,
     b: f64,
@@ -165,7 +135,7 @@ impl Model<3> for FixedB<'_> {
     }
     fn weight(&self, px: &Pixel, model: f64) -> f64 {
         match self.weighting {
-            Weighting::Model => 1.0 / self.noise.variance(model, self.b).max(1e-12),
+            Weighting::Model => 1.0 / variance(&self.noise, model, self.b).max(1e-12),
             _ => px.weight,
         }
     }
@@ -194,7 +164,7 @@ impl Model<4> for FreeB<'_> {
     fn weight(&self, px: &Pixel, model: f64) -> f64 {
         match self.weighting {
             // The variance uses the starting background: the weight cannot see p[3].
-            Weighting::Model => 1.0 / self.noise.variance(model, self.b0).max(1e-12),
+            Weighting::Model => 1.0 / variance(&self.noise, model, self.b0).max(1e-12),
             _ => px.weight,
         }
     }

@@ -145,13 +145,11 @@ impl EpsfGrid {
     }
     /// The interpolation coefficients, (N+2) x (N+2); a linear combination of tables with weights
     /// summing to 1 has the same combination of coefficients (both interpolants are linear).
-    #[allow(dead_code)]
     pub(crate) fn coefficients(&self) -> &[f64] {
         &self.coef
     }
 
     /// A table from precomputed coefficients of the same layout (bilinear fiducial mixtures).
-    #[allow(dead_code)]
     pub(crate) fn from_parts(
         values: Vec<f64>,
         coef: Vec<f64>,
