@@ -1,1 +1,397 @@
-//! placeholder
+//! Acceptance on seeded frames: science.md 11 items 3 (set 1 E and T against the table of 6.2,
+//! G/T ratio and the bound), 7 (no T drift for the asymmetric set-4 stand-in) and 8 (set 5,
+//! spatially variable PSF, before and after a 30-constant mapping).
+
+use super::build::{BuildParams, BuiltEpsf, build};
+use super::fit::{FitParams, FitStar, fit_all};
+use super::tests_build::sampling_frame;
+use super::testutil::{Truth, render, render_exact, rng};
+use super::{Candidate, FiducialGrid, Params, run_frame};
+use crate::center::testsim::{grid_frame, nearest, std_mean};
+use crate::center::window::Weighting;
+use crate::center::{self, Method, NoiseModel};
+use crate::detect;
+use crate::flags;
+use crate::psf::{Constant, Epsf, PsfField};
+use crate::simulate::profile::{
+    FiducialField, Mixture, Moffat, PixelGaussian, paper_set4, paper_set5,
+};
+use rand::RngExt;
+use std::sync::Arc;
+
+const FWHM_PER_SIGMA: f64 = 2.354_820_045_030_949;
+
+struct Set1Level {
+    g: Vec<f64>,
+    t_m: Vec<f64>,
+    t_v: Vec<f64>,
+    e_m: Vec<f64>,
+    e_v: Vec<f64>,
+}
+
+/// G (center::gauss), T and E (1/M and model weights) on the same detected stars of `frames`
+/// frames; E and T start from the G centre.
+fn set1_level(
+    flux: f64,
+    sigma_b: f64,
+    rf_sigma: f64,
+    frames: usize,
+    seed: u64,
+    built: &BuiltEpsf,
+) -> Set1Level {
+    let sigma = 3.0;
+    let psf = PixelGaussian::new(sigma);
+    let dparams = detect::Params {
+        fwhm_px: FWHM_PER_SIGMA * sigma,
+        ..Default::default()
+    };
+    let cparams = center::Params {
+        methods: vec![Method::Gauss],
+        fit_radius_sigma: rf_sigma,
+        ..Default::default()
+    };
+    let noise = NoiseModel::synthetic(sigma_b);
+    let mut fm = FitParams::new(rf_sigma * sigma);
+    fm.noise = noise;
+    let mut fv = fm;
+    fv.weighting = Weighting::Model;
+    let truth_field = Constant(Arc::new(psf));
+    let built_field = Constant(built.grid.clone());
+    let mut out = Set1Level {
+        g: vec![],
+        t_m: vec![],
+        t_v: vec![],
+        e_m: vec![],
+        e_v: vec![],
+    };
+    for f in 0..frames {
+        let (img, truth) = grid_frame(&psf, flux, sigma_b, 15, 44.0, seed + f as u64, true);
+        let det = detect::run(&img, None, &dparams).expect("detection");
+        let g = center::run(&img, &det.detections, sigma, &noise, &cparams).expect("gauss");
+        let starts: Vec<FitStar> = g
+            .iter()
+            .zip(&det.detections)
+            .map(|(c, d)| FitStar {
+                x: if c.x.is_finite() { c.x } else { d.x },
+                y: if c.y.is_finite() { c.y } else { d.y },
+                background: None,
+            })
+            .collect();
+        let tm = fit_all(&img, &starts, &truth_field, &fm);
+        let tv = fit_all(&img, &starts, &truth_field, &fv);
+        let em = fit_all(&img, &starts, &built_field, &fm);
+        let ev = fit_all(&img, &starts, &built_field, &fv);
+        for k in 0..det.detections.len() {
+            let Some(t) = nearest(&truth, det.detections[k].x, det.detections[k].y, 2.0) else {
+                continue;
+            };
+            let all_ok = g[k].flags & flags::FIT_FAILED == 0
+                && tm[k].ok()
+                && tv[k].ok()
+                && em[k].ok()
+                && ev[k].ok();
+            if !all_ok {
+                continue;
+            }
+            let tx = truth[t].0;
+            out.g.push(g[k].x - tx);
+            out.t_m.push(tm[k].x - tx);
+            out.t_v.push(tv[k].x - tx);
+            out.e_m.push(em[k].x - tx);
+            out.e_v.push(ev[k].x - tx);
+        }
+    }
+    out
+}
+
+fn set1_epsf(sigma_b: f64, rf_sigma: f64, seed: u64) -> BuiltEpsf {
+    let sigma = 3.0;
+    let fwhm = FWHM_PER_SIGMA * sigma;
+    let mut bp = BuildParams::new(fwhm, rf_sigma * sigma);
+    bp.fit.noise = NoiseModel::synthetic(sigma_b);
+    let (img, stars) = sampling_frame(
+        Arc::new(PixelGaussian::new(sigma)),
+        15 * bp.ovs,
+        40.0,
+        24.0,
+        rf_sigma * sigma,
+        fwhm,
+        sigma_b,
+        seed,
+    );
+    build(&img, &stars, &bp).expect("set-1 ePSF builds")
+}
+
+fn tolerance(n: usize) -> f64 {
+    3.0 / (2.0 * (n as f64 - 1.0)).sqrt()
+}
+
+/// Item 3: T (1/M), T (1/V) and the built E against the "wG = E" and "E (w = 1/V)" columns.
+#[test]
+fn item3_set1_table_e_and_t() {
+    let f_top = 60000.0 / PixelGaussian::new(3.0).value(0.0, 0.0);
+    // (sigma_B, F, R_f / sigma, E 1/M, E 1/V) from science.md 6.2.
+    let table = [
+        (1.0, 1e4, 2.5, 0.0403, 0.0339),
+        (1.0, 1e5, 2.5, 0.01170, 0.01057),
+        (1.0, 1e6, 2.5, 0.00338, 0.00334),
+        (1.0, f_top, 2.5, 0.00181, 0.00180),
+        (1.0, 1e6, 3.5, 0.00321, 0.00304),
+        (1.0, f_top, 3.5, 0.00168, 0.00164),
+        (10.0, 1e6, 2.5, 0.00343, 0.00339),
+        (100.0, 1e5, 2.5, 0.04847, 0.04761),
+        (100.0, 1e6, 2.5, 0.00637, 0.00598),
+    ];
+    let mut cache: Vec<((u64, u64), BuiltEpsf)> = Vec::new();
+    let mut report = String::new();
+    let mut bad = Vec::new();
+    for (row, &(sb, f, rf, want_m, want_v)) in table.iter().enumerate() {
+        let key = (sb as u64, (rf * 10.0) as u64);
+        if !cache.iter().any(|(k, _)| *k == key) {
+            cache.push((key, set1_epsf(sb, rf, 70 + key.0 + key.1)));
+        }
+        let built = &cache.iter().find(|(k, _)| *k == key).unwrap().1;
+        let lv = set1_level(f, sb, rf, 4, 3000 + 100 * row as u64, built);
+        let n = lv.t_m.len();
+        assert!(n >= 4 * 220, "row {row}: {n} stars");
+        let tol = tolerance(n);
+        let s = |v: &[f64]| std_mean(v).0;
+        let (tm, tv, em, ev, g) = (s(&lv.t_m), s(&lv.t_v), s(&lv.e_m), s(&lv.e_v), s(&lv.g));
+        report += &format!(
+            "sigma_B {sb} F {f:.3e} R_f {rf}: G {g:.5} T(1/M) {tm:.5} ({:+.1}%) E(1/M) {em:.5} ({:+.1}%) T(1/V) {tv:.5} ({:+.1}%) E(1/V) {ev:.5} ({:+.1}%) tol {:.1}%\n",
+            100.0 * (tm / want_m - 1.0),
+            100.0 * (em / want_m - 1.0),
+            100.0 * (tv / want_v - 1.0),
+            100.0 * (ev / want_v - 1.0),
+            100.0 * tol
+        );
+        for (name, got, want) in [
+            ("T 1/M", tm, want_m),
+            ("T 1/V", tv, want_v),
+            ("E 1/M", em, want_m),
+            ("E 1/V", ev, want_v),
+        ] {
+            if (got / want - 1.0).abs() > tol {
+                bad.push(format!("row {row} {name}"));
+            }
+        }
+    }
+    eprintln!("{report}");
+    assert!(bad.is_empty(), "{bad:?} outside tolerance:\n{report}");
+}
+
+/// Item 3, brightest level: std(G)/std(T) and E, T against the full bound of 6.1.
+#[test]
+fn item3_set1_brightest_ratio_and_bound() {
+    let f_top = 60000.0 / PixelGaussian::new(3.0).value(0.0, 0.0);
+    for (rf, want, tol, bound) in [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)] {
+        let built = set1_epsf(1.0, rf, 90 + (rf * 10.0) as u64);
+        let lv = set1_level(f_top, 1.0, rf, 8, 7000 + (rf * 10.0) as u64, &built);
+        let s = |v: &[f64]| std_mean(v).0;
+        let ratio = s(&lv.g) / s(&lv.t_m);
+        let (t, e) = (s(&lv.t_m), s(&lv.e_m));
+        eprintln!(
+            "R_f {rf}: std(G)/std(T) {ratio:.4}, T {t:.5} E {e:.5} E/T {:.4} bound {bound}",
+            e / t
+        );
+        assert!(
+            (ratio - want).abs() <= tol,
+            "R_f {rf}: std(G)/std(T) = {ratio}"
+        );
+        assert!(
+            (t / bound - 1.0).abs() < 0.10,
+            "R_f {rf}: T {t} vs bound {bound}"
+        );
+        assert!(
+            (e / bound - 1.0).abs() < 0.10,
+            "R_f {rf}: E {e} vs bound {bound}"
+        );
+    }
+}
+
+/// Item 7: on the noise-free set-4 stand-in, T has no flux drift (its mean offset is zero at
+/// every flux), and E's offset is constant (the recentring convention shifts all stars alike)
+/// while wG drifts by ~0.024 px between peaks 30 and 60000.
+#[test]
+fn item7_set4_t_and_e_do_not_drift() {
+    let parts: Vec<(f64, f64, f64, Arc<dyn Epsf>)> = paper_set4()
+        .into_iter()
+        .map(|(w, ox, oy, s)| (w, ox, oy, Arc::new(Moffat::new(s)) as Arc<dyn Epsf>))
+        .collect();
+    let psf: Arc<dyn Epsf> = Arc::new(Mixture::new(parts));
+    let sigma_p = 1.944;
+    let fwhm = FWHM_PER_SIGMA * sigma_p;
+    let rf = 2.5 * sigma_p;
+    let mut bp = BuildParams::new(fwhm, rf);
+    bp.fit.noise = NoiseModel::synthetic(1.0);
+    let (simg, stars) = sampling_frame(psf.clone(), 15 * bp.ovs, 48.0, 24.0, rf, fwhm, 1.0, 404);
+    let built = build(&simg, &stars, &bp).expect("set-4 ePSF");
+    let peak0 = crate::simulate::profile::psi_max(psf.as_ref());
+    let mut fp = FitParams::new(rf);
+    fp.noise = NoiseModel::synthetic(1.0);
+    let (mut t_means, mut e_means) = (Vec::new(), Vec::new());
+    let field = Constant(psf.clone());
+    for peak in [30.0, 300.0, 3000.0, 60000.0] {
+        let mut r = rng(405);
+        let truth: Vec<Truth> = super::testutil::grid_positions(6, 6, 48.0, &mut r)
+            .into_iter()
+            .map(|(x, y)| Truth {
+                x,
+                y,
+                flux: peak / peak0,
+            })
+            .collect();
+        let img = render_exact(288, 288, &truth, &field, 24.0, 1000.0);
+        let starts: Vec<FitStar> = truth
+            .iter()
+            .map(|t| FitStar {
+                x: t.x + 0.2,
+                y: t.y - 0.2,
+                background: Some(1000.0),
+            })
+            .collect();
+        let t = fit_all(&img, &starts, &field, &fp);
+        let e = fit_all(&img, &starts, &Constant(built.grid.clone()), &fp);
+        let mean = |v: &[super::fit::EpsfFit]| {
+            v.iter().zip(&truth).map(|(f, t)| f.x - t.x).sum::<f64>() / truth.len() as f64
+        };
+        assert!(t.iter().chain(&e).all(|f| f.ok()));
+        t_means.push(mean(&t));
+        e_means.push(mean(&e));
+    }
+    eprintln!("set 4 mean x offsets, peaks 30/300/3000/60000: T {t_means:?} E {e_means:?}");
+    for m in &t_means {
+        assert!(m.abs() < 1e-4, "T offset {m}");
+    }
+    let drift = e_means.iter().copied().fold(f64::MIN, f64::max)
+        - e_means.iter().copied().fold(f64::MAX, f64::min);
+    assert!(drift < 0.005, "E drift {drift} px (wG drifts ~0.024)");
+}
+
+/// Least-squares mapping of measured onto true x with the 15 terms of order <= 4 in normalised
+/// coordinates (the x half of the 30-constant model of science.md 8.2); returns the residuals.
+fn poly_residuals(meas: &[(f64, f64)], true_x: &[f64], half: f64, centre: (f64, f64)) -> Vec<f64> {
+    let terms: Vec<(i32, i32)> = (0..=4)
+        .flat_map(|d| (0..=d).map(move |q| (d - q, q)))
+        .collect();
+    let rows = meas.len();
+    let mut a = nalgebra::DMatrix::<f64>::zeros(rows, terms.len());
+    let mut b = nalgebra::DVector::<f64>::zeros(rows);
+    for (k, &(x, y)) in meas.iter().enumerate() {
+        let (u, v) = ((x - centre.0) / half, (y - centre.1) / half);
+        for (c, &(p, q)) in terms.iter().enumerate() {
+            a[(k, c)] = u.powi(p) * v.powi(q);
+        }
+        b[k] = true_x[k] - x;
+    }
+    let coef = a
+        .clone()
+        .svd(true, true)
+        .solve(&b, 1e-12)
+        .expect("SVD least squares");
+    let fit = &a * coef;
+    (0..rows).map(|k| b[k] - fit[k]).collect()
+}
+
+/// Item 8: set 5 (3 x 3 fiducial Moffat beta 2.2 tables, FWHM 4.05): raw std of E and G exceed
+/// T's; after the mapping E returns to T's level and stays below G.
+#[test]
+fn item8_set5_variable_psf() {
+    let (nx, ny, cell) = (20usize, 18usize, 44.0);
+    let (w, h) = (nx * cell as usize, ny * cell as usize);
+    let tables: Vec<Arc<dyn Epsf>> = paper_set5()
+        .into_iter()
+        .map(|s| Arc::new(Moffat::new(s)) as Arc<dyn Epsf>)
+        .collect();
+    let truth_field = FiducialField::new(w, h, 3, 3, tables);
+    let sigma_p = 2.0;
+    let fwhm = 4.05;
+    let noise = NoiseModel::synthetic(1.0);
+    let center_psf = truth_field.at(w as f64 / 2.0, h as f64 / 2.0);
+    let flux = 40000.0 / crate::simulate::profile::psi_max(center_psf.as_ref());
+    let mut r = rng(808);
+    let mut truth = Vec::new();
+    for b in 0..ny {
+        for a in 0..nx {
+            let x = ((a as f64 + 0.5) * cell).round() + r.random_range(-0.5..0.5);
+            let y = ((b as f64 + 0.5) * cell).round() + r.random_range(-0.5..0.5);
+            truth.push(Truth { x, y, flux });
+        }
+    }
+    let img = render(w, h, &truth, &truth_field, 21.0, 1000.0, 1.0, false, 809);
+    let dparams = detect::Params {
+        fwhm_px: fwhm,
+        ..Default::default()
+    };
+    let det = detect::run(&img, None, &dparams).expect("detection");
+    let cparams = center::Params {
+        methods: vec![Method::Gauss],
+        ..Default::default()
+    };
+    let g = center::run(&img, &det.detections, sigma_p, &noise, &cparams).expect("gauss");
+    let cands: Vec<Candidate> = g
+        .iter()
+        .zip(&det.detections)
+        .map(|(c, d)| Candidate {
+            x: c.x,
+            y: c.y,
+            flags: c.flags | d.flags,
+            background: None,
+        })
+        .collect();
+    let cands: Vec<Candidate> = cands.into_iter().filter(|c| c.x.is_finite()).collect();
+    let params = Params {
+        grid: FiducialGrid {
+            fiducials_x: 3,
+            fiducials_y: 3,
+        },
+        ..Default::default()
+    };
+    let (e, field) =
+        run_frame(&img, &cands, fwhm, sigma_p, 1.0, &noise, &params).expect("epsf run_frame");
+    assert!(
+        matches!(field, super::FrameEpsf::Field(_)),
+        "a 3 x 3 field: {:?}",
+        field.warnings()
+    );
+    let fp = params.fit_params(sigma_p, &noise);
+    let starts: Vec<FitStar> = cands
+        .iter()
+        .map(|c| FitStar {
+            x: c.x,
+            y: c.y,
+            background: None,
+        })
+        .collect();
+    let t = fit_all(&img, &starts, &truth_field, &fp);
+    let (mut pos_g, mut pos_e, mut pos_t, mut tx) = (vec![], vec![], vec![], vec![]);
+    for k in 0..cands.len() {
+        let Some(i) = truth
+            .iter()
+            .position(|s| (s.x - cands[k].x).hypot(s.y - cands[k].y) < 2.0)
+        else {
+            continue;
+        };
+        if !(e[k].ok() && t[k].ok()) {
+            continue;
+        }
+        pos_g.push((cands[k].x, cands[k].y));
+        pos_e.push((e[k].x, e[k].y));
+        pos_t.push((t[k].x, t[k].y));
+        tx.push(truth[i].x);
+    }
+    assert!(tx.len() > 300, "{} stars", tx.len());
+    let raw =
+        |p: &[(f64, f64)]| std_mean(&p.iter().zip(&tx).map(|(a, b)| a.0 - b).collect::<Vec<_>>()).0;
+    let centre = (w as f64 / 2.0, h as f64 / 2.0);
+    let mapped = |p: &[(f64, f64)]| std_mean(&poly_residuals(p, &tx, w as f64 / 2.0, centre)).0;
+    let (rg, re, rt) = (raw(&pos_g), raw(&pos_e), raw(&pos_t));
+    let (mg, me, mt) = (mapped(&pos_g), mapped(&pos_e), mapped(&pos_t));
+    eprintln!(
+        "set 5 raw std G {rg:.5} E {re:.5} T {rt:.5}; after mapping G {mg:.5} E {me:.5} T {mt:.5}; {}",
+        field.warnings().join("; ")
+    );
+    assert!(re > rt && rg > rt, "raw: E {re} G {rg} T {rt}");
+    assert!(me <= 1.10 * mt, "mapped E {me} vs T {mt}");
+    assert!(mg > me, "mapped G {mg} vs E {me}");
+}
