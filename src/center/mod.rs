@@ -99,6 +99,8 @@ pub struct Params {
     pub sigma_range: [f64; 2],
     /// Include the background as a nuisance parameter of the Cramer-Rao bound.
     pub crlb_background: bool,
+    /// The `epsf` and `true_epsf` methods' own parameters (`[stage.epsf]`).
+    pub epsf: epsf::Params,
 }
 
 impl Default for Params {
@@ -114,6 +116,7 @@ impl Default for Params {
             max_shift_px: 1.5,
             sigma_range: [0.3, 3.0],
             crlb_background: true,
+            epsf: epsf::Params::default(),
         }
     }
 }

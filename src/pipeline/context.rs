@@ -26,6 +26,10 @@ pub struct FrameContext {
     pub true_psf: Option<Arc<dyn PsfField>>,
     /// The synthetic frame's noise (SIMSIGB: Gaussian sigma_B on a noiseless pedestal).
     pub synthetic_sigma_b: Option<f64>,
+    /// Synthetic paper sets fit with sigma = sigma_P and the nominal FWHM (science.md 4.5):
+    /// header keys SIMSIGP and SIMFWHM.
+    pub sigma_override_px: Option<f64>,
+    pub fwhm_override_px: Option<f64>,
 }
 
 fn angle(a: &Option<AngleKey>, hours: bool) -> Result<Option<f64>, String> {
@@ -120,6 +124,8 @@ impl FrameContext {
             wcs: meta.wcs,
             true_psf,
             synthetic_sigma_b: header.get_f64("SIMSIGB"),
+            sigma_override_px: header.get_f64("SIMSIGP"),
+            fwhm_override_px: header.get_f64("SIMFWHM"),
         })
     }
 

@@ -90,8 +90,15 @@ pub fn process(
     let Some(cp) = plan.center else {
         return Ok(result);
     };
-    let centers = super::methods::center_all(&image, &det, &ctx, cp, log)
-        .map_err(|e| fail(frame, "center", e))?;
+    let centers = super::methods::center_all(
+        &image,
+        &det,
+        &ctx,
+        cp,
+        &plan.parts_dir.join(&frame.name),
+        log,
+    )
+    .map_err(|e| fail(frame, "center", e))?;
 
     let mut plates: Vec<(Method, plate::PlateSolution, (f64, f64))> = Vec::new();
     if let (Some(mp), Some(catalog)) = (plan.matching, plan.catalog) {
