@@ -49,79 +49,198 @@ pub struct ClippedStats {
     pub count: usize,
 }
 
-/// Iterative k-sigma clipping about the median with a MAD-based sigma, computed by histogram.
-/// `values` is scanned once per pass; returns None for an empty sample.
+/// Histogram span: the first range is centre +- SPAN x (sample sigma); clipping at k <= 3 sigma
+/// then never needs values beyond it unless the sample underestimated sigma by 40 %.
+const SPAN: f64 = 5.0;
+/// Pixels of the cell drawn (evenly spaced) for the first median and MAD.
+const SAMPLE: usize = 256;
+
+/// Iterative k-sigma clipping about the median with a MAD-based sigma. One scan of `values`:
+/// an evenly spaced sample gives a first median and MAD, a fine histogram of centre +- 5 sigma
+/// is built, and every clipping pass then runs on the histogram, with
+/// linear interpolation inside the bins cut by the clipping range. None for an empty sample.
 pub fn clipped_stats(values: &[f32], k: f64, max_iter: usize) -> Option<ClippedStats> {
     if values.is_empty() {
         return None;
     }
-    let n = values.len() as f64;
-    let (mut s1, mut s2) = (0.0f64, 0.0f64);
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for &v in values {
-        let v = v as f64;
-        s1 += v;
-        s2 += v * v;
-        lo = lo.min(v);
-        hi = hi.max(v);
+    let step = (values.len() / SAMPLE).max(1);
+    let mut sample: Vec<f32> = values.iter().step_by(step).copied().collect();
+    let m0 = select_median(&mut sample);
+    for v in sample.iter_mut() {
+        *v = (*v - m0).abs();
     }
-    let mean = s1 / n;
-    let std = ((s2 / n - mean * mean).max(0.0)).sqrt();
-    if hi <= lo {
+    let s0 = select_median(&mut sample) as f64 * MAD_TO_SIGMA;
+    let m0 = m0 as f64;
+    if s0 <= 0.0 {
+        // Quantised or constant data: at least half the sample sits on the median.
+        let mean = values.iter().map(|&v| v as f64).sum::<f64>() / values.len() as f64;
         return Some(ClippedStats {
             mean,
-            median: mean,
+            median: m0,
             std: 0.0,
-            mode: mean,
+            mode: m0,
             count: values.len(),
         });
     }
-    // First range: the whole sample when it is narrow, else mean +- (k+2) std (stars make the
-    // raw std large, so this range never loses background pixels).
-    let (mut a, mut b) = (
-        lo.max(mean - (k + 2.0) * std),
-        hi.min(mean + (k + 2.0) * std),
-    );
-    let mut hist = [0u32; BINS];
-    let mut last = None;
-    for _ in 0..max_iter.max(1) {
-        let width = (b - a).max(1e-12);
-        let scale = BINS as f64 / width;
-        hist.iter_mut().for_each(|h| *h = 0);
-        let (mut cnt, mut sum) = (0usize, 0.0f64);
-        for &v in values {
-            let v = v as f64;
-            if v >= a && v <= b {
-                let bin = (((v - a) * scale) as usize).min(BINS - 1);
-                hist[bin] += 1;
-                cnt += 1;
-                sum += v;
-            }
+    let a = m0 - SPAN * s0;
+    let width = 2.0 * SPAN * s0;
+    let scale = (BINS as f64 / width) as f32;
+    let af = a as f32;
+    let mut counts = [0u32; BINS];
+    for &v in values {
+        let t = (v - af) * scale;
+        if t >= 0.0 && t < BINS as f32 {
+            counts[t as usize] += 1;
         }
-        if cnt == 0 {
+    }
+    let bw = width / BINS as f64;
+    // Bin sums from the bin centres: the mean's error is far below the bin width (sigma / 51).
+    let mut sums = [0.0f64; BINS];
+    for k in 0..BINS {
+        sums[k] = counts[k] as f64 * (a + (k as f64 + 0.5) * bw);
+    }
+    let mut lo = a;
+    let mut hi = a + width;
+    let cum = Cumulative::new(&counts, &sums, a, bw);
+    let mut last: Option<ClippedStats> = None;
+    for _ in 0..max_iter.max(1) {
+        let h = Truncated::new(&cum, lo, hi);
+        if h.count < 1.0 {
             break;
         }
-        let median = hist_quantile(&hist, cnt, 0.5, a, width);
-        let mad = hist_mad(&hist, cnt, median, a, width);
-        let sd = mad * MAD_TO_SIGMA;
-        let mean = sum / cnt as f64;
+        let median = h.quantile(0.5);
+        let sd = h.mad(median) * MAD_TO_SIGMA;
+        let mean = h.sum / h.count;
         let stats = ClippedStats {
             mean,
             median,
             std: sd,
             mode: mode_of(mean, median, sd),
-            count: cnt,
+            count: h.count.round() as usize,
         };
-        let (na, nb) = (median - k * sd, median + k * sd);
-        let done = last.is_some_and(|l: ClippedStats| l.count == cnt) || sd <= 0.0;
+        let (nlo, nhi) = ((median - k * sd).max(a), (median + k * sd).min(a + width));
+        let done = last.is_some_and(|l| {
+            (l.std - sd).abs() <= 1e-4 * sd && (l.median - median).abs() <= 1e-4 * sd
+        });
         last = Some(stats);
-        if done {
+        if done || sd <= 0.0 {
             break;
         }
-        a = na;
-        b = nb;
+        lo = nlo;
+        hi = nhi;
     }
     last
+}
+
+fn select_median(v: &mut [f32]) -> f32 {
+    let n = v.len();
+    let (_, m, _) = v.select_nth_unstable_by(n / 2, |a, b| a.total_cmp(b));
+    *m
+}
+
+/// Cumulative count and sum of a histogram as continuous functions of the value (values taken
+/// as uniform within a bin), so a clipped range costs O(1) per evaluation.
+struct Cumulative {
+    a: f64,
+    bw: f64,
+    counts: Vec<f64>,
+    sums: Vec<f64>,
+    cum_counts: Vec<f64>,
+    cum_sums: Vec<f64>,
+}
+
+impl Cumulative {
+    fn new(counts: &[u32; BINS], sums: &[f64; BINS], a: f64, bw: f64) -> Self {
+        let mut cc = vec![0.0; BINS + 1];
+        let mut cs = vec![0.0; BINS + 1];
+        for k in 0..BINS {
+            cc[k + 1] = cc[k] + counts[k] as f64;
+            cs[k + 1] = cs[k] + sums[k];
+        }
+        Cumulative {
+            a,
+            bw,
+            counts: counts.iter().map(|&c| c as f64).collect(),
+            sums: sums.to_vec(),
+            cum_counts: cc,
+            cum_sums: cs,
+        }
+    }
+
+    fn locate(&self, x: f64) -> (usize, f64) {
+        let t = ((x - self.a) / self.bw).clamp(0.0, BINS as f64);
+        let k = (t.floor() as usize).min(BINS - 1);
+        (k, (t - k as f64).clamp(0.0, 1.0))
+    }
+
+    /// Number of values below x.
+    fn count_below(&self, x: f64) -> f64 {
+        let (k, f) = self.locate(x);
+        self.cum_counts[k] + f * self.counts[k]
+    }
+
+    fn sum_below(&self, x: f64) -> f64 {
+        let (k, f) = self.locate(x);
+        self.cum_sums[k] + f * self.sums[k]
+    }
+}
+
+/// The histogram restricted to [lo, hi].
+struct Truncated<'a> {
+    c: &'a Cumulative,
+    lo: f64,
+    hi: f64,
+    base: f64,
+    count: f64,
+    sum: f64,
+}
+
+impl<'a> Truncated<'a> {
+    fn new(c: &'a Cumulative, lo: f64, hi: f64) -> Self {
+        let base = c.count_below(lo);
+        Truncated {
+            c,
+            lo,
+            hi,
+            base,
+            count: c.count_below(hi) - base,
+            sum: c.sum_below(hi) - c.sum_below(lo),
+        }
+    }
+
+    /// Number of retained values below x.
+    fn cdf(&self, x: f64) -> f64 {
+        self.c.count_below(x.clamp(self.lo, self.hi)) - self.base
+    }
+
+    fn quantile(&self, q: f64) -> f64 {
+        let target = q * self.count;
+        let (mut lo, mut hi) = (self.lo, self.hi);
+        for _ in 0..50 {
+            let m = 0.5 * (lo + hi);
+            if self.cdf(m) >= target {
+                hi = m
+            } else {
+                lo = m
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// Median absolute deviation about m: the d with half the retained values in [m - d, m + d].
+    fn mad(&self, m: f64) -> f64 {
+        let half = 0.5 * self.count;
+        let (mut lo, mut hi) = (0.0, self.hi - self.lo);
+        for _ in 0..50 {
+            let d = 0.5 * (lo + hi);
+            if self.cdf(m + d) - self.cdf(m - d) >= half {
+                hi = d
+            } else {
+                lo = d
+            }
+        }
+        0.5 * (lo + hi)
+    }
 }
 
 /// SExtractor: mode = 2.5 median - 1.5 mean, unless |mean - median| > 0.3 sigma (crowded or
@@ -132,53 +251,6 @@ fn mode_of(mean: f64, median: f64, std: f64) -> f64 {
     } else {
         median
     }
-}
-
-/// Quantile of a histogram with linear interpolation inside a bin.
-fn hist_quantile(hist: &[u32; BINS], count: usize, q: f64, a: f64, width: f64) -> f64 {
-    let target = q * count as f64;
-    let bw = width / BINS as f64;
-    let mut cum = 0.0;
-    for (k, &h) in hist.iter().enumerate() {
-        let next = cum + h as f64;
-        if next >= target && h > 0 {
-            return a + bw * (k as f64 + (target - cum) / h as f64);
-        }
-        cum = next;
-    }
-    a + width
-}
-
-/// Median absolute deviation from `m`: the smallest d with half the sample in [m - d, m + d],
-/// read from the interpolated cumulative histogram by bisection.
-fn hist_mad(hist: &[u32; BINS], count: usize, m: f64, a: f64, width: f64) -> f64 {
-    let bw = width / BINS as f64;
-    let mut cum = [0u32; BINS + 1];
-    for k in 0..BINS {
-        cum[k + 1] = cum[k] + hist[k];
-    }
-    let cdf = |x: f64| -> f64 {
-        let t = (x - a) / bw;
-        if t <= 0.0 {
-            return 0.0;
-        }
-        let k = t.floor() as usize;
-        if k >= BINS {
-            return count as f64;
-        }
-        cum[k] as f64 + hist[k] as f64 * (t - k as f64)
-    };
-    let half = 0.5 * count as f64;
-    let (mut lo, mut hi) = (0.0, width);
-    for _ in 0..40 {
-        let d = 0.5 * (lo + hi);
-        if cdf(m + d) - cdf(m - d) >= half {
-            hi = d;
-        } else {
-            lo = d;
-        }
-    }
-    0.5 * (lo + hi)
 }
 
 /// Cell boundaries along one axis: n = ceil(size / mesh) cells; a last partial cell narrower than
@@ -319,8 +391,22 @@ impl Background {
         let col = |m: &[f64], k: usize| (1.0 - ty) * m[j0 * self.nx + k] + ty * m[j1 * self.nx + k];
         let lv: Vec<f64> = (0..self.nx).map(|k| col(&self.level, k)).collect();
         let rv: Vec<f64> = (0..self.nx).map(|k| col(&self.rms, k)).collect();
+        let c = &self.centres_x;
+        let n = c.len();
+        let mut k = 0;
         for i in 0..self.width {
-            let (i0, i1, tx) = Self::axis_weights(&self.centres_x, i as f64);
+            let x = i as f64;
+            // Pixels come in increasing x: advance to the centre interval holding x.
+            while k + 1 < n && c[k + 1] <= x {
+                k += 1;
+            }
+            let (i0, i1, tx) = if n == 1 || x <= c[0] {
+                (0, 0, 0.0)
+            } else if k + 1 >= n {
+                (n - 1, n - 1, 0.0)
+            } else {
+                (k, k + 1, (x - c[k]) / (c[k + 1] - c[k]))
+            };
             level[i] = (1.0 - tx) * lv[i0] + tx * lv[i1];
             rms[i] = (1.0 - tx) * rv[i0] + tx * rv[i1];
         }
