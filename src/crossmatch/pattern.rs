@@ -22,6 +22,9 @@ const MIN_FLATNESS: f64 = 0.02;
 const LN_SCALE_BIN: f64 = 0.01;
 const ROTATION_BIN_RAD: f64 = std::f64::consts::PI / 180.0;
 const OFFSET_BIN_PX: f64 = 16.0;
+/// The vote stops once a bin holds this many votes: random bins hold a handful, and the
+/// triangles of the brightest stars, which come first, are the most likely to be shared.
+const ENOUGH_VOTES: u32 = 30;
 
 /// Vote bin (parity, ln-scale, rotation, offset xi, offset eta) -> (votes, sum of c, sum of t).
 type Bins = HashMap<(i8, i32, i32, i32, i32), (u32, [f64; 2], [f64; 2])>;
@@ -112,7 +115,9 @@ pub struct VoteInput<'a> {
 pub fn vote(inp: &VoteInput) -> (Vec<Hypothesis>, VoteStats) {
     let s0 = inp.scale_rad_per_px;
     let grow = inp.ln_scale_tolerance.exp();
-    let det_tri = triangles(inp.det_px, inp.min_side_px, inp.max_side_px);
+    let mut det_tri = triangles(inp.det_px, inp.min_side_px, inp.max_side_px);
+    // Brightest first: order by the faintest vertex (stable sort keeps the rest deterministic).
+    det_tri.sort_by_key(|t| t.v.iter().copied().max().unwrap_or(0));
     let cat_tri = triangles(
         inp.cat_rad,
         inp.min_side_px * s0 / grow,
@@ -132,7 +137,11 @@ pub fn vote(inp: &VoteInput) -> (Vec<Hypothesis>, VoteStats) {
     let offset_bin = OFFSET_BIN_PX * s0;
     let mut pix = [[0.0; 2]; 3];
     let mut tan = [[0.0; 2]; 3];
+    let mut top = 0u32;
     for dt in &det_tri {
+        if top >= ENOUGH_VOTES {
+            break;
+        }
         for ci in tree.within(&dt.inv, RATIO_EPS) {
             let ct = &cat_tri[ci];
             let parity = Parity::from_sign(dt.orientation * ct.orientation);
@@ -160,6 +169,7 @@ pub fn vote(inp: &VoteInput) -> (Vec<Hypothesis>, VoteStats) {
             );
             let e = bins.entry(key).or_insert((0, [0.0; 2], [0.0; 2]));
             e.0 += 1;
+            top = top.max(e.0);
             e.1[0] += sim.c[0];
             e.1[1] += sim.c[1];
             e.2[0] += sim.t[0];

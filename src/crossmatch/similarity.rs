@@ -103,23 +103,22 @@ impl Similarity {
             return None;
         }
         let ps = parity.sign();
-        let us: Vec<[f64; 2]> = pix[..n]
-            .iter()
-            .map(|p| [p[0] - xc_px, ps * (p[1] - yc_px)])
-            .collect();
+        let u = |p: &[f64; 2]| [p[0] - xc_px, ps * (p[1] - yc_px)];
         let nf = n as f64;
-        let ub = [
-            us.iter().map(|u| u[0]).sum::<f64>() / nf,
-            us.iter().map(|u| u[1]).sum::<f64>() / nf,
-        ];
-        let wb = [
-            tan[..n].iter().map(|w| w[0]).sum::<f64>() / nf,
-            tan[..n].iter().map(|w| w[1]).sum::<f64>() / nf,
-        ];
+        let mut ub = [0.0; 2];
+        let mut wb = [0.0; 2];
+        for (p, w) in pix[..n].iter().zip(&tan[..n]) {
+            let uu = u(p);
+            ub[0] += uu[0] / nf;
+            ub[1] += uu[1] / nf;
+            wb[0] += w[0] / nf;
+            wb[1] += w[1] / nf;
+        }
         // c = sum (w - wb) conj(u - ub) / sum |u - ub|^2
         let (mut num_re, mut num_im, mut den) = (0.0, 0.0, 0.0);
-        for (u, w) in us.iter().zip(&tan[..n]) {
-            let du = [u[0] - ub[0], u[1] - ub[1]];
+        for (p, w) in pix[..n].iter().zip(&tan[..n]) {
+            let uu = u(p);
+            let du = [uu[0] - ub[0], uu[1] - ub[1]];
             let dw = [w[0] - wb[0], w[1] - wb[1]];
             num_re += dw[0] * du[0] + dw[1] * du[1];
             num_im += dw[1] * du[0] - dw[0] * du[1];

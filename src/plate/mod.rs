@@ -6,9 +6,13 @@
 //! mas. Pixels are 0-based. See docs/plate.md.
 
 mod fit;
+#[cfg(test)]
+mod m67_tests;
+mod reduce;
 mod terms;
 
 pub use fit::{Fallback, PlateInput, PlateSolution, StarResidual, fit};
+pub use reduce::{FrameReduction, MatchInfo, ReducedStar, SkyStar, instrumental_mag, reduce_frame};
 pub use terms::{MAX_ORDER, Normalisation, eval_terms, exponents, n_terms, term_name};
 
 use serde::{Deserialize, Serialize};
@@ -89,6 +93,8 @@ pub enum Error {
         "plate: the design matrix is singular (stars collinear or clustered, or constant magnitudes with the magnitude term)"
     )]
     Singular,
+    #[error("{0}")]
+    Match(Box<crate::crossmatch::Error>),
     #[error("plate: invalid frame size {width_px} x {height_px}")]
     BadFrame { width_px: f64, height_px: f64 },
 }
