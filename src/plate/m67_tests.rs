@@ -153,7 +153,7 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
             );
         }
     }
-    let mut med = vec![[[0.0; 2]; 4]; 2];
+    let mut med = [[[0.0; 2]; 4]; 2];
     for (k, passes) in [5, 2].into_iter().enumerate() {
         for o in 0..4 {
             let r = &rms[k][o];
