@@ -10,10 +10,12 @@ mod fit;
 mod m67_tests;
 mod reduce;
 mod terms;
+mod wcs;
 
 pub use fit::{Fallback, PlateInput, PlateSolution, StarResidual, fit};
 pub use reduce::{FrameReduction, MatchInfo, ReducedStar, SkyStar, instrumental_mag, reduce_frame};
 pub use terms::{MAX_ORDER, Normalisation, eval_terms, exponents, n_terms, term_name};
+pub use wcs::{SipWcs, to_wcs};
 
 use serde::{Deserialize, Serialize};
 
