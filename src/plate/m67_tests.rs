@@ -101,6 +101,35 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
         )
         .unwrap_or_else(|e| panic!("frame {}: {e}", f.name));
         assert_eq!(red.matching.parity, Parity::Mirrored, "frame {}", f.name);
+        if f.name == "1" {
+            // Check plots and the WCS of one frame (kept when ASTROPLATE_KEEP_PLOTS names a folder).
+            let tmp = tempfile::tempdir().expect("tmp");
+            let dir = std::env::var_os("ASTROPLATE_KEEP_PLOTS")
+                .map_or(tmp.path().to_path_buf(), PathBuf::from);
+            let out = plot::check_plots(
+                &dir.join("m67_frame1"),
+                "M67 frame 1",
+                &red.plot_stars(&dets, &sky),
+                2048.0,
+                2048.0,
+            )
+            .expect("plots");
+            assert!(out.iter().all(|p| p.is_file()));
+            let sw = red.wcs().expect("wcs");
+            assert!(
+                sw.inverse_max_error_px < 0.01,
+                "{}",
+                sw.inverse_max_error_px
+            );
+            for p in red.matching.pairs.iter().take(50) {
+                let d = &dets[p.det];
+                let (ra, dec) = sw.wcs.pixel_to_world(d.x, d.y);
+                let want = red.stars[p.det];
+                let sep =
+                    ((ra - want.ra_deg) * dec.to_radians().cos()).hypot(dec - want.dec_deg) * 3.6e6;
+                assert!(sep < 1e-3, "WCS vs plate solution: {sep} mas");
+            }
+        }
         assert_eq!(red.solution.order, 4);
         n_matches.push(red.matching.pairs.len() as f64);
         scales.push(red.matching.scale_arcsec_per_px);

@@ -8,6 +8,7 @@
 mod fit;
 #[cfg(test)]
 mod m67_tests;
+pub mod plot;
 mod reduce;
 mod terms;
 mod wcs;

@@ -48,6 +48,36 @@ pub struct FrameReduction {
     pub stars: Vec<ReducedStar>,
 }
 
+impl FrameReduction {
+    /// The matched stars for [`super::plot::check_plots`], with the catalogue magnitude.
+    pub fn plot_stars(
+        &self,
+        detections: &[Detection],
+        sky: &[SkyStar],
+    ) -> Vec<super::plot::PlotStar> {
+        self.stars
+            .iter()
+            .zip(detections)
+            .filter_map(|(s, d)| {
+                let m = s.matched?;
+                Some(super::plot::PlotStar {
+                    x: d.x,
+                    y: d.y,
+                    mag: sky[m.sky].mag,
+                    dxi_mas: m.dxi_mas,
+                    deta_mas: m.deta_mas,
+                    used: m.used,
+                })
+            })
+            .collect()
+    }
+
+    /// The plate solution as a TAN-SIP WCS about the tangent point.
+    pub fn wcs(&self) -> Result<super::SipWcs, Error> {
+        super::to_wcs(&self.solution, self.tangent_ra_deg, self.tangent_dec_deg)
+    }
+}
+
 /// Instrumental magnitude -2.5 log10(flux); NaN for a non-positive flux.
 pub fn instrumental_mag(flux: f64) -> f64 {
     if flux > 0.0 {
