@@ -65,6 +65,7 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
                 ra_deg: ra,
                 dec_deg: dec,
                 mag: s.g_mag.unwrap_or(25.0),
+                source_id: s.source_id,
             }
         })
         .collect();
@@ -102,6 +103,53 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
         .unwrap_or_else(|e| panic!("frame {}: {e}", f.name));
         assert_eq!(red.matching.parity, Parity::Mirrored, "frame {}", f.name);
         if f.name == "1" {
+            let rows = astrometry_rows(&f.name, "gauss", &red, &dets, &sky);
+            assert_eq!(rows.len(), red.matching.pairs.len());
+            assert!(
+                rows.iter()
+                    .all(|r| r.source_id > 0 && r.x >= 1.0 && r.g < 25.0)
+            );
+            let pr = plate_row(&f.name, "gauss", &red);
+            assert_eq!((pr.order, pr.n_used + pr.n_rejected), (4, rows.len()));
+            // A pointing a quarter of the field (5') off in both axes still solves, to the same
+            // positions.
+            let off = 5.0 / 60.0;
+            let moved = reduce_frame(
+                &dets,
+                &sky,
+                ra + off / dec.to_radians().cos(),
+                dec - off,
+                &frame,
+                &hint,
+                &crossmatch::Params::default(),
+                &Params::default(),
+            )
+            .expect("offset pointing");
+            assert!(moved.matching.pairs.len() as f64 >= 0.98 * red.matching.pairs.len() as f64);
+            for (a, b) in moved.stars.iter().zip(&red.stars).take(100) {
+                let sep = ((a.ra_deg - b.ra_deg) * dec.to_radians().cos())
+                    .hypot(a.dec_deg - b.dec_deg)
+                    * 3.6e6;
+                assert!(sep < 2.0, "offset pointing moved a star by {sep} mas");
+            }
+            // No overlap: 0.45 deg away the catalogue (a 0.72 deg cone) has stars but not these,
+            // and 2 deg away it has none; each fails with one line.
+            for (shift, what) in [(0.45, "no overlap"), (2.0, "no catalogue star")] {
+                let err = reduce_frame(
+                    &dets,
+                    &sky,
+                    ra,
+                    dec + shift,
+                    &frame,
+                    &hint,
+                    &crossmatch::Params::default(),
+                    &Params::default(),
+                )
+                .unwrap_err()
+                .to_string();
+                assert!(err.contains(what) && !err.contains('\n'), "{err}");
+                eprintln!("M67 frame 1 moved by {shift} deg: {err}");
+            }
             // Check plots and the WCS of one frame (kept when ASTROPLATE_KEEP_PLOTS names a folder).
             let tmp = tempfile::tempdir().expect("tmp");
             let dir = std::env::var_os("ASTROPLATE_KEEP_PLOTS")

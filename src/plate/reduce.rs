@@ -15,6 +15,8 @@ pub struct SkyStar {
     /// Catalogue magnitude (Gaia G): ranks stars for the pattern match, and feeds the
     /// magnitude term when `magnitude_source = "gaia_g"`.
     pub mag: f64,
+    /// Catalogue identifier, handed through to astrometry.csv.
+    pub source_id: i64,
 }
 
 /// The catalogue side of a matched detection.
