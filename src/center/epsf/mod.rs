@@ -21,6 +21,8 @@ pub mod stats;
 #[cfg(test)]
 mod tests_accept;
 #[cfg(test)]
+mod tests_api;
+#[cfg(test)]
 mod tests_build;
 #[cfg(test)]
 mod testutil;
