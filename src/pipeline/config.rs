@@ -141,6 +141,7 @@ impl Default for OutputSection {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "stage", rename_all = "snake_case")]
 pub enum Stage {
+    Simulate(crate::simulate::Params),
     Detect(crate::detect::Params),
     Center(crate::center::Params),
     Match(crate::crossmatch::Params),
@@ -152,6 +153,7 @@ impl Stage {
     /// The stage's name as written in the file.
     pub fn name(&self) -> &'static str {
         match self {
+            Stage::Simulate(_) => "simulate",
             Stage::Detect(_) => "detect",
             Stage::Center(_) => "center",
             Stage::Match(_) => "match",
@@ -163,6 +165,7 @@ impl Stage {
     /// One of each stage with its defaults (for documentation and its test).
     pub fn defaults() -> Vec<Stage> {
         vec![
+            Stage::Simulate(Default::default()),
             Stage::Detect(Default::default()),
             Stage::Center(Default::default()),
             Stage::Match(Default::default()),
@@ -174,6 +177,7 @@ impl Stage {
     /// Range checks of the stage's own parameters.
     pub fn validate(&self, _file: &PipelineFile) -> Result<(), String> {
         match self {
+            Stage::Simulate(p) => p.resolve().map(|_| ()).map_err(|e| e.to_string()),
             Stage::Detect(p) => p.validate().map_err(|e| e.to_string()),
             Stage::Center(p) => p.validate().map_err(|e| e.to_string()),
             Stage::Match(p) => p.validate().map_err(|e| e.to_string()),

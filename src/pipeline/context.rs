@@ -24,10 +24,10 @@ pub struct FrameContext {
     pub wcs: Option<Wcs>,
     /// The generating profile of a simulated frame (SIMPSF), for `true_epsf`.
     pub true_psf: Option<Arc<dyn PsfField>>,
-    /// The synthetic frame's noise (SIMSIGB: Gaussian sigma_B on a noiseless pedestal).
+    /// The synthetic frame's noise (SIGMAB with SKYNOISE = 'gaussian': Gaussian sigma_B on a noiseless pedestal).
     pub synthetic_sigma_b: Option<f64>,
-    /// Synthetic paper sets fit with sigma = sigma_P and the nominal FWHM (science.md 4.5):
-    /// header keys SIMSIGP and SIMFWHM.
+    /// Synthetic paper sets fit with sigma = sigma_P (SIMSIGP) and the nominal FWHM of the
+    /// generating profile (science.md 4, item 5).
     pub sigma_override_px: Option<f64>,
     pub fwhm_override_px: Option<f64>,
 }
@@ -104,14 +104,19 @@ impl FrameContext {
         let scale = meta
             .scale_arcsec_per_px
             .or_else(|| meta.wcs.as_ref().map(|w| w.scale_arcsec_per_px()));
-        let true_psf = crate::simulate::ProfileSpec::from_header("SIMPSF", |k| {
+        let spec = crate::simulate::ProfileSpec::from_header("SIMPSF", |k| {
             header.get_str(k).map(str::to_string)
         })
-        .map(|spec| {
-            spec.and_then(|s| s.build())
-                .map_err(|e| format!("SIMPSF: {e}"))
-        })
-        .transpose()?;
+        .transpose()
+        .map_err(|e| format!("SIMPSF: {e}"))?;
+        let true_psf = spec
+            .as_ref()
+            .map(|s| s.build().map_err(|e| format!("SIMPSF: {e}")))
+            .transpose()?;
+        // The paper's sets: a noiseless pedestal with Gaussian noise sigma_B, fitted with
+        // sigma = sigma_P and the nominal FWHM (science.md 4, item 5).
+        let paper_set = header.get_f64("SIMSIGP").is_some();
+        let gaussian_noise = header.get_str("SKYNOISE") == Some("gaussian");
         Ok(FrameContext {
             width: image.width,
             height: image.height,
@@ -123,9 +128,9 @@ impl FrameContext {
             read_noise_e: meta.read_noise_e,
             wcs: meta.wcs,
             true_psf,
-            synthetic_sigma_b: header.get_f64("SIMSIGB"),
+            synthetic_sigma_b: if gaussian_noise { header.get_f64("SIGMAB") } else { None },
             sigma_override_px: header.get_f64("SIMSIGP"),
-            fwhm_override_px: header.get_f64("SIMFWHM"),
+            fwhm_override_px: if paper_set { spec.as_ref().map(|s| s.fwhm_px()) } else { None },
         })
     }
 

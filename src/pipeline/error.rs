@@ -25,9 +25,7 @@ pub enum PipelineError {
         stage: String,
         message: String,
     },
-    #[error(
-        "{failed} of {total} frames failed (first: {first}); set [run] on_frame_error = \"skip\" to keep the others"
-    )]
+    #[error("{failed} of {total} frames failed (first: {first})")]
     FramesFailed {
         failed: usize,
         total: usize,

@@ -84,8 +84,10 @@ pub fn center_all(
                         for w in field.warnings() {
                             log.warn("center", format!("epsf: {w}"));
                         }
+                        std::fs::create_dir_all(products_dir)
+                            .map_err(|e| format!("{}: {e}", products_dir.display()))?;
                         epsf::products::write_products(products_dir, "epsf", &field)
-                            .map_err(|e| format!("epsf products: {e}"))?;
+                            .map_err(|e| e.to_string())?;
                         (
                             fits,
                             Some(std::sync::Arc::new(field) as std::sync::Arc<dyn PsfField>),

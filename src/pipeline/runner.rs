@@ -54,15 +54,27 @@ fn stage_err(stage: &str, e: impl std::fmt::Display) -> PipelineError {
 }
 
 fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), PipelineError> {
-    let inputs = if file.input.frames.is_empty() {
+    let mut inputs = if file.input.frames.is_empty() {
         Vec::new()
     } else {
         frames::expand(file)?
     };
-    let catalog_path = file.input.catalog.as_ref().map(|c| file.resolve(c));
+    let mut catalog_path = file.input.catalog.as_ref().map(|c| file.resolve(c));
     let find = |name: &str| file.stages.iter().find(|s| s.name() == name);
 
-    // SIMULATE-BLOCK
+    if let Some(Stage::Simulate(p)) = find("simulate") {
+        let dir = out.join("sim");
+        let summary = crate::simulate::run(p, &dir).map_err(|e| stage_err("simulate", e))?;
+        log.line(format!(
+            "simulate: {} frames, {} truth rows -> {}",
+            summary.frames.len(),
+            summary.truth_rows,
+            dir.display()
+        ))?;
+        inputs = frames::from_paths(summary.frames.clone());
+        catalog_path = catalog_path.or(summary.catalog.clone());
+    }
+
     let plan_detect = match find("detect") {
         Some(Stage::Detect(p)) => Some(p),
         _ => None,

@@ -27,7 +27,12 @@ impl Curve {
     }
 }
 
-struct Logistic;
+/// The logistic model, restricted to transitions inside the sampled separations and positive
+/// levels: outside them the four parameters are not determined by the bins.
+struct Logistic {
+    s_lo: f64,
+    s_hi: f64,
+}
 
 impl Model<4> for Logistic {
     fn eval(&self, p: &[f64; 4], s: f64, _y: f64, g: &mut [f64; 4]) -> f64 {
@@ -44,11 +49,19 @@ impl Model<4> for Logistic {
     }
 
     fn admissible(&self, p: &[f64; 4]) -> bool {
-        p[1] > 0.0 && p.iter().all(|v| v.is_finite())
+        let span = self.s_hi - self.s_lo;
+        p.iter().all(|v| v.is_finite())
+            && p[0] >= self.s_lo - 0.5 * span
+            && p[0] <= self.s_hi + 0.5 * span
+            && p[1] > 1e-3 * span
+            && p[1] < 2.0 * span
+            && p[2] > 0.0
+            && p[3] > 0.0
     }
 }
 
-/// Fits the curve; None when there are fewer than five bins or the fit fails.
+/// Fits the curve; None when there are fewer than five bins or the fit does not converge
+/// inside the admissible region (a flat run of bins does not fix s_0 and w).
 pub fn fit_curve(bins: &[Bin]) -> Option<Curve> {
     if bins.len() < 5 {
         return None;
@@ -71,12 +84,24 @@ pub fn fit_curve(bins: &[Bin]) -> Option<Curve> {
         tol_position_px: 1e-6,
         tol_chi2_rel: 1e-12,
     };
-    let sol = lsq::solve(&Logistic, &pts, p0, &opts).ok()?;
+    let model = Logistic {
+        s_lo: lo.x,
+        s_hi: hi.x,
+    };
+    let sol = lsq::solve(&model, &pts, p0, &opts).ok()?;
     let p = sol.params;
-    Some(Curve {
+    // A fit that stopped against the admissible region (a step in the data sharper than a bin,
+    // a level at zero) describes no transition the bins can show.
+    let spacing = pts.windows(2).map(|w| w[1].x - w[0].x).fold(f64::INFINITY, f64::min);
+    let min_value = pts.iter().map(|q| q.value).fold(f64::INFINITY, f64::min);
+    let curve = Curve {
         s0_arcsec: p[0],
         w_arcsec: p[1],
         s_inf_mas: p[2],
         s_0_mas: p[3],
-    })
+    };
+    if !sol.converged || p[1] < 0.5 * spacing || curve.eval(lo.x) < 0.5 * min_value {
+        return None;
+    }
+    Some(curve)
 }

@@ -101,7 +101,7 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
             mask: Vec::new(),
         };
         let p = dir.join(format!("{stem}_epsf{suffix}.fits"));
-        write_image(&p, &table, &cards(b, fid)).map_err(|e| err(&p, e.to_string()))?;
+        write_image(&p, &table, &cards(b, fid)).map_err(|e| Error::Products(e.to_string()))?;
         out.push(p);
         let counts = Image {
             width: n,
@@ -112,7 +112,7 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
         let p = dir.join(format!("{stem}_epsf_counts{suffix}.fits"));
         let mut cc = cards(b, fid);
         cc.push(Card::str("CONTENT", "samples per node (last pass)", ""));
-        write_image(&p, &counts, &cc).map_err(|e| err(&p, e.to_string()))?;
+        write_image(&p, &counts, &cc).map_err(|e| Error::Products(e.to_string()))?;
         out.push(p);
         let p = dir.join(format!("{stem}_epsf{suffix}.png"));
         contour_png(&p, b, &format!("{stem} ePSF{suffix}")).map_err(|e| err(&p, e))?;
@@ -123,7 +123,7 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
         log.push_str(&b.log_text());
     }
     let p = dir.join(format!("{stem}_epsf.log"));
-    std::fs::write(&p, log).map_err(|e| err(&p, e.to_string()))?;
+    std::fs::write(&p, log).map_err(|e| Error::Products(e.to_string()))?;
     out.push(p);
     Ok(out)
 }
