@@ -68,6 +68,48 @@ pub struct Hint {
 }
 
 impl Hint {
+    /// The hint a header WCS gives: its linear part at the frame centre, expressed in the
+    /// tangent plane of (tangent_ra_deg, tangent_dec_deg), where the catalogue is projected.
+    /// `None` when the WCS cannot place the frame centre on the sky.
+    pub fn from_wcs(
+        wcs: &crate::image::Wcs,
+        tangent_ra_deg: f64,
+        tangent_dec_deg: f64,
+        frame: &FrameGeometry,
+    ) -> Option<Self> {
+        let (a0, d0) = (tangent_ra_deg.to_radians(), tangent_dec_deg.to_radians());
+        let (xc, yc) = ((frame.width_px - 1.0) / 2.0, (frame.height_px - 1.0) / 2.0);
+        // Differences over 100 px average the distortion's curvature near the centre.
+        let h = 100.0;
+        let at = |x: f64, y: f64| {
+            let (ra, dec) = wcs.pixel_to_world(x, y);
+            crate::catalog::projection::project(ra.to_radians(), dec.to_radians(), a0, d0)
+        };
+        let (c, px, mx, py, my) = (
+            at(xc, yc)?,
+            at(xc + h, yc)?,
+            at(xc - h, yc)?,
+            at(xc, yc + h)?,
+            at(xc, yc - h)?,
+        );
+        let dx = [(px.0 - mx.0) / (2.0 * h), (px.1 - mx.1) / (2.0 * h)];
+        let dy = [(py.0 - my.0) / (2.0 * h), (py.1 - my.1) / (2.0 * h)];
+        let aff = Affine {
+            xi: [c.0 - dx[0] * xc - dy[0] * yc, dx[0], dy[0]],
+            eta: [c.1 - dx[1] * xc - dy[1] * yc, dx[1], dy[1]],
+        };
+        let det = dx[0] * dy[1] - dy[0] * dx[1];
+        if !(det.is_finite() && det != 0.0) {
+            return None;
+        }
+        Some(Hint {
+            scale_arcsec_per_px: det.abs().sqrt() * 180.0 / std::f64::consts::PI * 3600.0,
+            rotation_deg: None,
+            parity: None,
+            wcs: Some(aff),
+        })
+    }
+
     pub fn scale_only(scale_arcsec_per_px: f64) -> Self {
         Hint {
             scale_arcsec_per_px,

@@ -283,3 +283,46 @@ fn params_parse_with_defaults_and_reject_unknown_keys() {
             .contains("plate_order")
     );
 }
+
+#[test]
+fn a_header_wcs_hint_is_used_directly() {
+    // Truth: mirrored (RA increasing with x, as the M67 frames), 0.58"/px, rotated 0.6 deg, the
+    // frame centre 40" from the tangent point of the catalogue's projection.
+    let truth = Similarity::new(
+        1023.5,
+        1023.5,
+        0.58 * AS,
+        0.6f64.to_radians(),
+        Parity::Mirrored,
+        [40.0 * AS, 10.0 * AS],
+    );
+    let sky = sky(&truth, 3000, 41);
+    let (a0, d0) = (132.8f64, 11.8f64);
+    // The header WCS: CRVAL at the true frame centre, CD from the truth similarity.
+    let o = truth.apply(1023.5, 1023.5);
+    let ex = truth.apply(1024.5, 1023.5);
+    let ey = truth.apply(1023.5, 1024.5);
+    let d = 180.0 / std::f64::consts::PI;
+    let (ra_c, dec_c) =
+        crate::catalog::projection::deproject(o[0], o[1], a0.to_radians(), d0.to_radians());
+    // Near the tangent point the CD in the frame-centre plane equals the one in the pointing plane to < 1e-6.
+    let cd = [
+        [(ex[0] - o[0]) * d, (ey[0] - o[0]) * d],
+        [(ex[1] - o[1]) * d, (ey[1] - o[1]) * d],
+    ];
+    let wcs = crate::image::Wcs::tan(
+        [ra_c.to_degrees(), dec_c.to_degrees()],
+        [1024.5, 1024.5],
+        cd,
+    );
+    let hint = Hint::from_wcs(&wcs, a0, d0, &frame()).expect("hint");
+    assert!((hint.scale_arcsec_per_px - 0.58).abs() < 1e-4);
+    let res = run(&sky.dets, &sky.cat, &frame(), &hint, &Params::default()).expect("match");
+    assert!(
+        matches!(res.found, Found::Hint | Found::OffsetVote),
+        "{:?}",
+        res.found
+    );
+    check_pairs(&sky, &res);
+    assert_eq!(res.parity, Parity::Mirrored);
+}
