@@ -250,9 +250,10 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
         }
     }
     eprintln!(
-        "M67 matches per frame: median {}, min {}; scale {:.5}-{:.5} \"/px; rotation {:.3} to {:.3} deg",
+        "M67 matches per frame: median {}, min {}, max {}; scale {:.5}-{:.5} \"/px; rotation {:.3} to {:.3} deg",
         median(n_matches.clone()),
         n_matches.iter().copied().fold(f64::INFINITY, f64::min),
+        n_matches.iter().copied().fold(0.0, f64::max),
         scales.iter().copied().fold(f64::INFINITY, f64::min),
         scales.iter().copied().fold(0.0, f64::max),
         rotations.iter().copied().fold(f64::INFINITY, f64::min),
