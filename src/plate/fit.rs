@@ -363,9 +363,12 @@ mod tests {
 
     #[test]
     fn exact_polynomial_data_is_given_back_for_every_order() {
-        for order in 1..=4u8 {
-            for with_mag in [false, true] {
-                let (stars, a, b) = synthetic(order, with_mag, 200, 7 + order as u64);
+        for (order, with_mag, seed) in (1..=4u8)
+            .flat_map(|o| [false, true].map(|m| (o, m)))
+            .flat_map(|(o, m)| (0..4u64).map(move |s| (o, m, s)))
+        {
+            {
+                let (stars, a, b) = synthetic(order, with_mag, 200, 7 + 10 * seed + order as u64);
                 let p = Params {
                     order,
                     magnitude_term: with_mag,
@@ -470,6 +473,53 @@ mod tests {
                 }
             ),
             "{err}"
+        );
+    }
+
+    #[test]
+    fn clipping_below_the_star_limit_falls_back_to_a_lower_order() {
+        // 48 stars at order 4 (needs 45). Outliers of 10", 3", 1" and 0.3" go one per pass
+        // (each hides the next in the rms), and a contaminated fit may drop a good star too;
+        // either way the stars left fall below 45 after clipping has started.
+        let (mut stars, _, _) = synthetic(3, false, 48, 8);
+        for (i, d) in [(3, 10.0), (17, 3.0), (29, 1.0), (41, 0.3)] {
+            stars[i].xi_rad += d * ARCSEC;
+        }
+        let sol = fit(&stars, 2048.0, 2048.0, &Params::default()).expect("fit");
+        assert_eq!(sol.order, 3);
+        let fb = sol.fallback.expect("fallback");
+        assert_eq!((fb.requested_order, fb.used_order), (4, 3));
+        assert!((40..45).contains(&fb.n_stars), "{}", fb.n_stars);
+        assert!(sol.passes >= 1 && sol.n_used <= fb.n_stars);
+        for i in [3, 17, 29, 41] {
+            assert!(!sol.residuals[i].used);
+        }
+        assert!(sol.rms_xi_mas < 1e-6);
+    }
+
+    #[test]
+    fn weights_pull_the_fit_towards_heavy_stars() {
+        let (mut stars, _, _) = synthetic(1, false, 60, 2);
+        // One star 0.1" off: with weight 1e-6 it barely moves the fit, with weight 1e6 it holds it.
+        stars[0].xi_rad += 0.1 * ARCSEC;
+        let p = Params {
+            order: 1,
+            max_passes: 0,
+            ..Params::default()
+        };
+        stars[0].weight = Some(1e-6);
+        let light = fit(&stars, 2048.0, 2048.0, &p).expect("fit");
+        assert!(
+            (light.residuals[0].dxi_mas + 100.0).abs() < 0.01,
+            "{}",
+            light.residuals[0].dxi_mas
+        );
+        stars[0].weight = Some(1e6);
+        let heavy = fit(&stars, 2048.0, 2048.0, &p).expect("fit");
+        assert!(
+            heavy.residuals[0].dxi_mas.abs() < 0.01,
+            "{}",
+            heavy.residuals[0].dxi_mas
         );
     }
 
