@@ -53,7 +53,7 @@ pub struct MatchResult {
     pub pairs: Vec<MatchPair>,
     pub found: Found,
     pub pattern: Option<PatternReport>,
-    /// Linear part of the final model at the frame centre.
+    /// Linear part of the final model at the frame centre; rotation in [0, 360) degrees.
     pub scale_arcsec_per_px: f64,
     pub rotation_deg: f64,
     pub parity: Parity,
@@ -66,6 +66,34 @@ pub struct MatchResult {
     pub radius_px: f64,
     /// The model that made the final match (order `plate_order`, or lower after a fall-back).
     pub model: PlateSolution,
+}
+
+impl MatchResult {
+    /// One line for run.log: how the frame was found and what it is.
+    pub fn summary(&self) -> String {
+        let how = match (self.found, &self.pattern) {
+            (Found::Pattern, Some(p)) => format!(
+                "pattern match ({} votes, {} x {} triangles)",
+                p.votes, p.n_det_triangles, p.n_cat_triangles
+            ),
+            (Found::OffsetVote, _) => "hint + offset vote".to_string(),
+            _ => "hint".to_string(),
+        };
+        format!(
+            "{} matches by {how}: scale {:.5}\"/px, rotation {:.3} deg, parity {}, centre offset ({:.2}\", {:.2}\") from the pointing, final radius {:.2} px, false-match probability {:.1e}",
+            self.pairs.len(),
+            self.scale_arcsec_per_px,
+            self.rotation_deg,
+            match self.parity {
+                Parity::Direct => "direct",
+                Parity::Mirrored => "mirrored",
+            },
+            self.offset_xi_arcsec,
+            self.offset_eta_arcsec,
+            self.radius_px,
+            self.false_match_probability
+        )
+    }
 }
 
 struct Ctx<'a> {
@@ -235,7 +263,7 @@ pub fn run(
         found,
         pattern,
         scale_arcsec_per_px: s / RAD_PER_ARCSEC,
-        rotation_deg: rot.to_degrees(),
+        rotation_deg: rot.to_degrees().rem_euclid(360.0),
         parity,
         offset_xi_arcsec: centre.0 / RAD_PER_ARCSEC,
         offset_eta_arcsec: centre.1 / RAD_PER_ARCSEC,

@@ -111,6 +111,27 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
             );
             let pr = plate_row(&f.name, "gauss", &red);
             assert_eq!((pr.order, pr.n_used + pr.n_rejected), (4, rows.len()));
+            eprintln!("M67 frame 1: {}", red.matching.summary());
+            // With the orientation known the hint path (offset vote) finds the same pairs.
+            let oriented = Hint {
+                scale_arcsec_per_px: 0.58,
+                rotation_deg: Some(180.6),
+                parity: Some(Parity::Mirrored),
+                wcs: None,
+            };
+            let h = reduce_frame(
+                &dets,
+                &sky,
+                ra,
+                dec,
+                &frame,
+                &oriented,
+                &crossmatch::Params::default(),
+                &Params::default(),
+            )
+            .expect("oriented hint");
+            assert_eq!(h.matching.found, crossmatch::Found::OffsetVote);
+            assert_eq!(h.matching.pairs, red.matching.pairs);
             // A pointing a quarter of the field (5') off in both axes still solves, to the same
             // positions.
             let off = 5.0 / 60.0;
