@@ -106,6 +106,28 @@ pub struct LoadedFrame {
     pub epoch_jyear: Option<f64>,
 }
 
+impl LoadedFrame {
+    /// The stars as match input, those with any of the `exclude` flag bits left out; the second
+    /// vector maps each detection back to its index in `stars`.
+    pub fn detections(&self, exclude: u32) -> (Vec<super::Detection>, Vec<usize>) {
+        self.stars
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.flags & exclude == 0)
+            .map(|(i, s)| {
+                (
+                    super::Detection {
+                        x: s.x,
+                        y: s.y,
+                        flux: s.flux,
+                    },
+                    i,
+                )
+            })
+            .unzip()
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoadedCenters {
     /// In order of first appearance in the centroid table.
@@ -443,6 +465,9 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg",
         );
         let b = &got.frames[1];
         assert_eq!(b.stars[0].flags, 1);
+        assert_eq!(b.detections(1).0.len(), 0);
+        let (d, idx) = a.detections(crate::flags::UNUSABLE);
+        assert_eq!((d.len(), idx), (2, vec![0, 1]));
         // 2015-04-24T16:00 UTC = JD 2457137.1667 -> J2000 + 5592.1667 / 365.25 = J2015.31052
         assert!((b.epoch_jyear.expect("epoch") - 2015.31052).abs() < 1e-5);
         assert_eq!((got.width_px, got.height_px), (2048.0, 20.0));
