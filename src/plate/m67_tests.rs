@@ -153,6 +153,35 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
                     * 3.6e6;
                 assert!(sep < 2.0, "offset pointing moved a star by {sep} mas");
             }
+            // The detector turned by 90 deg and flipped back (x, y) -> (y, x): the program finds
+            // the new orientation and the direct parity, and the same sky positions.
+            let turned: Vec<Detection> = dets
+                .iter()
+                .map(|d| Detection {
+                    x: d.y,
+                    y: d.x,
+                    flux: d.flux,
+                })
+                .collect();
+            let t = reduce_frame(
+                &turned,
+                &sky,
+                ra,
+                dec,
+                &frame,
+                &hint,
+                &crossmatch::Params::default(),
+                &Params::default(),
+            )
+            .expect("turned detector");
+            assert_eq!(t.matching.parity, Parity::Direct);
+            assert!(t.matching.pairs.len() as f64 >= 0.98 * red.matching.pairs.len() as f64);
+            for (a, b) in t.stars.iter().zip(&red.stars).take(100) {
+                let sep = ((a.ra_deg - b.ra_deg) * dec.to_radians().cos())
+                    .hypot(a.dec_deg - b.dec_deg)
+                    * 3.6e6;
+                assert!(sep < 2.0, "turned detector moved a star by {sep} mas");
+            }
             // No overlap: 0.45 deg away the catalogue (a 0.72 deg cone) has stars but not these,
             // and 2 deg away it has none; each fails with one line.
             for (shift, what) in [(0.45, "no overlap"), (2.0, "no catalogue star")] {
