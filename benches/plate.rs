@@ -52,9 +52,10 @@ fn sky(truth: &Similarity, seed: u64) -> (Vec<RefStar>, Vec<Detection>) {
     (cat, dets)
 }
 
-fn median_ms(mut v: Vec<f64>) -> f64 {
+/// "median X ms (fastest Y ms)": on a shared machine the fastest run is the least disturbed.
+fn median_ms(mut v: Vec<f64>) -> String {
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    format!("median {:.2} ms (fastest {:.2} ms)", v[v.len() / 2], v[0])
 }
 
 fn main() {
@@ -73,7 +74,7 @@ fn main() {
     };
     let params = crossmatch::Params::default();
     let plate_params = plate::Params::default();
-    let runs = 21;
+    let runs = 41;
     let mut report = Vec::new();
     for (name, hint) in [
         (
@@ -109,7 +110,7 @@ fn main() {
             n_pairs = sol.n_used;
         }
         report.push(format!(
-            "match + order-4 plate, {} detections, {}: median {:.2} ms ({} stars in the plate fit)",
+            "match + order-4 plate, {} detections, {}: {} ({} stars in the plate fit)",
             dets.len(),
             name,
             median_ms(times),
@@ -136,7 +137,7 @@ fn main() {
         times.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     report.push(format!(
-        "order-4 plate fit alone, {} stars: median {:.3} ms",
+        "order-4 plate fit alone, {} stars: {}",
         inputs.len(),
         median_ms(times)
     ));

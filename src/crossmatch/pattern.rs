@@ -38,18 +38,26 @@ struct Triangle {
 }
 
 fn triangles(pts: &[[f64; 2]], min_side: f64, max_side: f64) -> Vec<Triangle> {
-    let d = |i: usize, j: usize| (pts[i][0] - pts[j][0]).hypot(pts[i][1] - pts[j][1]);
-    let ok = |s: f64| s >= min_side && s <= max_side;
     let n = pts.len();
+    // Pairwise distances once: the triple loop below visits each pair ~n times.
+    let mut dist = vec![0.0; n * n];
+    for i in 0..n {
+        for j in i + 1..n {
+            let d = (pts[i][0] - pts[j][0]).hypot(pts[i][1] - pts[j][1]);
+            dist[i * n + j] = d;
+            dist[j * n + i] = d;
+        }
+    }
+    let ok = |s: f64| s >= min_side && s <= max_side;
     let mut out = Vec::new();
     for i in 0..n {
         for j in i + 1..n {
-            let dij = d(i, j);
+            let dij = dist[i * n + j];
             if !ok(dij) {
                 continue;
             }
             for k in j + 1..n {
-                let (dik, djk) = (d(i, k), d(j, k));
+                let (dik, djk) = (dist[i * n + k], dist[j * n + k]);
                 if !ok(dik) || !ok(djk) {
                     continue;
                 }

@@ -206,7 +206,14 @@ pub fn run(
         let (hyps, report) = pattern_hypotheses(&ctx, detections, search_centre, search_radius);
         let trials = report.n_bins.max(1) as f64;
         let mut best: Option<(Verified, u32)> = None;
-        for h in &hyps {
+        // Bins far below the fullest are chance coincidences of a few triangles; verifying
+        // them costs a full match each.
+        let top = hyps.first().map_or(0, |h| h.votes);
+        let min_votes = (top / 5).max(3);
+        for (k, h) in hyps.iter().enumerate() {
+            if k > 0 && h.votes < min_votes {
+                continue;
+            }
             let start = linear_from_similarity(&h.sim, &ctx.norm);
             let v = verify(&ctx, &start, trials);
             if best.as_ref().is_none_or(|(b, _)| v.n_matches > b.n_matches) {
