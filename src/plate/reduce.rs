@@ -202,3 +202,119 @@ pub fn reduce_frame(
         stars,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::crossmatch::{Parity, Similarity};
+    use rand::{RngExt, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    const AS: f64 = std::f64::consts::PI / 180.0 / 3600.0;
+
+    /// A sky about (100, +30) deg seen by a 2048^2 frame at 0.5"/px, rotated 10 deg, whose
+    /// centroids are biased along x by `bias_px_per_mag` x (G - 15), as wG is for an
+    /// asymmetric PSF, with 0.01 px noise. Flux = 10^(-0.4 (G - 25)).
+    fn biased_frame(bias_px_per_mag: f64) -> (Vec<Detection>, Vec<SkyStar>) {
+        let mut rng = Pcg64::seed_from_u64(77);
+        let (a0, d0) = (100f64.to_radians(), 30f64.to_radians());
+        let sim = Similarity::new(
+            1023.5,
+            1023.5,
+            0.5 * AS,
+            10f64.to_radians(),
+            Parity::Direct,
+            [0.0, 0.0],
+        );
+        let mut sky = Vec::new();
+        let mut dets = Vec::new();
+        for k in 0..1500 {
+            let (xi, eta) = (
+                rng.random_range(-900.0..900.0) * AS,
+                rng.random_range(-900.0..900.0) * AS,
+            );
+            let (ra, dec) = deproject(xi, eta, a0, d0);
+            let g = rng.random_range(12.0..18.0);
+            sky.push(SkyStar {
+                ra_deg: ra.to_degrees(),
+                dec_deg: dec.to_degrees(),
+                mag: g,
+                source_id: k,
+            });
+            // Invert the similarity: u = (w - t) / c.
+            let c2 = sim.c[0] * sim.c[0] + sim.c[1] * sim.c[1];
+            let u = [
+                (xi * sim.c[0] + eta * sim.c[1]) / c2,
+                (eta * sim.c[0] - xi * sim.c[1]) / c2,
+            ];
+            let (x, y) = (1023.5 + u[0], 1023.5 + u[1]);
+            if !(0.0..2048.0).contains(&x) || !(0.0..2048.0).contains(&y) {
+                continue;
+            }
+            let nx = rng.random_range(-0.017..0.017);
+            let ny = rng.random_range(-0.017..0.017);
+            dets.push(Detection {
+                x: x + bias_px_per_mag * (g - 15.0) + nx,
+                y: y + ny,
+                flux: 10f64.powf(-0.4 * (g - 25.0)),
+            });
+        }
+        (dets, sky)
+    }
+
+    #[test]
+    fn the_magnitude_term_absorbs_a_brightness_dependent_bias() {
+        let (dets, sky) = biased_frame(0.02);
+        let frame = FrameGeometry {
+            width_px: 2048.0,
+            height_px: 2048.0,
+        };
+        let hint = Hint::scale_only(0.5);
+        let run = |p: &Params| {
+            reduce_frame(
+                &dets,
+                &sky,
+                100.0,
+                30.0,
+                &frame,
+                &hint,
+                &crossmatch::Params::default(),
+                p,
+            )
+            .expect("reduce")
+        };
+        let plain = run(&Params::default());
+        for source in [MagnitudeSource::Instrumental, MagnitudeSource::GaiaG] {
+            let with = run(&Params {
+                magnitude_term: true,
+                magnitude_source: source,
+                ..Params::default()
+            });
+            let s = &with.solution;
+            assert_eq!(s.n_constants(), 32);
+            let nt = s.xi_coeffs_rad.len() - 1;
+            // 0.02 px/mag at 0.5"/px = 10 mas/mag along the pixel x axis, rotated by 10 deg; the
+            // term corrects the bias, so it points the other way.
+            let am = s.xi_coeffs_rad[nt] * super::super::MAS_PER_RAD;
+            let bm = s.eta_coeffs_rad[nt] * super::super::MAS_PER_RAD;
+            assert!((am.hypot(bm) - 10.0).abs() < 0.3, "{source:?}: {am} {bm}");
+            assert!(
+                ((-bm).atan2(-am).to_degrees() - 10.0).abs() < 2.0,
+                "{source:?}: {am} {bm}"
+            );
+            // The noise alone: 0.017/sqrt(3) px = 4.9 mas per axis.
+            assert!(
+                s.rms_xi_mas < 5.5 && s.rms_eta_mas < 5.5,
+                "{source:?}: {} {}",
+                s.rms_xi_mas,
+                s.rms_eta_mas
+            );
+        }
+        // Without the term the bias stays in the residuals: 10 cos 10 deg x std(G) (1.73) ~ 17 mas.
+        assert!(
+            plain.solution.rms_xi_mas > 14.0,
+            "{}",
+            plain.solution.rms_xi_mas
+        );
+    }
+}
