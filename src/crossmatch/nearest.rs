@@ -1,57 +1,44 @@
 //! Mutual nearest-neighbour matching in the tangent plane (science.md 8.1 step 3).
 
-use std::num::NonZeroUsize;
+use crate::catalog::KdTree;
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
-
-/// A 2-D point set with a k-d tree over it. Empty sets are allowed and match nothing.
+/// A 2-D point set with the catalogue module's k-d tree over it. Empty sets are allowed and
+/// match nothing; non-finite points are left out.
 pub struct PointTree {
-    tree: Option<ImmutableKdTree<f64, 2>>,
+    tree: Option<KdTree>,
 }
 
 impl PointTree {
     pub fn new(points: &[[f64; 2]]) -> Self {
-        let tree = if points.is_empty() {
-            None
-        } else {
-            ImmutableKdTree::<f64, 2>::new_from_slice(points).ok()
-        };
-        PointTree { tree }
+        let pts: Vec<(f64, f64)> = points.iter().map(|p| (p[0], p[1])).collect();
+        // KdTree::new fails only beyond 2^32 points.
+        PointTree {
+            tree: KdTree::new(&pts).ok(),
+        }
     }
 
-    /// Index and distance of the nearest point and the distance of the second nearest
-    /// (infinite when there is none).
-    pub fn nearest_two(&self, p: &[f64; 2]) -> Option<(usize, f64, f64)> {
-        let tree = self.tree.as_ref()?;
-        let two = NonZeroUsize::new(2)?;
-        let res = tree
-            .query(p)
-            .nearest_n::<SquaredEuclidean<f64>>(two)
-            .execute();
-        let first = res.first()?;
-        let second = res.get(1).map_or(f64::INFINITY, |r| r.distance.sqrt());
-        Some((first.item as usize, first.distance.sqrt(), second))
-    }
-
+    /// Index and distance of the nearest point.
     pub fn nearest(&self, p: &[f64; 2]) -> Option<(usize, f64)> {
-        let tree = self.tree.as_ref()?;
-        let r = tree
-            .query(p)
-            .nearest_one::<SquaredEuclidean<f64>>()
-            .execute();
-        Some((r.item as usize, r.distance.sqrt()))
+        let n = self.tree.as_ref()?.nearest((p[0], p[1]))?;
+        Some((n.index, n.distance))
     }
 
-    /// Indices of all points within `radius` of `p`.
+    /// Indices of all points within `radius` of `p`, nearest first.
     pub fn within(&self, p: &[f64; 2], radius: f64) -> Vec<usize> {
+        self.within_dist(p, radius)
+            .into_iter()
+            .map(|(i, _)| i)
+            .collect()
+    }
+
+    /// (index, distance) of all points within `radius` of `p`, nearest first.
+    pub fn within_dist(&self, p: &[f64; 2], radius: f64) -> Vec<(usize, f64)> {
         match self.tree.as_ref() {
             None => Vec::new(),
-            Some(tree) => tree
-                .query(p)
-                .within::<SquaredEuclidean<f64>>(radius * radius)
-                .execute()
+            Some(t) => t
+                .within_radius((p[0], p[1]), radius)
                 .into_iter()
-                .map(|r| r.item as usize)
+                .map(|n| (n.index, n.distance))
                 .collect(),
         }
     }
@@ -78,12 +65,11 @@ pub fn mutual_matches(
     let det_tree = PointTree::new(det);
     let mut out = Vec::new();
     for (i, p) in det.iter().enumerate() {
-        let Some((j, d1, d2)) = cat_tree.nearest_two(p) else {
+        // Exactly one catalogue star within the radius: the nearest, with no second candidate.
+        let near = cat_tree.within_dist(p, radius);
+        let [(j, d1)] = near[..] else {
             continue;
         };
-        if d1 > radius || d2 <= radius {
-            continue;
-        }
         match det_tree.nearest(&cat[j]) {
             Some((back, _)) if back == i => out.push(Pair {
                 det: i,
