@@ -48,7 +48,7 @@ pub struct FrameGeometry {
 }
 
 /// A linear pixel -> tangent-plane map, e.g. a header WCS's CD matrix and CRPIX re-expressed
-/// about the tangent point: xi = xi[0] + xi[1] x + xi[2] y (radians, 0-based pixels), same for eta.
+/// about the tangent point: `xi = xi[0] + xi[1] x + xi[2] y` (radians, 0-based pixels), same for eta.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Affine {
     pub xi: [f64; 3],
