@@ -153,6 +153,24 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
                     * 3.6e6;
                 assert!(sep < 2.0, "offset pointing moved a star by {sep} mas");
             }
+            // No pointing at all: the catalogue's centre (about 1' away) serves.
+            let (rc, dc) = catalogue_centre(&sky).expect("centre");
+            assert!(
+                (rc - 132.82).abs() < 0.05 && (dc - 11.80).abs() < 0.05,
+                "{rc} {dc}"
+            );
+            let nop = reduce_frame(
+                &dets,
+                &sky,
+                rc,
+                dc,
+                &frame,
+                &hint,
+                &crossmatch::Params::default(),
+                &Params::default(),
+            )
+            .expect("no pointing");
+            assert_eq!(nop.matching.pairs.len(), red.matching.pairs.len());
             // The detector turned by 90 deg and flipped back (x, y) -> (y, x): the program finds
             // the new orientation and the direct parity, and the same sky positions.
             let turned: Vec<Detection> = dets

@@ -16,7 +16,10 @@ mod wcs;
 
 pub use fit::{Fallback, PlateInput, PlateSolution, StarResidual, fit};
 pub use products::{AstrometryRow, PlateRow, astrometry_rows, plate_row};
-pub use reduce::{FrameReduction, MatchInfo, ReducedStar, SkyStar, instrumental_mag, reduce_frame};
+pub use reduce::{
+    FrameReduction, MatchInfo, ReducedStar, SkyStar, catalogue_centre, instrumental_mag,
+    reduce_frame,
+};
 pub use terms::{MAX_ORDER, Normalisation, eval_terms, exponents, n_terms, term_name};
 pub use wcs::{SipWcs, to_wcs};
 

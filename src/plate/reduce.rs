@@ -80,6 +80,27 @@ impl FrameReduction {
     }
 }
 
+/// The centre of a catalogue (normalised mean of the unit vectors), degrees: the pointing to
+/// use for a frame whose header and frame table give none, when the catalogue was extracted
+/// around the field. None for an empty catalogue.
+pub fn catalogue_centre(sky: &[SkyStar]) -> Option<(f64, f64)> {
+    let mut v = [0.0; 3];
+    for s in sky {
+        let (a, d) = (s.ra_deg.to_radians(), s.dec_deg.to_radians());
+        v[0] += d.cos() * a.cos();
+        v[1] += d.cos() * a.sin();
+        v[2] += d.sin();
+    }
+    let r = v[0].hypot(v[1]);
+    if sky.is_empty() || (r == 0.0 && v[2] == 0.0) {
+        return None;
+    }
+    Some((
+        v[1].atan2(v[0]).to_degrees().rem_euclid(360.0),
+        v[2].atan2(r).to_degrees(),
+    ))
+}
+
 /// Instrumental magnitude -2.5 log10(flux); NaN for a non-positive flux.
 pub fn instrumental_mag(flux: f64) -> f64 {
     if flux > 0.0 {
