@@ -111,6 +111,27 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
             );
             let pr = plate_row(&f.name, "gauss", &red);
             assert_eq!((pr.order, pr.n_used + pr.n_rejected), (4, rows.len()));
+            eprintln!("M67 frame 1: {}", red.matching.summary());
+            // With the orientation known the hint path (offset vote) finds the same pairs.
+            let oriented = Hint {
+                scale_arcsec_per_px: 0.58,
+                rotation_deg: Some(180.6),
+                parity: Some(Parity::Mirrored),
+                wcs: None,
+            };
+            let h = reduce_frame(
+                &dets,
+                &sky,
+                ra,
+                dec,
+                &frame,
+                &oriented,
+                &crossmatch::Params::default(),
+                &Params::default(),
+            )
+            .expect("oriented hint");
+            assert_eq!(h.matching.found, crossmatch::Found::OffsetVote);
+            assert_eq!(h.matching.pairs, red.matching.pairs);
             // A pointing a quarter of the field (5') off in both axes still solves, to the same
             // positions.
             let off = 5.0 / 60.0;
@@ -131,6 +152,53 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
                     .hypot(a.dec_deg - b.dec_deg)
                     * 3.6e6;
                 assert!(sep < 2.0, "offset pointing moved a star by {sep} mas");
+            }
+            // No pointing at all: the catalogue's centre (about 1' away) serves.
+            let (rc, dc) = catalogue_centre(&sky).expect("centre");
+            assert!(
+                (rc - 132.82).abs() < 0.05 && (dc - 11.80).abs() < 0.05,
+                "{rc} {dc}"
+            );
+            let nop = reduce_frame(
+                &dets,
+                &sky,
+                rc,
+                dc,
+                &frame,
+                &hint,
+                &crossmatch::Params::default(),
+                &Params::default(),
+            )
+            .expect("no pointing");
+            assert_eq!(nop.matching.pairs.len(), red.matching.pairs.len());
+            // The detector turned by 90 deg and flipped back (x, y) -> (y, x): the program finds
+            // the new orientation and the direct parity, and the same sky positions.
+            let turned: Vec<Detection> = dets
+                .iter()
+                .map(|d| Detection {
+                    x: d.y,
+                    y: d.x,
+                    flux: d.flux,
+                })
+                .collect();
+            let t = reduce_frame(
+                &turned,
+                &sky,
+                ra,
+                dec,
+                &frame,
+                &hint,
+                &crossmatch::Params::default(),
+                &Params::default(),
+            )
+            .expect("turned detector");
+            assert_eq!(t.matching.parity, Parity::Direct);
+            assert!(t.matching.pairs.len() as f64 >= 0.98 * red.matching.pairs.len() as f64);
+            for (a, b) in t.stars.iter().zip(&red.stars).take(100) {
+                let sep = ((a.ra_deg - b.ra_deg) * dec.to_radians().cos())
+                    .hypot(a.dec_deg - b.dec_deg)
+                    * 3.6e6;
+                assert!(sep < 2.0, "turned detector moved a star by {sep} mas");
             }
             // No overlap: 0.45 deg away the catalogue (a 0.72 deg cone) has stars but not these,
             // and 2 deg away it has none; each fails with one line.
@@ -250,9 +318,10 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
         }
     }
     eprintln!(
-        "M67 matches per frame: median {}, min {}; scale {:.5}-{:.5} \"/px; rotation {:.3} to {:.3} deg",
+        "M67 matches per frame: median {}, min {}, max {}; scale {:.5}-{:.5} \"/px; rotation {:.3} to {:.3} deg",
         median(n_matches.clone()),
         n_matches.iter().copied().fold(f64::INFINITY, f64::min),
+        n_matches.iter().copied().fold(0.0, f64::max),
         scales.iter().copied().fold(f64::INFINITY, f64::min),
         scales.iter().copied().fold(0.0, f64::max),
         rotations.iter().copied().fold(f64::INFINITY, f64::min),
