@@ -49,6 +49,8 @@ pub enum Method {
     Epsf,
     /// Fit of the generating profile of a synthetic frame (the paper's T).
     TrueEpsf,
+    /// Centres measured elsewhere, read by the `load_centers` stage (not a fitting method).
+    Loaded,
 }
 
 impl Method {
@@ -59,6 +61,7 @@ impl Method {
             Method::Moffat => "moffat",
             Method::Epsf => "epsf",
             Method::TrueEpsf => "true_epsf",
+            Method::Loaded => "loaded",
         }
     }
 
@@ -208,8 +211,11 @@ pub fn run(
     for &m in &params.methods {
         match m {
             Method::Gauss | Method::Wgauss | Method::Moffat => {}
-            // ---- ePSF methods: implemented in center::epsf (ePSF branch); the lead wires them here.
-            Method::Epsf | Method::TrueEpsf => return Err(Error::MethodUnavailable(m.name())),
+            // The ePSF methods need the frame's built ePSF or its generating profile: the
+            // pipeline's center stage runs them through `center::epsf`.
+            Method::Epsf | Method::TrueEpsf | Method::Loaded => {
+                return Err(Error::MethodUnavailable(m.name()));
+            }
         }
     }
     let mut scratch = Scratch::default();
@@ -346,7 +352,7 @@ pub fn center_one(
                 }
             })
         }
-        Method::Epsf | Method::TrueEpsf => {
+        Method::Epsf | Method::TrueEpsf | Method::Loaded => {
             c.flags |= flags::FIT_NO_CONVERGENCE;
             return c;
         }

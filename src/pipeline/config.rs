@@ -144,6 +144,7 @@ pub enum Stage {
     Simulate(crate::simulate::Params),
     Detect(crate::detect::Params),
     Center(crate::center::Params),
+    LoadCenters(crate::crossmatch::LoadCentersParams),
     Match(crate::crossmatch::Params),
     Plate(crate::plate::Params),
     Premium(crate::premium::Params),
@@ -156,6 +157,7 @@ impl Stage {
             Stage::Simulate(_) => "simulate",
             Stage::Detect(_) => "detect",
             Stage::Center(_) => "center",
+            Stage::LoadCenters(_) => "load_centers",
             Stage::Match(_) => "match",
             Stage::Plate(_) => "plate",
             Stage::Premium(_) => "premium",
@@ -168,6 +170,7 @@ impl Stage {
             Stage::Simulate(Default::default()),
             Stage::Detect(Default::default()),
             Stage::Center(Default::default()),
+            Stage::LoadCenters(Default::default()),
             Stage::Match(Default::default()),
             Stage::Plate(Default::default()),
             Stage::Premium(Default::default()),
@@ -175,11 +178,21 @@ impl Stage {
     }
 
     /// Range checks of the stage's own parameters.
-    pub fn validate(&self, _file: &PipelineFile) -> Result<(), String> {
+    pub fn validate(&self, file: &PipelineFile) -> Result<(), String> {
         match self {
             Stage::Simulate(p) => p.resolve().map(|_| ()).map_err(|e| e.to_string()),
             Stage::Detect(p) => p.validate().map_err(|e| e.to_string()),
             Stage::Center(p) => p.validate().map_err(|e| e.to_string()),
+            Stage::LoadCenters(p) => {
+                let path = file.resolve(&p.path);
+                if p.path.as_os_str().is_empty() {
+                    Err("key `path` (the centroid CSV) is required".into())
+                } else if !path.is_file() {
+                    Err(format!("path: no such file {}", path.display()))
+                } else {
+                    Ok(())
+                }
+            }
             Stage::Match(p) => p.validate().map_err(|e| e.to_string()),
             Stage::Plate(p) => p.validate().map_err(|e| e.to_string()),
             Stage::Premium(p) => p.validate(),

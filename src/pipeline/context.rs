@@ -128,9 +128,17 @@ impl FrameContext {
             read_noise_e: meta.read_noise_e,
             wcs: meta.wcs,
             true_psf,
-            synthetic_sigma_b: if gaussian_noise { header.get_f64("SIGMAB") } else { None },
+            synthetic_sigma_b: if gaussian_noise {
+                header.get_f64("SIGMAB")
+            } else {
+                None
+            },
             sigma_override_px: header.get_f64("SIMSIGP"),
-            fwhm_override_px: if paper_set { spec.as_ref().map(|s| s.fwhm_px()) } else { None },
+            fwhm_override_px: if paper_set {
+                spec.as_ref().map(|s| s.fwhm_px())
+            } else {
+                None
+            },
         })
     }
 

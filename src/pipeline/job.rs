@@ -10,6 +10,7 @@ use super::rows::{AstrometryRow, CenterRow, PlateRow, fits};
 use super::{PipelineError, PipelineFile, products};
 use crate::catalog::{Catalog, projection};
 use crate::center::{self, Center, Method};
+use crate::plate::instrumental_mag;
 use crate::{crossmatch, detect, flags, plate};
 
 /// What the per-frame stages of a run are, with their parameters.
@@ -100,23 +101,69 @@ pub fn process(
     )
     .map_err(|e| fail(frame, "center", e))?;
 
+    let sources: Vec<Source> = det
+        .detections
+        .iter()
+        .map(|d| Source {
+            id: d.id,
+            x: d.x,
+            y: d.y,
+            flux: d.flux,
+        })
+        .collect();
+    astrometry(
+        plan,
+        frame,
+        &ctx,
+        &sources,
+        &centers,
+        &cp.methods,
+        log,
+        &mut result,
+    )?;
+    write_parts(&plan.parts_dir, frame, &result)?;
+    Ok(result)
+}
+
+/// A detected star as matching sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct Source {
+    pub id: usize,
+    pub x: f64,
+    pub y: f64,
+    pub flux: f64,
+}
+
+/// Match (once, shared by the methods) and plate (per method); fills the rows of `result`.
+#[allow(clippy::too_many_arguments)]
+pub fn astrometry(
+    plan: &Plan,
+    frame: &FrameInput,
+    ctx: &FrameContext,
+    sources: &[Source],
+    centers: &[Center],
+    methods: &[Method],
+    log: &mut FrameLog,
+    result: &mut FrameResult,
+) -> Result<(), PipelineError> {
     let mut plates: Vec<(Method, plate::PlateSolution, (f64, f64))> = Vec::new();
     if let (Some(mp), Some(catalog)) = (plan.matching, plan.catalog) {
         let matched = match_frame(
-            &image,
-            &det.detections,
-            &centers,
+            sources,
+            centers,
+            methods.first().copied(),
             catalog,
-            &ctx,
+            ctx,
             mp,
-            cp,
             log,
         )
         .map_err(|e| fail(frame, "match", e))?;
         if let Some(pp) = plan.plate {
-            for &method in &cp.methods {
-                let (sol, rows) = plate_frame(frame, method, &centers, &matched, catalog, &ctx, pp)
-                    .map_err(|e| fail(frame, "plate", format!("method {}: {e}", method.name())))?;
+            for &method in methods {
+                let (sol, rows) = plate_frame(frame, method, centers, &matched, catalog, ctx, pp)
+                    .map_err(|e| {
+                    fail(frame, "plate", format!("method {}: {e}", method.name()))
+                })?;
                 log.info(
                     "plate",
                     format!(
@@ -179,17 +226,7 @@ pub fn process(
             row
         })
         .collect();
-    write_parts(&plan.parts_dir, frame, &result)?;
-    Ok(result)
-}
-
-/// -2.5 log10(flux); NaN for a non-positive flux.
-pub fn instrumental_mag(flux: f64) -> f64 {
-    if flux > 0.0 {
-        -2.5 * flux.log10()
-    } else {
-        f64::NAN
-    }
+    Ok(())
 }
 
 /// The matches of a frame, shared by every centering method (all methods fit the same
@@ -201,15 +238,13 @@ pub struct Matched {
     pub tangent_deg: (f64, f64),
 }
 
-#[allow(clippy::too_many_arguments)]
 fn match_frame(
-    image: &crate::image::Image,
-    detections: &[detect::Detection],
+    sources: &[Source],
     centers: &[Center],
+    reference: Option<Method>,
     catalog: &Catalog,
     ctx: &FrameContext,
     mp: &crossmatch::Params,
-    cp: &center::Params,
     log: &mut FrameLog,
 ) -> Result<Matched, String> {
     let epoch = ctx
@@ -222,10 +257,9 @@ fn match_frame(
         .scale_arcsec_per_px
         .ok_or("no pixel scale: set [instrument] scale_arcsec_per_px")?;
     // Match with the first method's centres where its fit succeeded, else the detection's.
-    let reference = cp.methods.first().copied();
-    let mut dets = Vec::with_capacity(detections.len());
-    let mut ids = Vec::with_capacity(detections.len());
-    for d in detections {
+    let mut dets = Vec::with_capacity(sources.len());
+    let mut ids = Vec::with_capacity(sources.len());
+    for d in sources {
         let c = centers.iter().find(|c| {
             Some(c.method) == reference && c.star == d.id && c.flags & flags::FIT_FAILED == 0
         });
@@ -246,8 +280,8 @@ fn match_frame(
         }
     }
     let geometry = crossmatch::FrameGeometry {
-        width_px: image.width as f64,
-        height_px: image.height as f64,
+        width_px: ctx.width as f64,
+        height_px: ctx.height as f64,
     };
     let hint = crossmatch::Hint {
         scale_arcsec_per_px: scale,
@@ -370,4 +404,104 @@ fn write_parts(dir: &Path, frame: &FrameInput, r: &FrameResult) -> Result<(), Pi
         products::write_csv(&d.join("plates.csv"), PLATE_COLUMNS, &r.plates)?;
     }
     Ok(())
+}
+
+/// The per-frame stages after `load_centers`: the frame's centroids were measured elsewhere, so
+/// only matching and the plate run, with method `loaded`.
+pub fn process_loaded(
+    plan: &Plan,
+    frame: &FrameInput,
+    loaded: &crossmatch::LoadedFrame,
+    size_px: (f64, f64),
+    default_pointing_deg: Option<(f64, f64)>,
+    log: &mut FrameLog,
+) -> Result<FrameResult, PipelineError> {
+    let file = plan.file;
+    let epoch = loaded.epoch_jyear.or_else(|| {
+        let e = file.input.epoch.as_deref()?;
+        crossmatch::load_centers::parse_epoch(e)
+    });
+    let instrument = (
+        file.instrument.ra_deg.as_ref().and_then(|a| match a {
+            super::config::AngleKey::Degrees(d) => Some(*d),
+            super::config::AngleKey::Text(t) => crate::image::parse_sexagesimal(t, true).ok(),
+        }),
+        file.instrument.dec_deg.as_ref().and_then(|a| match a {
+            super::config::AngleKey::Degrees(d) => Some(*d),
+            super::config::AngleKey::Text(t) => crate::image::parse_sexagesimal(t, false).ok(),
+        }),
+    );
+    let pointing = match (loaded.ra_deg, loaded.dec_deg, instrument) {
+        (Some(a), Some(d), _) => Some((a, d)),
+        (_, _, (Some(a), Some(d))) => Some((a, d)),
+        _ => default_pointing_deg,
+    };
+    let ctx = FrameContext {
+        width: size_px.0.ceil() as usize,
+        height: size_px.1.ceil() as usize,
+        epoch_jyear: epoch,
+        pointing_rad: pointing.map(|(a, d)| (a.to_radians(), d.to_radians())),
+        scale_arcsec_per_px: file.instrument.scale_arcsec_per_px,
+        saturation_adu: None,
+        gain_e_per_adu: None,
+        read_noise_e: None,
+        wcs: None,
+        true_psf: None,
+        synthetic_sigma_b: None,
+        sigma_override_px: None,
+        fwhm_override_px: None,
+    };
+    log.info(
+        "load_centers",
+        format!(
+            "{} stars, epoch J{:.4}",
+            loaded.stars.len(),
+            epoch.unwrap_or(f64::NAN)
+        ),
+    );
+    let mut sources = Vec::with_capacity(loaded.stars.len());
+    let mut centers = Vec::with_capacity(loaded.stars.len());
+    for (id, s) in loaded.stars.iter().enumerate() {
+        sources.push(Source {
+            id,
+            x: s.x,
+            y: s.y,
+            flux: s.flux,
+        });
+        centers.push(Center {
+            star: id,
+            method: Method::Loaded,
+            x: s.x,
+            y: s.y,
+            x_err: f64::NAN,
+            y_err: f64::NAN,
+            flux: s.flux,
+            background: f64::NAN,
+            sigma_px: None,
+            beta: None,
+            fwhm_px: f64::NAN,
+            chi2_reduced: f64::NAN,
+            iterations: 0,
+            npix: 0,
+            flags: s.flags,
+            snr: f64::NAN,
+            crlb_px: f64::NAN,
+        });
+    }
+    let mut result = FrameResult {
+        epoch_jyear: epoch,
+        ..Default::default()
+    };
+    astrometry(
+        plan,
+        frame,
+        &ctx,
+        &sources,
+        &centers,
+        &[Method::Loaded],
+        log,
+        &mut result,
+    )?;
+    write_parts(&plan.parts_dir, frame, &result)?;
+    Ok(result)
 }

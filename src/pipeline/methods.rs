@@ -62,6 +62,11 @@ pub fn center_all(
     for &m in &cp.methods {
         let centers = match m {
             Method::Gauss | Method::Wgauss | Method::Moffat => analytic(m)?,
+            Method::Loaded => {
+                return Err(
+                    "`loaded` is not a centering method: use the `load_centers` stage".into(),
+                );
+            }
             Method::Epsf | Method::TrueEpsf => {
                 let g: &[Center] = match &gauss_start {
                     Some(Some(own)) => own,

@@ -103,7 +103,32 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
         }
         _ => None,
     };
-    if plan_detect.is_none() {
+    let loaded = match find("load_centers") {
+        Some(Stage::LoadCenters(p)) => {
+            let l = crate::crossmatch::load_centers(p, &file.base_dir)
+                .map_err(|e| stage_err("load_centers", e))?;
+            log.line(format!(
+                "load_centers: {} frames, {} stars, frame {} x {} px",
+                l.frames.len(),
+                l.frames.iter().map(|f| f.stars.len()).sum::<usize>(),
+                l.width_px,
+                l.height_px
+            ))?;
+            inputs = l
+                .frames
+                .iter()
+                .enumerate()
+                .map(|(index, f)| FrameInput {
+                    index,
+                    name: f.name.clone(),
+                    path: Default::default(),
+                })
+                .collect();
+            Some(l)
+        }
+        _ => None,
+    };
+    if plan_detect.is_none() && loaded.is_none() {
         return Ok(());
     }
     let plan = Plan {
@@ -115,7 +140,13 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
         catalog: catalog.as_ref(),
         parts_dir: out.join("frames"),
     };
-    let results = run_frames(&plan, &inputs, file.run.on_frame_error, log)?;
+    let results = run_frames(
+        &plan,
+        &inputs,
+        loaded.as_ref(),
+        file.run.on_frame_error,
+        log,
+    )?;
     write_products(out, &results)?;
     if let Some(Stage::Premium(p)) = find("premium") {
         run_premium(out, &inputs, &results, catalog.as_ref(), p, log)?;
@@ -132,15 +163,41 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
 fn run_frames(
     plan: &Plan,
     inputs: &[FrameInput],
+    loaded: Option<&crate::crossmatch::LoadedCenters>,
     policy: OnFrameError,
     log: &RunLog,
 ) -> Result<Vec<Option<FrameResult>>, PipelineError> {
     let progress = super::progress::Progress::new(inputs.len());
+    // Frames without their own pointing fall back on the catalogue's centre (the catalogue was
+    // extracted around the field).
+    let catalogue_centre = plan.catalog.and_then(|c| {
+        let sky: Vec<crate::plate::SkyStar> = c
+            .stars
+            .iter()
+            .map(|s| crate::plate::SkyStar {
+                ra_deg: s.ra_deg,
+                dec_deg: s.dec_deg,
+                mag: s.g_mag.unwrap_or(f64::NAN),
+                source_id: s.source_id,
+            })
+            .collect();
+        crate::plate::catalogue_centre(&sky)
+    });
     let outcomes: Vec<(FrameLog, Result<FrameResult, PipelineError>)> = inputs
         .par_iter()
         .map(|f| {
             let mut flog = FrameLog::default();
-            let r = job::process(plan, f, &mut flog);
+            let r = match loaded {
+                Some(l) => job::process_loaded(
+                    plan,
+                    f,
+                    &l.frames[f.index],
+                    (l.width_px, l.height_px),
+                    catalogue_centre,
+                    &mut flog,
+                ),
+                None => job::process(plan, f, &mut flog),
+            };
             progress.done(&f.name, r.is_ok());
             (flog, r)
         })

@@ -92,7 +92,10 @@ pub fn fit_curve(bins: &[Bin]) -> Option<Curve> {
     let p = sol.params;
     // A fit that stopped against the admissible region (a step in the data sharper than a bin,
     // a level at zero) describes no transition the bins can show.
-    let spacing = pts.windows(2).map(|w| w[1].x - w[0].x).fold(f64::INFINITY, f64::min);
+    let spacing = pts
+        .windows(2)
+        .map(|w| w[1].x - w[0].x)
+        .fold(f64::INFINITY, f64::min);
     let min_value = pts.iter().map(|q| q.value).fold(f64::INFINITY, f64::min);
     let curve = Curve {
         s0_arcsec: p[0],

@@ -127,4 +127,3 @@ fn separation_of_known_points() {
     // 2" of RA at Dec 60 is 1" on the sky (to second order in the separation).
     assert!((separation_arcsec(&a, &b) - 1.0).abs() < 1e-6);
 }
-
