@@ -99,3 +99,6 @@ pub fn write_night(config: &NightConfig, out_dir: &Path) -> Result<Summary, Erro
         truth_rows: rows.len(),
     })
 }
+
+#[cfg(test)]
+mod tests;

@@ -68,10 +68,10 @@ impl PixelNoise {
     /// in pixel order (so a frame depends only on its seed).
     pub fn apply(&self, pixels: &mut [f64], rng: &mut Pcg64) {
         let g = self.gain;
-        // Most pixels are sky only: one distribution serves them all.
+        // Most pixels are sky only: one alias table serves them all.
         let sky_e = self.sky_adu * g;
         let sky_dist = if self.poisson && sky_e > 0.0 {
-            Poisson::new(sky_e).ok()
+            PoissonTable::new(sky_e)
         } else {
             None
         };
@@ -99,10 +99,82 @@ impl PixelNoise {
                 v = v.min(c);
             }
             if self.quantise {
-                v = v.round();
+                v = round_fast(v);
             }
             *p = v;
         }
+    }
+}
+
+/// Round half to even; the add-and-subtract of 1.5 * 2^52 avoids a libm call on targets without
+/// a rounding instruction (baseline x86-64).
+#[inline]
+pub fn round_fast(v: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    if v.abs() < 1e15 {
+        (v + MAGIC) - MAGIC
+    } else {
+        v.round()
+    }
+}
+
+/// Poisson(lambda) by Walker's alias method over k within lambda +- (12 sqrt(lambda) + 12): two
+/// uniform draws per sample instead of a rejection loop. The mass left out is below 1e-30.
+pub struct PoissonTable {
+    k0: u64,
+    prob: Vec<f64>,
+    alias: Vec<u32>,
+}
+
+impl PoissonTable {
+    /// None for lambda <= 0, non-finite or above 1e8 (use `rand_distr::Poisson` there).
+    pub fn new(lambda: f64) -> Option<PoissonTable> {
+        if !(lambda > 0.0 && lambda <= 1e8) {
+            return None;
+        }
+        let half = 12.0 * lambda.sqrt() + 12.0;
+        let k0 = (lambda - half).floor().max(0.0) as u64;
+        let k1 = (lambda + half).ceil() as u64;
+        let n = (k1 - k0 + 1) as usize;
+        let ln_l = lambda.ln();
+        let mut p: Vec<f64> = (0..n)
+            .map(|i| {
+                let k = (k0 + i as u64) as f64;
+                (k * ln_l - lambda - libm::lgamma(k + 1.0)).exp()
+            })
+            .collect();
+        let total: f64 = p.iter().sum();
+        // Vose's construction on probabilities scaled by n.
+        for v in p.iter_mut() {
+            *v *= n as f64 / total;
+        }
+        let mut alias = vec![0u32; n];
+        let (mut small, mut large): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| p[i] < 1.0);
+        while let (Some(s), Some(&l)) = (small.pop(), large.last()) {
+            alias[s] = l as u32;
+            p[l] -= 1.0 - p[s];
+            if p[l] < 1.0 {
+                large.pop();
+                small.push(l);
+            }
+        }
+        for i in large.into_iter().chain(small) {
+            p[i] = 1.0;
+        }
+        Some(PoissonTable { k0, prob: p, alias })
+    }
+
+    #[inline]
+    pub fn sample(&self, rng: &mut Pcg64) -> f64 {
+        let n = self.prob.len();
+        let i = rng.random_range(0..n);
+        let u: f64 = rng.random();
+        let j = if u < self.prob[i] {
+            i
+        } else {
+            self.alias[i] as usize
+        };
+        (self.k0 + j as u64) as f64
     }
 }
 
@@ -182,6 +254,32 @@ mod tests {
                 "case {k}: var {v} vs {want_v}"
             );
         }
+    }
+
+    #[test]
+    fn alias_table_reproduces_the_poisson_pmf() {
+        for lambda in [0.7, 69.6, 2588.0] {
+            let t = PoissonTable::new(lambda).unwrap();
+            let n = 400_000;
+            let mut rng = rng_for(11, 0);
+            let v: Vec<f64> = (0..n).map(|_| t.sample(&mut rng)).collect();
+            let (m, var) = mean_var(&v);
+            assert!(
+                (m - lambda).abs() < 3.0 * (lambda / n as f64).sqrt(),
+                "{lambda}: {m}"
+            );
+            let se_v = lambda * (2.0 / n as f64 + 1.0 / (lambda * n as f64)).sqrt();
+            assert!((var - lambda).abs() < 3.0 * se_v, "{lambda}: var {var}");
+            // The mode's frequency against the pmf.
+            let mode = lambda.floor();
+            let f = v.iter().filter(|&&x| x == mode).count() as f64 / n as f64;
+            let p = (mode * lambda.ln() - lambda - libm::lgamma(mode + 1.0)).exp();
+            assert!(
+                (f - p).abs() < 4.0 * (p / n as f64).sqrt(),
+                "{lambda}: {f} vs {p}"
+            );
+        }
+        assert!(PoissonTable::new(0.0).is_none());
     }
 
     #[test]

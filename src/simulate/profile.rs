@@ -72,6 +72,26 @@ const GL8_W: [f64; 8] = [
     0.050_614_268_145_188_1,
 ];
 
+/// Gauss-Legendre order 4 on [-1/2, 1/2], for pixels far from the Moffat's core.
+const GL4_T: [f64; 4] = [
+    -0.430_568_155_797_026_3,
+    -0.169_990_521_792_428_15,
+    0.169_990_521_792_428_15,
+    0.430_568_155_797_026_3,
+];
+const GL4_W: [f64; 4] = [
+    0.173_927_422_568_726_9,
+    0.326_072_577_431_273_05,
+    0.326_072_577_431_273_05,
+    0.173_927_422_568_726_9,
+];
+
+/// Quadrature order by distance. Along a pixel the integrand's nearest complex singularity lies
+/// about D = sqrt(d^2 + b^2) from it (d the pixel's distance from the centre, b the minor-axis
+/// core radius), and an n-node Gauss-Legendre rule then errs as (4 D)^(-2n): 8 nodes below
+/// D = 8 px, 4 nodes beyond. Measured against 8 x 8 (unit test): below 1e-10 of the peak pixel.
+const GL4_FROM_PX: f64 = 8.0;
+
 /// Fraction of a Moffat's flux left outside the radius that `support_radius` reports, for
 /// untruncated profiles. Beyond it a star's pixels are far below any noise the sets use.
 pub const MOFFAT_TAIL_FRACTION: f64 = 1e-3;
@@ -157,8 +177,10 @@ pub fn moffat_r0(fwhm_px: f64, beta: f64) -> f64 {
     fwhm_px / (2.0 * (2f64.powf(1.0 / beta) - 1.0).sqrt())
 }
 
-/// A Moffat PSF integrated over each pixel by 8 x 8-node Gauss-Legendre quadrature. The gradient
-/// is the exact derivative of that quadrature, so a fit sees a consistent value and Jacobian.
+/// A Moffat PSF integrated over each pixel by Gauss-Legendre quadrature: 8 x 8 nodes in the
+/// core, 4 x 4 far out where they agree with 8 x 8 to better than 1e-10 of the peak pixel (see
+/// `GL4_FROM_PX`). The gradient is the exact derivative of that quadrature, so a fit sees a
+/// consistent value and Jacobian.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Moffat {
     shape: MoffatShape,
@@ -166,6 +188,8 @@ pub struct Moffat {
     cxx: f64,
     cxy: f64,
     cyy: f64,
+    /// Squared minor-axis core radius (px^2).
+    b2: f64,
     norm: f64,
     support: f64,
 }
@@ -183,6 +207,7 @@ impl Moffat {
             cxx: c * c / a2 + s * s / b2,
             cxy: c * s * (1.0 / a2 - 1.0 / b2),
             cyy: s * s / a2 + c * c / b2,
+            b2,
             norm: 1.0,
             support: 0.0,
         };
@@ -220,19 +245,35 @@ impl Moffat {
     #[inline]
     fn m(&self, x: f64, y: f64) -> f64 {
         let q = self.cxx * x * x + 2.0 * self.cxy * x * y + self.cyy * y * y;
-        (-self.shape.beta * q.ln_1p()).exp()
+        (-self.shape.beta * (1.0 + q).ln()).exp()
+    }
+
+    /// The quadrature rule for the pixel at offset (dx, dy).
+    #[inline]
+    fn rule(&self, dx: f64, dy: f64) -> (&'static [f64], &'static [f64]) {
+        let d2 = dx * dx + dy * dy + self.b2;
+        if d2 < GL4_FROM_PX * GL4_FROM_PX {
+            (&GL8_T, &GL8_W)
+        } else {
+            (&GL4_T, &GL4_W)
+        }
     }
 
     /// The unnormalised pixel integral.
     fn raw(&self, dx: f64, dy: f64) -> f64 {
+        let (t, w) = self.rule(dx, dy);
+        self.raw_with(dx, dy, t, w)
+    }
+
+    fn raw_with(&self, dx: f64, dy: f64, t: &[f64], w: &[f64]) -> f64 {
         let mut sum = 0.0;
-        for l in 0..8 {
-            let y = dy + GL8_T[l];
+        for (ty, wy) in t.iter().zip(w) {
+            let y = dy + ty;
             let mut row = 0.0;
-            for k in 0..8 {
-                row += GL8_W[k] * self.m(dx + GL8_T[k], y);
+            for (tx, wx) in t.iter().zip(w) {
+                row += wx * self.m(dx + tx, y);
             }
-            sum += GL8_W[l] * row;
+            sum += wy * row;
         }
         sum
     }
@@ -256,14 +297,15 @@ impl Epsf for Moffat {
             return (0.0, 0.0, 0.0);
         }
         let beta = self.shape.beta;
+        let (t, wts) = self.rule(dx, dy);
         let (mut v, mut gx, mut gy) = (0.0, 0.0, 0.0);
-        for l in 0..8 {
-            let y = dy + GL8_T[l];
-            for k in 0..8 {
-                let x = dx + GL8_T[k];
-                let w = GL8_W[k] * GL8_W[l];
+        for (ty, wy) in t.iter().zip(wts) {
+            let y = dy + ty;
+            for (tx, wx) in t.iter().zip(wts) {
+                let x = dx + tx;
+                let w = wx * wy;
                 let q = self.cxx * x * x + 2.0 * self.cxy * x * y + self.cyy * y * y;
-                let m = (-beta * q.ln_1p()).exp();
+                let m = (-beta * (1.0 + q).ln()).exp();
                 // dm/dq = -beta m / (1 + q).
                 let dm = -beta * m / (1.0 + q);
                 v += w * m;
@@ -648,6 +690,34 @@ mod tests {
                 (coarse - fine).abs() < 1e-9 * fine,
                 "{dx},{dy}: {coarse} {fine}"
             );
+        }
+    }
+
+    #[test]
+    fn reduced_quadrature_far_out_agrees_with_8x8() {
+        // At and beyond the switch radii the cheaper rules match 8 x 8 nodes to 1e-10 of the
+        // peak pixel.
+        for shape in [
+            paper_set2(2.0),
+            MoffatShape::from_fwhm(2.0, 4.8).elliptical(0.15, 40.0),
+            MoffatShape::from_fwhm(8.2, 2.9),
+        ] {
+            let m = Moffat::new(shape);
+            for r in [7.0, 8.0, 10.0, 16.0, 24.0, 32.0, 48.0, 80.0] {
+                for (dx, dy) in [(r, 0.0), (0.6 * r, 0.8 * r), (-0.7 * r, 0.7 * r)] {
+                    let d2 = dx * dx + dy * dy + m.b2;
+                    if d2 < GL4_FROM_PX * GL4_FROM_PX {
+                        continue;
+                    }
+                    let fine = m.raw_with(dx, dy, &GL8_T, &GL8_W);
+                    let used = m.raw(dx, dy);
+                    let peak = m.raw(0.0, 0.0);
+                    assert!(
+                        (used - fine).abs() < 1e-10 * peak,
+                        "{shape:?} at ({dx},{dy}): {used} vs {fine}"
+                    );
+                }
+            }
         }
     }
 

@@ -413,7 +413,7 @@ impl Night {
         for p in lambda.iter_mut() {
             *p = p.min(c.saturation_adu);
             if c.quantise {
-                *p = p.round();
+                *p = crate::simulate::noise::round_fast(*p);
             }
         }
         let image = Image {
