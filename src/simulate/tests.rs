@@ -173,3 +173,29 @@ fn night_truth_matches_the_pixels() {
     let med = v[v.len() / 2];
     assert!((med - cfg.sky_adu).abs() < 1.0, "median {med}");
 }
+
+#[test]
+fn night_from_a_gaia_csv_file() {
+    // A catalogue written by one night drives another: the frames show its stars.
+    let dir = tempfile::tempdir().unwrap();
+    let first = run(&small_night(), dir.path()).unwrap();
+    let cat_path = first.catalog.unwrap();
+    let ids: std::collections::BTreeSet<i64> = crate::catalog::read(&cat_path, &Default::default())
+        .unwrap()
+        .stars
+        .iter()
+        .map(|s| s.source_id)
+        .collect();
+    let mut p = small_night();
+    p.catalog = Some(cat_path.clone());
+    p.n_stars = None;
+    let out = tempfile::tempdir().unwrap();
+    let s = run(&p, out.path()).unwrap();
+    let truth = std::fs::read_to_string(&s.truth).unwrap();
+    let rows: Vec<&str> = truth.lines().skip(1).collect();
+    assert!(rows.len() > 30, "{} rows", rows.len());
+    for r in rows {
+        let id: i64 = r.split(',').nth(1).unwrap().parse().unwrap();
+        assert!(ids.contains(&id), "{id} not in the input catalogue");
+    }
+}

@@ -338,7 +338,16 @@ impl Night {
         );
         let name = c.frame_name(k);
         let (w, h) = (c.width, c.height);
-        let margin = 3.0 * c.fwhm_px[1] * (1.0 + c.psf_variation) + 10.0;
+        // Stars off the frame whose wings reach it are rendered too.
+        let margin = (0..9)
+            .map(|q| {
+                let (u, v) = ((q % 3) as f64 / 2.0, (q / 3) as f64 / 2.0);
+                field
+                    .at(u * (w as f64 - 1.0), v * (h as f64 - 1.0))
+                    .support_radius()
+            })
+            .fold(0.0, f64::max)
+            + 1.0;
         let mut lambda = vec![0.0; w * h];
         let mut truth = Vec::new();
         // Stars are rendered in catalogue order; a psf is built per star only for a field.
