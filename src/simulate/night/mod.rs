@@ -128,6 +128,9 @@ impl NightConfig {
             })
         };
         let pos = |v: f64| v.is_finite() && v > 0.0;
+        if self.frames == 0 {
+            return bad("frames", "must be at least 1".into());
+        }
         if self.width < 8 || self.height < 8 {
             return bad("width", format!("{}x{} too small", self.width, self.height));
         }
