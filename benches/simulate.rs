@@ -2,7 +2,8 @@
 //! thread (target < 0.5 s), split into rendering and FITS writing. Prints wall-clock time and the
 //! thread's CPU time (from /proc/thread-self/stat), since on a loaded machine the wall clock
 //! also counts the time the thread waited for a core. `SIMBENCH` may add stage keys
-//! (not `frames`), e.g. `n_stars = 0` to time the sky alone.
+//! (not `frames`), e.g. `n_stars = 0` to time the sky alone; `SIMBENCH_PRESET` picks another
+//! night preset.
 
 use std::time::Instant;
 
@@ -20,10 +21,11 @@ fn thread_cpu_s() -> Option<f64> {
 
 fn main() {
     let keys = std::env::var("SIMBENCH").unwrap_or_default();
+    let preset = std::env::var("SIMBENCH_PRESET").unwrap_or("ynao-1m-m35".into());
     let params: Params =
-        toml::from_str(&format!("preset = \"ynao-1m-m35\"\nframes = 5\n{keys}")).expect("params");
+        toml::from_str(&format!("preset = \"{preset}\"\nframes = 5\n{keys}")).expect("params");
     let Resolved::Night(cfg) = params.resolve().expect("preset") else {
-        panic!("ynao-1m-m35 is a night preset")
+        panic!("the benchmark needs a night preset")
     };
     let dir = tempfile::tempdir().expect("tempdir");
     let pool = rayon::ThreadPoolBuilder::new()
@@ -56,10 +58,10 @@ fn main() {
             _ => "n/a".into(),
         };
         println!(
-            "simulate ynao-1m-m35: one 2048x2048 frame ({stars} stars on the frame), 1 thread: \
+            "simulate {preset}: one {}x{} frame ({stars} stars on the frame), 1 thread: \
              wall {best:.3} s (render {best_render:.3} s, write {best_write:.3} s; best of {}), \
              CPU {cpu} per frame (mean); sky set-up once per night {t_setup:.3} s",
-            cfg.frames
+            cfg.width, cfg.height, cfg.frames
         );
     });
 }

@@ -449,6 +449,70 @@ impl PsfField for FiducialField {
     }
 }
 
+/// A Moffat whose shape varies across the frame: r0, beta and the ellipticity components
+/// (e cos 2 pa, e sin 2 pa) are interpolated bilinearly between nx x ny fiducial shapes at the
+/// zone centres (weights of science.md 5.4), and each star gets one Moffat of the interpolated
+/// shape. Cheaper than blending four tables per pixel, and a real PSF at every position.
+pub struct MoffatShapeField {
+    pub width: usize,
+    pub height: usize,
+    pub nx: usize,
+    pub ny: usize,
+    shapes: Vec<MoffatShape>,
+}
+
+impl MoffatShapeField {
+    /// `shapes` row-major (k = row * nx + column), nx * ny of them, untruncated.
+    pub fn new(
+        width: usize,
+        height: usize,
+        nx: usize,
+        ny: usize,
+        shapes: Vec<MoffatShape>,
+    ) -> Self {
+        MoffatShapeField {
+            width,
+            height,
+            nx,
+            ny,
+            shapes,
+        }
+    }
+
+    /// The interpolated shape at (x, y).
+    pub fn shape_at(&self, x: f64, y: f64) -> MoffatShape {
+        let w = fiducial_weights(x, y, self.width, self.height, self.nx, self.ny);
+        let (mut r0, mut beta, mut c, mut s) = (0.0, 0.0, 0.0, 0.0);
+        for &(k, wk) in &w {
+            let sh = &self.shapes[k];
+            let (s2, c2) = (2.0 * sh.pa_deg.to_radians()).sin_cos();
+            r0 += wk * sh.r0;
+            beta += wk * sh.beta;
+            c += wk * sh.e * c2;
+            s += wk * sh.e * s2;
+        }
+        let e = c.hypot(s);
+        let pa = if e > 0.0 {
+            0.5 * s.atan2(c).to_degrees()
+        } else {
+            0.0
+        };
+        MoffatShape {
+            r0,
+            beta,
+            e,
+            pa_deg: pa,
+            trunc_px: None,
+        }
+    }
+}
+
+impl PsfField for MoffatShapeField {
+    fn at(&self, x: f64, y: f64) -> Arc<dyn Epsf> {
+        Arc::new(Moffat::new(self.shape_at(x, y)))
+    }
+}
+
 /// sigma_P of science.md 3.2: the sigma of the circular Gaussian A exp(-r^2 / 2 s^2) (no
 /// baseline) that best fits, unweighted, the pixel-integrated profile at phase 0 with the centre
 /// fixed, over the pixels with r <= 2.5 s; iterated from s = FWHM / 2.35482 until s is stable.
@@ -762,6 +826,23 @@ mod tests {
             (sx / s - 0.24).abs() < 5e-3 && (sy / s - 0.12).abs() < 5e-3,
             "{sx} {sy}"
         );
+    }
+
+    #[test]
+    fn shape_field_interpolates_shapes() {
+        let mut shapes = vec![MoffatShape::from_fwhm(4.0, 2.5); 9];
+        shapes[1] = MoffatShape::from_fwhm(5.0, 2.5).elliptical(0.1, 30.0);
+        let f = MoffatShapeField::new(300, 300, 3, 3, shapes.clone());
+        // At a fiducial centre: its own shape (up to the angle's round trip).
+        let s1 = f.shape_at(149.5, 49.5);
+        assert!((s1.r0 - shapes[1].r0).abs() < 1e-12 && (s1.e - 0.1).abs() < 1e-12);
+        assert!((s1.pa_deg - 30.0).abs() < 1e-9);
+        // Halfway to fiducial 0: mean r0, half the ellipticity vector.
+        let h = f.shape_at(99.5, 49.5);
+        assert!((h.r0 - 0.5 * (shapes[0].r0 + shapes[1].r0)).abs() < 1e-12);
+        assert!((h.e - 0.05).abs() < 1e-12 && (h.pa_deg - 30.0).abs() < 1e-9);
+        let psf = f.at(99.5, 49.5);
+        assert_eq!(psf.value(0.4, 1.0), Moffat::new(h).value(0.4, 1.0));
     }
 
     #[test]

@@ -8,14 +8,17 @@
 //! gauss(sigma=3)
 //! moffat(r0=2.828,beta=1.2,trunc=25)           e=, pa= (degrees) when elliptical
 //! mix(part(w=0.8,dx=0,dy=0,moffat(..)),part(w=0.2,dx=1.2,dy=0.6,moffat(..)))
-//! fid(w=2048,h=2048,nx=3,ny=3,moffat(..),...)  nx*ny tables, row-major
+//! fid(w=2048,h=2048,nx=3,ny=3,moffat(..),...)  nx*ny tables, row-major, blended per pixel
+//! sfid(w=1900,h=1900,nx=3,ny=3,moffat(..),...) nx*ny Moffat shapes, interpolated per star
 //! ```
 
 use std::fmt::{self, Write as _};
 use std::sync::Arc;
 
 use super::Error;
-use super::profile::{FiducialField, Mixture, Moffat, MoffatShape, PixelGaussian};
+use super::profile::{
+    FiducialField, Mixture, Moffat, MoffatShape, MoffatShapeField, PixelGaussian,
+};
 use crate::psf::{Constant, Epsf, PsfField};
 
 /// One displaced, weighted component of a mixture.
@@ -48,6 +51,14 @@ pub enum ProfileSpec {
         ny: usize,
         tables: Vec<ProfileSpec>,
     },
+    /// nx x ny untruncated Moffat shapes whose parameters are interpolated per star (nights).
+    ShapeField {
+        width: usize,
+        height: usize,
+        nx: usize,
+        ny: usize,
+        shapes: Vec<MoffatShape>,
+    },
 }
 
 /// Longest value written into one header card (a FITS string value holds at most 68 chars).
@@ -76,6 +87,34 @@ impl ProfileSpec {
                     .map(|s| s.build_epsf())
                     .collect::<Result<Vec<_>, _>>()?;
                 Ok(Arc::new(FiducialField::new(*width, *height, *nx, *ny, t)))
+            }
+            ProfileSpec::ShapeField {
+                width,
+                height,
+                nx,
+                ny,
+                shapes,
+            } => {
+                if *nx == 0 || *ny == 0 || shapes.len() != nx * ny || *width == 0 || *height == 0 {
+                    return Err(self.err(format!(
+                        "shape field needs nx*ny = {} shapes on a non-empty frame, got {}",
+                        nx * ny,
+                        shapes.len()
+                    )));
+                }
+                for sh in shapes {
+                    if sh.trunc_px.is_some() {
+                        return Err(self.err("shape-field Moffats are untruncated".into()));
+                    }
+                    sh.check().map_err(|m| self.err(m))?;
+                }
+                Ok(Arc::new(MoffatShapeField::new(
+                    *width,
+                    *height,
+                    *nx,
+                    *ny,
+                    shapes.clone(),
+                )))
             }
             _ => Ok(Arc::new(Constant(self.build_epsf()?))),
         }
@@ -107,9 +146,10 @@ impl ProfileSpec {
                 }
                 Ok(Arc::new(Mixture::new(v)))
             }
-            ProfileSpec::Fiducial { .. } => Err(self.err(
-                "a fiducial field varies across the frame: use build() and PsfField::at".into(),
-            )),
+            ProfileSpec::Fiducial { .. } | ProfileSpec::ShapeField { .. } => {
+                Err(self
+                    .err("a field varies across the frame: use build() and PsfField::at".into()))
+            }
         }
     }
 
@@ -125,13 +165,17 @@ impl ProfileSpec {
             ProfileSpec::Fiducial { tables, .. } => {
                 tables.iter().map(|t| t.fwhm_px()).sum::<f64>() / tables.len().max(1) as f64
             }
+            ProfileSpec::ShapeField { shapes, .. } => {
+                shapes.iter().map(|t| t.fwhm()).sum::<f64>() / shapes.len().max(1) as f64
+            }
         }
     }
 
     /// sigma_P (science.md 3.2) of the profile; of the central fiducial for a field.
     pub fn sigma_p(&self) -> Result<f64, Error> {
         let psf = match self {
-            ProfileSpec::Fiducial { width, height, .. } => self
+            ProfileSpec::Fiducial { width, height, .. }
+            | ProfileSpec::ShapeField { width, height, .. } => self
                 .build()?
                 .at((*width as f64 - 1.0) / 2.0, (*height as f64 - 1.0) / 2.0),
             _ => self.build_epsf()?,
@@ -220,6 +264,19 @@ impl fmt::Display for ProfileSpec {
                 write!(f, "fid(w={width},h={height},nx={nx},ny={ny}")?;
                 for t in tables {
                     write!(f, ",{t}")?;
+                }
+                f.write_str(")")
+            }
+            ProfileSpec::ShapeField {
+                width,
+                height,
+                nx,
+                ny,
+                shapes,
+            } => {
+                write!(f, "sfid(w={width},h={height},nx={nx},ny={ny}")?;
+                for s in shapes {
+                    write!(f, ",{}", ProfileSpec::Moffat(*s))?;
                 }
                 f.write_str(")")
             }
@@ -376,6 +433,19 @@ impl Node {
                     .map(Node::into_spec)
                     .collect::<Result<_, _>>()?,
             },
+            "sfid" => ProfileSpec::ShapeField {
+                width: Self::count(self.need("w")?, "w")?,
+                height: Self::count(self.need("h")?, "h")?,
+                nx: Self::count(self.need("nx")?, "nx")?,
+                ny: Self::count(self.need("ny")?, "ny")?,
+                shapes: std::mem::take(&mut self.children)
+                    .into_iter()
+                    .map(|c| match c.into_spec()? {
+                        ProfileSpec::Moffat(s) => Ok(s),
+                        other => Err(format!("sfid() holds moffat() shapes, not {other}")),
+                    })
+                    .collect::<Result<_, String>>()?,
+            },
             other => return Err(format!("unknown profile {other}()")),
         };
         self.finish()?;
@@ -435,6 +505,13 @@ mod tests {
                 nx: 3,
                 ny: 3,
                 tables: paper_set5().into_iter().map(ProfileSpec::Moffat).collect(),
+            },
+            ProfileSpec::ShapeField {
+                width: 1900,
+                height: 1900,
+                nx: 3,
+                ny: 3,
+                shapes: paper_set5(),
             },
         ]
     }

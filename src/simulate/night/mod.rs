@@ -57,7 +57,8 @@ pub struct NightConfig {
     /// Per-frame ellipticity, uniform in [0, this], position angle uniform.
     pub ellipticity_max: f64,
     /// Variation across the detector: the FWHM grows by this fraction and the ellipticity by
-    /// this amount at the corners (3 x 3 fiducial field); 0 gives one profile per frame.
+    /// this amount at the corners (a 3 x 3 Moffat shape field, interpolated per star); 0 gives
+    /// one profile per frame.
     pub psf_variation: f64,
     /// Sky level (ADU).
     pub sky_adu: f64,
@@ -277,23 +278,23 @@ impl Night {
         if c.psf_variation <= 0.0 {
             return ProfileSpec::Moffat(base);
         }
-        let mut tables = Vec::with_capacity(9);
+        let mut shapes = Vec::with_capacity(9);
         for r in 0..3 {
             for q in 0..3 {
                 let (u, v) = (q as f64 - 1.0, r as f64 - 1.0);
                 let rho2 = (u * u + v * v) / 2.0;
-                let shape =
+                shapes.push(
                     MoffatShape::from_fwhm(s.fwhm_px * (1.0 + c.psf_variation * rho2), s.beta)
-                        .elliptical((s.e + c.psf_variation * rho2.sqrt()).min(0.5), s.pa_deg);
-                tables.push(ProfileSpec::Moffat(shape));
+                        .elliptical((s.e + c.psf_variation * rho2.sqrt()).min(0.5), s.pa_deg),
+                );
             }
         }
-        ProfileSpec::Fiducial {
+        ProfileSpec::ShapeField {
             width: c.width,
             height: c.height,
             nx: 3,
             ny: 3,
-            tables,
+            shapes,
         }
     }
 
@@ -355,7 +356,7 @@ impl Night {
         let mut truth = Vec::new();
         // Stars are rendered in catalogue order; a psf is built per star only for a field.
         let constant: Option<Arc<dyn crate::psf::Epsf>> = match &spec {
-            ProfileSpec::Fiducial { .. } => None,
+            ProfileSpec::Fiducial { .. } | ProfileSpec::ShapeField { .. } => None,
             _ => Some(spec.build_epsf()?),
         };
         for s in &self.sky {
