@@ -47,6 +47,9 @@ pub fn render_radius(psf: &dyn Epsf, flux: f64, floor_adu: f64) -> f64 {
 /// whose centre lies within the render radius of the star (the support when `floor_adu` <= 0).
 /// Returns the number of pixels touched.
 pub fn add_star(buf: &mut [f64], width: usize, height: usize, s: &Placed, floor_adu: f64) -> usize {
+    if !(s.x.is_finite() && s.y.is_finite() && s.flux.is_finite()) {
+        return 0;
+    }
     let r = render_radius(s.psf, s.flux, floor_adu);
     let j0 = (s.y - r).ceil().max(0.0);
     let j1 = (s.y + r).floor().min(height as f64 - 1.0);

@@ -325,6 +325,12 @@ impl Night {
     /// Renders frame k; depends only on the night and k (its own noise stream).
     pub fn frame(&self, k: usize) -> Result<NightFrame, Error> {
         let c = &self.config;
+        if k >= self.setups.len() {
+            return Err(Error::Param {
+                key: "frames".into(),
+                msg: format!("frame {k} asked of a night of {} frames", self.setups.len()),
+            });
+        }
         let setup = &self.setups[k];
         let mut rng = rng_for(c.seed, 1000 + k as u64);
         let spec = self.profile(k);
