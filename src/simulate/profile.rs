@@ -72,6 +72,26 @@ const GL8_W: [f64; 8] = [
     0.050_614_268_145_188_1,
 ];
 
+/// Gauss-Legendre order 4 on [-1/2, 1/2], for pixels far from the Moffat's core.
+const GL4_T: [f64; 4] = [
+    -0.430_568_155_797_026_3,
+    -0.169_990_521_792_428_15,
+    0.169_990_521_792_428_15,
+    0.430_568_155_797_026_3,
+];
+const GL4_W: [f64; 4] = [
+    0.173_927_422_568_726_9,
+    0.326_072_577_431_273_05,
+    0.326_072_577_431_273_05,
+    0.173_927_422_568_726_9,
+];
+
+/// Quadrature order by distance. Along a pixel the integrand's nearest complex singularity lies
+/// about D = sqrt(d^2 + b^2) from it (d the pixel's distance from the centre, b the minor-axis
+/// core radius), and an n-node Gauss-Legendre rule then errs as (4 D)^(-2n): 8 nodes below
+/// D = 8 px, 4 nodes beyond. Measured against 8 x 8 (unit test): below 1e-10 of the peak pixel.
+const GL4_FROM_PX: f64 = 8.0;
+
 /// Fraction of a Moffat's flux left outside the radius that `support_radius` reports, for
 /// untruncated profiles. Beyond it a star's pixels are far below any noise the sets use.
 pub const MOFFAT_TAIL_FRACTION: f64 = 1e-3;
@@ -157,8 +177,10 @@ pub fn moffat_r0(fwhm_px: f64, beta: f64) -> f64 {
     fwhm_px / (2.0 * (2f64.powf(1.0 / beta) - 1.0).sqrt())
 }
 
-/// A Moffat PSF integrated over each pixel by 8 x 8-node Gauss-Legendre quadrature. The gradient
-/// is the exact derivative of that quadrature, so a fit sees a consistent value and Jacobian.
+/// A Moffat PSF integrated over each pixel by Gauss-Legendre quadrature: 8 x 8 nodes in the
+/// core, 4 x 4 far out where they agree with 8 x 8 to better than 1e-10 of the peak pixel (see
+/// `GL4_FROM_PX`). The gradient is the exact derivative of that quadrature, so a fit sees a
+/// consistent value and Jacobian.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Moffat {
     shape: MoffatShape,
@@ -166,6 +188,8 @@ pub struct Moffat {
     cxx: f64,
     cxy: f64,
     cyy: f64,
+    /// Squared minor-axis core radius (px^2).
+    b2: f64,
     norm: f64,
     support: f64,
 }
@@ -183,6 +207,7 @@ impl Moffat {
             cxx: c * c / a2 + s * s / b2,
             cxy: c * s * (1.0 / a2 - 1.0 / b2),
             cyy: s * s / a2 + c * c / b2,
+            b2,
             norm: 1.0,
             support: 0.0,
         };
@@ -220,19 +245,35 @@ impl Moffat {
     #[inline]
     fn m(&self, x: f64, y: f64) -> f64 {
         let q = self.cxx * x * x + 2.0 * self.cxy * x * y + self.cyy * y * y;
-        (-self.shape.beta * q.ln_1p()).exp()
+        (-self.shape.beta * (1.0 + q).ln()).exp()
+    }
+
+    /// The quadrature rule for the pixel at offset (dx, dy).
+    #[inline]
+    fn rule(&self, dx: f64, dy: f64) -> (&'static [f64], &'static [f64]) {
+        let d2 = dx * dx + dy * dy + self.b2;
+        if d2 < GL4_FROM_PX * GL4_FROM_PX {
+            (&GL8_T, &GL8_W)
+        } else {
+            (&GL4_T, &GL4_W)
+        }
     }
 
     /// The unnormalised pixel integral.
     fn raw(&self, dx: f64, dy: f64) -> f64 {
+        let (t, w) = self.rule(dx, dy);
+        self.raw_with(dx, dy, t, w)
+    }
+
+    fn raw_with(&self, dx: f64, dy: f64, t: &[f64], w: &[f64]) -> f64 {
         let mut sum = 0.0;
-        for l in 0..8 {
-            let y = dy + GL8_T[l];
+        for (ty, wy) in t.iter().zip(w) {
+            let y = dy + ty;
             let mut row = 0.0;
-            for k in 0..8 {
-                row += GL8_W[k] * self.m(dx + GL8_T[k], y);
+            for (tx, wx) in t.iter().zip(w) {
+                row += wx * self.m(dx + tx, y);
             }
-            sum += GL8_W[l] * row;
+            sum += wy * row;
         }
         sum
     }
@@ -256,14 +297,15 @@ impl Epsf for Moffat {
             return (0.0, 0.0, 0.0);
         }
         let beta = self.shape.beta;
+        let (t, wts) = self.rule(dx, dy);
         let (mut v, mut gx, mut gy) = (0.0, 0.0, 0.0);
-        for l in 0..8 {
-            let y = dy + GL8_T[l];
-            for k in 0..8 {
-                let x = dx + GL8_T[k];
-                let w = GL8_W[k] * GL8_W[l];
+        for (ty, wy) in t.iter().zip(wts) {
+            let y = dy + ty;
+            for (tx, wx) in t.iter().zip(wts) {
+                let x = dx + tx;
+                let w = wx * wy;
                 let q = self.cxx * x * x + 2.0 * self.cxy * x * y + self.cyy * y * y;
-                let m = (-beta * q.ln_1p()).exp();
+                let m = (-beta * (1.0 + q).ln()).exp();
                 // dm/dq = -beta m / (1 + q).
                 let dm = -beta * m / (1.0 + q);
                 v += w * m;
@@ -404,6 +446,70 @@ impl PsfField for FiducialField {
             .map(|&(k, wk)| (wk / z, 0.0, 0.0, self.tables[k].clone()))
             .collect();
         Arc::new(Mixture::new(parts))
+    }
+}
+
+/// A Moffat whose shape varies across the frame: r0, beta and the ellipticity components
+/// (e cos 2 pa, e sin 2 pa) are interpolated bilinearly between nx x ny fiducial shapes at the
+/// zone centres (weights of science.md 5.4), and each star gets one Moffat of the interpolated
+/// shape. Cheaper than blending four tables per pixel, and a real PSF at every position.
+pub struct MoffatShapeField {
+    pub width: usize,
+    pub height: usize,
+    pub nx: usize,
+    pub ny: usize,
+    shapes: Vec<MoffatShape>,
+}
+
+impl MoffatShapeField {
+    /// `shapes` row-major (k = row * nx + column), nx * ny of them, untruncated.
+    pub fn new(
+        width: usize,
+        height: usize,
+        nx: usize,
+        ny: usize,
+        shapes: Vec<MoffatShape>,
+    ) -> Self {
+        MoffatShapeField {
+            width,
+            height,
+            nx,
+            ny,
+            shapes,
+        }
+    }
+
+    /// The interpolated shape at (x, y).
+    pub fn shape_at(&self, x: f64, y: f64) -> MoffatShape {
+        let w = fiducial_weights(x, y, self.width, self.height, self.nx, self.ny);
+        let (mut r0, mut beta, mut c, mut s) = (0.0, 0.0, 0.0, 0.0);
+        for &(k, wk) in &w {
+            let sh = &self.shapes[k];
+            let (s2, c2) = (2.0 * sh.pa_deg.to_radians()).sin_cos();
+            r0 += wk * sh.r0;
+            beta += wk * sh.beta;
+            c += wk * sh.e * c2;
+            s += wk * sh.e * s2;
+        }
+        let e = c.hypot(s);
+        let pa = if e > 0.0 {
+            0.5 * s.atan2(c).to_degrees()
+        } else {
+            0.0
+        };
+        MoffatShape {
+            r0,
+            beta,
+            e,
+            pa_deg: pa,
+            trunc_px: None,
+        }
+    }
+}
+
+impl PsfField for MoffatShapeField {
+    fn at(&self, x: f64, y: f64) -> Arc<dyn Epsf> {
+        Arc::new(Moffat::new(self.shape_at(x, y)))
     }
 }
 
@@ -652,6 +758,34 @@ mod tests {
     }
 
     #[test]
+    fn reduced_quadrature_far_out_agrees_with_8x8() {
+        // At and beyond the switch radii the cheaper rules match 8 x 8 nodes to 1e-10 of the
+        // peak pixel.
+        for shape in [
+            paper_set2(2.0),
+            MoffatShape::from_fwhm(2.0, 4.8).elliptical(0.15, 40.0),
+            MoffatShape::from_fwhm(8.2, 2.9),
+        ] {
+            let m = Moffat::new(shape);
+            for r in [7.0, 8.0, 10.0, 16.0, 24.0, 32.0, 48.0, 80.0] {
+                for (dx, dy) in [(r, 0.0), (0.6 * r, 0.8 * r), (-0.7 * r, 0.7 * r)] {
+                    let d2 = dx * dx + dy * dy + m.b2;
+                    if d2 < GL4_FROM_PX * GL4_FROM_PX {
+                        continue;
+                    }
+                    let fine = m.raw_with(dx, dy, &GL8_T, &GL8_W);
+                    let used = m.raw(dx, dy);
+                    let peak = m.raw(0.0, 0.0);
+                    assert!(
+                        (used - fine).abs() < 1e-10 * peak,
+                        "{shape:?} at ({dx},{dy}): {used} vs {fine}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn moffat_gradient_matches_differences() {
         let m = Moffat::new(MoffatShape::from_fwhm(4.0, 2.5).elliptical(0.12, 35.0));
         for &(dx, dy) in &[(0.37, -0.81), (-2.2, 1.4), (0.0, 0.0)] {
@@ -692,6 +826,23 @@ mod tests {
             (sx / s - 0.24).abs() < 5e-3 && (sy / s - 0.12).abs() < 5e-3,
             "{sx} {sy}"
         );
+    }
+
+    #[test]
+    fn shape_field_interpolates_shapes() {
+        let mut shapes = vec![MoffatShape::from_fwhm(4.0, 2.5); 9];
+        shapes[1] = MoffatShape::from_fwhm(5.0, 2.5).elliptical(0.1, 30.0);
+        let f = MoffatShapeField::new(300, 300, 3, 3, shapes.clone());
+        // At a fiducial centre: its own shape (up to the angle's round trip).
+        let s1 = f.shape_at(149.5, 49.5);
+        assert!((s1.r0 - shapes[1].r0).abs() < 1e-12 && (s1.e - 0.1).abs() < 1e-12);
+        assert!((s1.pa_deg - 30.0).abs() < 1e-9);
+        // Halfway to fiducial 0: mean r0, half the ellipticity vector.
+        let h = f.shape_at(99.5, 49.5);
+        assert!((h.r0 - 0.5 * (shapes[0].r0 + shapes[1].r0)).abs() < 1e-12);
+        assert!((h.e - 0.05).abs() < 1e-12 && (h.pa_deg - 30.0).abs() < 1e-9);
+        let psf = f.at(99.5, 49.5);
+        assert_eq!(psf.value(0.4, 1.0), Moffat::new(h).value(0.4, 1.0));
     }
 
     #[test]

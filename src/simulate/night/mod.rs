@@ -57,7 +57,8 @@ pub struct NightConfig {
     /// Per-frame ellipticity, uniform in [0, this], position angle uniform.
     pub ellipticity_max: f64,
     /// Variation across the detector: the FWHM grows by this fraction and the ellipticity by
-    /// this amount at the corners (3 x 3 fiducial field); 0 gives one profile per frame.
+    /// this amount at the corners (a 3 x 3 Moffat shape field, interpolated per star); 0 gives
+    /// one profile per frame.
     pub psf_variation: f64,
     /// Sky level (ADU).
     pub sky_adu: f64,
@@ -128,6 +129,9 @@ impl NightConfig {
             })
         };
         let pos = |v: f64| v.is_finite() && v > 0.0;
+        if self.frames == 0 {
+            return bad("frames", "must be at least 1".into());
+        }
         if self.width < 8 || self.height < 8 {
             return bad("width", format!("{}x{} too small", self.width, self.height));
         }
@@ -274,23 +278,23 @@ impl Night {
         if c.psf_variation <= 0.0 {
             return ProfileSpec::Moffat(base);
         }
-        let mut tables = Vec::with_capacity(9);
+        let mut shapes = Vec::with_capacity(9);
         for r in 0..3 {
             for q in 0..3 {
                 let (u, v) = (q as f64 - 1.0, r as f64 - 1.0);
                 let rho2 = (u * u + v * v) / 2.0;
-                let shape =
+                shapes.push(
                     MoffatShape::from_fwhm(s.fwhm_px * (1.0 + c.psf_variation * rho2), s.beta)
-                        .elliptical((s.e + c.psf_variation * rho2.sqrt()).min(0.5), s.pa_deg);
-                tables.push(ProfileSpec::Moffat(shape));
+                        .elliptical((s.e + c.psf_variation * rho2.sqrt()).min(0.5), s.pa_deg),
+                );
             }
         }
-        ProfileSpec::Fiducial {
+        ProfileSpec::ShapeField {
             width: c.width,
             height: c.height,
             nx: 3,
             ny: 3,
-            tables,
+            shapes,
         }
     }
 
@@ -321,6 +325,12 @@ impl Night {
     /// Renders frame k; depends only on the night and k (its own noise stream).
     pub fn frame(&self, k: usize) -> Result<NightFrame, Error> {
         let c = &self.config;
+        if k >= self.setups.len() {
+            return Err(Error::Param {
+                key: "frames".into(),
+                msg: format!("frame {k} asked of a night of {} frames", self.setups.len()),
+            });
+        }
         let setup = &self.setups[k];
         let mut rng = rng_for(c.seed, 1000 + k as u64);
         let spec = self.profile(k);
@@ -338,12 +348,21 @@ impl Night {
         );
         let name = c.frame_name(k);
         let (w, h) = (c.width, c.height);
-        let margin = 3.0 * c.fwhm_px[1] * (1.0 + c.psf_variation) + 10.0;
+        // Stars off the frame whose wings reach it are rendered too.
+        let margin = (0..9)
+            .map(|q| {
+                let (u, v) = ((q % 3) as f64 / 2.0, (q / 3) as f64 / 2.0);
+                field
+                    .at(u * (w as f64 - 1.0), v * (h as f64 - 1.0))
+                    .support_radius()
+            })
+            .fold(0.0, f64::max)
+            + 1.0;
         let mut lambda = vec![0.0; w * h];
         let mut truth = Vec::new();
         // Stars are rendered in catalogue order; a psf is built per star only for a field.
         let constant: Option<Arc<dyn crate::psf::Epsf>> = match &spec {
-            ProfileSpec::Fiducial { .. } => None,
+            ProfileSpec::Fiducial { .. } | ProfileSpec::ShapeField { .. } => None,
             _ => Some(spec.build_epsf()?),
         };
         for s in &self.sky {
@@ -413,7 +432,7 @@ impl Night {
         for p in lambda.iter_mut() {
             *p = p.min(c.saturation_adu);
             if c.quantise {
-                *p = p.round();
+                *p = crate::simulate::noise::round_fast(*p);
             }
         }
         let image = Image {
