@@ -65,6 +65,10 @@ pub fn clipped_stats(values: &[f32], k: f64, max_iter: usize) -> Option<ClippedS
     }
     let step = (values.len() / SAMPLE).max(1);
     let mut sample: Vec<f32> = values.iter().step_by(step).copied().collect();
+    // Quantised (whole-ADU) data get 1-ADU bins centred on the integers: spreading each count
+    // over its bin is then the uniform quantisation model, where finer bins would put steps in
+    // the median and MAD.
+    let integer = sample.iter().all(|v| v.fract() == 0.0);
     let m0 = select_median(&mut sample);
     for v in sample.iter_mut() {
         *v = (*v - m0).abs();
@@ -82,8 +86,13 @@ pub fn clipped_stats(values: &[f32], k: f64, max_iter: usize) -> Option<ClippedS
             count: values.len(),
         });
     }
-    let a = m0 - SPAN * s0;
-    let width = 2.0 * SPAN * s0;
+    // `width` is the histogram's extent, `span` the first clipping range within it.
+    let (a, width, span) = if integer && 2.0 * SPAN * s0 < BINS as f64 - 2.0 {
+        let a = (m0 - SPAN * s0).floor() - 0.5;
+        (a, BINS as f64, (2.0 * SPAN * s0).ceil() + 1.0)
+    } else {
+        (m0 - SPAN * s0, 2.0 * SPAN * s0, 2.0 * SPAN * s0)
+    };
     let scale = (BINS as f64 / width) as f32;
     let af = a as f32;
     let mut counts = [0u32; BINS];
@@ -100,7 +109,7 @@ pub fn clipped_stats(values: &[f32], k: f64, max_iter: usize) -> Option<ClippedS
         sums[k] = counts[k] as f64 * (a + (k as f64 + 0.5) * bw);
     }
     let mut lo = a;
-    let mut hi = a + width;
+    let mut hi = a + span;
     let cum = Cumulative::new(&counts, &sums, a, bw);
     let mut last: Option<ClippedStats> = None;
     for _ in 0..max_iter.max(1) {

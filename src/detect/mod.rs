@@ -7,6 +7,8 @@ pub mod segment;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_night;
 
 pub use background::Background;
 
@@ -55,8 +57,14 @@ pub struct Params {
     pub isolation_flux_ratio: f64,
     /// A pixel at or above this fraction of the saturation level is saturated.
     pub saturation_fraction: f64,
-    /// 1 - (mean of the 4 neighbours) / (peak pixel) above this: cosmic ray or hot pixel.
-    pub cosmic_sharpness: f64,
+    /// Cosmic ray or hot pixel: along its sharpest direction (of the horizontal, vertical and two
+    /// diagonal neighbour pairs) the peak pixel falls off to less than this fraction of what the
+    /// expected PSF allows, by more than 3 sigma of the noise.
+    pub cosmic_psf_fraction: f64,
+    /// Also a neighbour: a star more than halo_flux_ratio times brighter within
+    /// halo_radius_rf x R_f (its wing tilts the baseline of the fainter star).
+    pub halo_radius_rf: f64,
+    pub halo_flux_ratio: f64,
     /// Stars whose G fits give the frame FWHM.
     pub fwhm_stars: usize,
     /// Measure the frame FWHM (false: report `fwhm_px`).
@@ -78,7 +86,9 @@ impl Default for Params {
             isolation_radius_rf: 2.0,
             isolation_flux_ratio: 0.01,
             saturation_fraction: 0.9,
-            cosmic_sharpness: 0.9,
+            cosmic_psf_fraction: 0.5,
+            halo_radius_rf: 4.0,
+            halo_flux_ratio: 10.0,
             fwhm_stars: 50,
             measure_fwhm: true,
         }
@@ -206,12 +216,35 @@ pub fn run(
     let (peaks, comps) = segment::find_peaks(&above, &smoothed, w, h, params.min_area_px, &offsets);
 
     let half = params.fwhm_px.ceil() as i64;
+    let mut border: Vec<f64> = Vec::with_capacity(8 * half as usize + 4);
+    // Neighbour-pair fall-off of the expected PSF: diagonal pairs of a pixel-integrated Gaussian.
+    let psf_falloff = (-1.0 / (sigma_k * sigma_k + 1.0 / 12.0)).exp();
     let mut dets: Vec<Detection> = Vec::with_capacity(peaks.len());
     for pk in &peaks {
         let (ip, jp) = (pk.i as i64, pk.j as i64);
+        let (i0, i1) = ((ip - half).max(0), (ip + half).min(w as i64 - 1));
+        let (j0, j1) = ((jp - half).max(0), (jp + half).min(h as i64 - 1));
+        // Local pedestal: the median of the box's border, which takes out the wing of a brighter
+        // neighbour before the first moments are taken.
+        border.clear();
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                let on_border = i == i0 || i == i1 || j == j0 || j == j1;
+                if on_border && !image.is_masked(i as usize, j as usize) {
+                    border.push(residual[j as usize * w + i as usize] as f64);
+                }
+            }
+        }
+        let pedestal = if border.is_empty() {
+            0.0
+        } else {
+            let m = border.len() / 2;
+            *border.select_nth_unstable_by(m, |a, b| a.total_cmp(b)).1
+        }
+        .max(0.0);
         let (mut sw, mut sx, mut sy, mut flux, mut peak) = (0.0, 0.0, 0.0, 0.0, f64::NEG_INFINITY);
-        for j in (jp - half).max(0)..=(jp + half).min(h as i64 - 1) {
-            for i in (ip - half).max(0)..=(ip + half).min(w as i64 - 1) {
+        for j in j0..=j1 {
+            for i in i0..=i1 {
                 let (iu, ju) = (i as usize, j as usize);
                 if image.is_masked(iu, ju) {
                     continue;
@@ -219,10 +252,11 @@ pub fn run(
                 let r = residual[ju * w + iu] as f64;
                 flux += r;
                 peak = peak.max(r);
-                if r > 0.0 {
-                    sw += r;
-                    sx += r * i as f64;
-                    sy += r * j as f64;
+                let wgt = r - pedestal;
+                if wgt > 0.0 {
+                    sw += wgt;
+                    sx += wgt * i as f64;
+                    sy += wgt * j as f64;
                 }
             }
         }
@@ -236,7 +270,15 @@ pub fn run(
         if comps[pk.component].peaks > 1 {
             f |= flags::BLENDED;
         }
-        if is_sharp(&residual, w, h, pk.i, pk.j, params.cosmic_sharpness) {
+        if is_sharp(
+            &residual,
+            w,
+            h,
+            pk.i,
+            pk.j,
+            params.cosmic_psf_fraction * psf_falloff,
+            rms,
+        ) {
             f |= flags::COSMIC;
         }
         dets.push(Detection {
@@ -293,20 +335,26 @@ pub fn run(
     })
 }
 
-/// A peak pixel whose four neighbours average less than (1 - limit) of it is sharper than any
-/// PSF sampled at FWHM >~ 1.5 px.
-fn is_sharp(res: &[f32], w: usize, h: usize, i: usize, j: usize, limit: f64) -> bool {
+/// A peak pixel c whose neighbours fall off, along the sharpest of the four directions, to a pair
+/// mean below `limit` x c by more than 3 sigma: sharper than the PSF, so a cosmic ray or a hot
+/// pixel. Tracks are caught because their perpendicular neighbours are empty.
+fn is_sharp(res: &[f32], w: usize, h: usize, i: usize, j: usize, limit: f64, rms: f64) -> bool {
     if i == 0 || j == 0 || i + 1 >= w || j + 1 >= h {
         return false;
     }
-    let c = res[j * w + i] as f64;
+    let at = |a: usize, b: usize| res[b * w + a] as f64;
+    let c = at(i, j);
     if c <= 0.0 {
         return false;
     }
-    let n = (res[j * w + i - 1] + res[j * w + i + 1] + res[(j - 1) * w + i] + res[(j + 1) * w + i])
-        as f64
-        / 4.0;
-    1.0 - n / c > limit
+    let pairs = [
+        (at(i - 1, j) + at(i + 1, j)) / 2.0,
+        (at(i, j - 1) + at(i, j + 1)) / 2.0,
+        (at(i - 1, j - 1) + at(i + 1, j + 1)) / 2.0,
+        (at(i - 1, j + 1) + at(i + 1, j - 1)) / 2.0,
+    ];
+    let weakest = pairs.iter().copied().fold(f64::INFINITY, f64::min);
+    limit * c - weakest > 3.0 * rms / std::f64::consts::SQRT_2
 }
 
 /// EDGE, MASKED, SATURATED and NEIGHBOUR for the fitting radius of `sigma`.
@@ -353,24 +401,25 @@ fn set_geometric_flags(
     }
     // Neighbours: sweep over the stars sorted by x.
     let riso = params.isolation_radius_rf * rf;
+    let rhalo = params.halo_radius_rf * rf;
+    let reach = riso.max(rhalo);
     let mut order: Vec<usize> = (0..dets.len()).collect();
     order.sort_by(|&a, &b| dets[a].x.total_cmp(&dets[b].x));
     let mut crowded = vec![false; dets.len()];
     for (oa, &a) in order.iter().enumerate() {
         for &b in &order[oa + 1..] {
-            if dets[b].x - dets[a].x > riso {
+            if dets[b].x - dets[a].x > reach {
                 break;
             }
             let d2 = (dets[b].x - dets[a].x).powi(2) + (dets[b].y - dets[a].y).powi(2);
-            if d2 > riso * riso {
-                continue;
-            }
             let (fa, fb) = (dets[a].flux, dets[b].flux);
-            if fb > params.isolation_flux_ratio * fa {
-                crowded[a] = true;
+            if d2 <= riso * riso {
+                crowded[a] |= fb > params.isolation_flux_ratio * fa;
+                crowded[b] |= fa > params.isolation_flux_ratio * fb;
             }
-            if fa > params.isolation_flux_ratio * fb {
-                crowded[b] = true;
+            if d2 <= rhalo * rhalo {
+                crowded[a] |= fb > params.halo_flux_ratio * fa;
+                crowded[b] |= fa > params.halo_flux_ratio * fb;
             }
         }
     }
