@@ -15,6 +15,8 @@ pub mod window;
 #[cfg(test)]
 mod tests_profiles;
 #[cfg(test)]
+mod tests_real;
+#[cfg(test)]
 mod tests_set1;
 #[cfg(test)]
 pub(crate) mod testsim;

@@ -30,6 +30,7 @@ fn start(img: &Image, x: f64, y: f64) -> Detection {
         peak,
         background: PEDESTAL,
         npix: 0,
+        segment: 0,
         flags: 0,
         snr: f64::INFINITY,
     }

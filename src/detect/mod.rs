@@ -141,6 +141,8 @@ pub struct Detection {
     pub background: f64,
     /// Pixels of the segment above threshold.
     pub npix: usize,
+    /// The segment (8-connected region above threshold) the detection's peak lies in.
+    pub segment: usize,
     pub flags: u32,
     /// Matched-filter significance: smoothed peak / noise of the smoothed image.
     pub snr: f64,
@@ -267,9 +269,6 @@ pub fn run(
         };
         let rms = bg.rms_at(pk.i as f64, pk.j as f64);
         let mut f = 0;
-        if comps[pk.component].peaks > 1 {
-            f |= flags::BLENDED;
-        }
         if is_sharp(
             &residual,
             w,
@@ -290,6 +289,7 @@ pub fn run(
             background: bg.level_at(x, y),
             npix: comps[pk.component].npix,
             flags: f,
+            segment: pk.component,
             snr: if rms > 0.0 {
                 pk.smoothed as f64 / (rms * nf)
             } else {
@@ -406,6 +406,7 @@ fn set_geometric_flags(
     let mut order: Vec<usize> = (0..dets.len()).collect();
     order.sort_by(|&a, &b| dets[a].x.total_cmp(&dets[b].x));
     let mut crowded = vec![false; dets.len()];
+    let mut blended = vec![false; dets.len()];
     for (oa, &a) in order.iter().enumerate() {
         for &b in &order[oa + 1..] {
             if dets[b].x - dets[a].x > reach {
@@ -413,6 +414,11 @@ fn set_geometric_flags(
             }
             let d2 = (dets[b].x - dets[a].x).powi(2) + (dets[b].y - dets[a].y).powi(2);
             let (fa, fb) = (dets[a].flux, dets[b].flux);
+            // Two peaks of one segment closer than the isolation distance share light.
+            if d2 <= riso * riso && dets[a].segment == dets[b].segment {
+                blended[a] = true;
+                blended[b] = true;
+            }
             if d2 <= riso * riso {
                 crowded[a] |= fb > params.isolation_flux_ratio * fa;
                 crowded[b] |= fa > params.isolation_flux_ratio * fb;
@@ -423,9 +429,12 @@ fn set_geometric_flags(
             }
         }
     }
-    for (d, c) in dets.iter_mut().zip(crowded) {
+    for ((d, c), b) in dets.iter_mut().zip(crowded).zip(blended) {
         if c {
             d.flags |= flags::NEIGHBOUR;
+        }
+        if b {
+            d.flags |= flags::BLENDED;
         }
     }
 }

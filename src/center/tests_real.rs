@@ -1,0 +1,147 @@
+//! Real frames: the eight overlapping 2MASS Ks atlas tiles towards M17 (shared/data/real). The
+//! same star measured on two tiles must land on the same sky position through the tiles' WCS.
+
+use super::*;
+use crate::detect;
+use crate::image::{Wcs, read_image};
+use std::path::PathBuf;
+
+/// The folder holding `shared/data/real`, found by walking up from the crate root.
+fn real_data() -> Option<PathBuf> {
+    let mut d = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    loop {
+        let p = d.join("shared/data/real");
+        if p.is_dir() {
+            return Some(p);
+        }
+        if !d.pop() {
+            return None;
+        }
+    }
+}
+
+/// (RA, Dec) in degrees and formal per-axis error in arcsec of the bright, unflagged gauss
+/// centres of one tile.
+fn tile_stars(path: &std::path::Path) -> Vec<(f64, f64, f64)> {
+    let (img, header) = read_image(path, None).expect("tile reads");
+    let wcs = Wcs::from_header(&header)
+        .expect("WCS parses")
+        .expect("tile has a WCS");
+    let out = detect::run(&img, None, &detect::Params::default()).expect("detect");
+    let sigma = out.fwhm_px / FWHM_PER_SIGMA;
+    let params = Params {
+        methods: vec![Method::Gauss],
+        ..Default::default()
+    };
+    let cs = run(
+        &img,
+        &out.detections,
+        sigma,
+        &NoiseModel::default(),
+        &params,
+    )
+    .expect("center");
+    let scale_arcsec = 3600.0 * wcs.cd[1][1].abs().max(wcs.cd[0][1].abs());
+    out.detections
+        .iter()
+        .zip(&cs)
+        .filter(|(d, c)| c.flags == 0 && d.snr > 100.0)
+        .map(|(_, c)| {
+            let (ra, dec) = wcs.pixel_to_world(c.x, c.y);
+            (
+                ra,
+                dec,
+                c.x_err.hypot(c.y_err) / std::f64::consts::SQRT_2 * scale_arcsec,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn twomass_tiles_agree_through_their_wcs() {
+    let Some(root) = real_data() else {
+        panic!(
+            "shared/data/real not found above {}",
+            env!("CARGO_MANIFEST_DIR")
+        );
+    };
+    let dir = root.join("2mass_m17_ks_tiles_astropy_data");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("tile folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().ends_with(".fits.gz"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 8);
+    let tiles: Vec<Vec<(f64, f64, f64)>> = files.iter().map(|f| tile_stars(f)).collect();
+    // Pairs of measurements of one star: offsets (mas) after removing each tile pair's mean
+    // offset (the tiles' WCS zero points differ), and the formal errors predicted for them.
+    let (mut resid2, mut formal2, mut raw2, mut n, mut pairs) = (0.0, 0.0, 0.0, 0usize, 0);
+    let mut all: Vec<f64> = Vec::new();
+    for a in 0..tiles.len() {
+        for b in a + 1..tiles.len() {
+            let mut d: Vec<(f64, f64, f64)> = Vec::new();
+            for s in &tiles[a] {
+                let cosd = s.1.to_radians().cos();
+                let best = tiles[b]
+                    .iter()
+                    .map(|t| {
+                        (
+                            ((t.0 - s.0) * cosd * 3.6e6),
+                            ((t.1 - s.1) * 3.6e6),
+                            s.2.hypot(t.2),
+                        )
+                    })
+                    .min_by(|p, q| p.0.hypot(p.1).total_cmp(&q.0.hypot(q.1)));
+                if let Some(m) = best.filter(|m| m.0.hypot(m.1) < 1500.0) {
+                    d.push(m);
+                }
+            }
+            if d.len() < 5 {
+                continue;
+            }
+            pairs += 1;
+            let k = d.len() as f64;
+            let mx = d.iter().map(|v| v.0).sum::<f64>() / k;
+            let my = d.iter().map(|v| v.1).sum::<f64>() / k;
+            for v in &d {
+                resid2 += (v.0 - mx).powi(2) + (v.1 - my).powi(2);
+                raw2 += v.0 * v.0 + v.1 * v.1;
+                all.push(v.0 - mx);
+                all.push(v.1 - my);
+                formal2 += 2.0 * (v.2 * 1e3).powi(2);
+            }
+            n += d.len();
+            eprintln!(
+                "tiles {a}-{b}: {} common bright stars, mean offset ({mx:+.0}, {my:+.0}) mas",
+                d.len()
+            );
+        }
+    }
+    // Per-axis rms of the two-tile difference.
+    let rms = (resid2 / (2 * n) as f64).sqrt();
+    let raw = (raw2 / (2 * n) as f64).sqrt();
+    let formal = (formal2 / (2 * n) as f64).sqrt();
+    all.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    let mad_sigma = 1.4826 * all[all.len() / 2].abs();
+    let p90 = all[all.len() * 9 / 10].abs();
+    eprintln!(
+        "robust per-axis sigma (1.4826 MAD) {mad_sigma:.0} mas, 90th percentile |d| {p90:.0} mas, max {:.0}",
+        all[all.len() - 1].abs()
+    );
+    eprintln!(
+        "{pairs} overlapping pairs, {n} common stars: per-axis rms {rms:.0} mas (raw {raw:.0}), \
+         formal {formal:.0} mas"
+    );
+    assert!(pairs >= 6 && n >= 200, "pairs {pairs}, stars {n}");
+    // Bound (docs/center.md): 2.5 x the formal error of a difference (48 mas measured), for the
+    // atlas tiles are resampled co-adds whose correlated noise makes formal errors too small, and
+    // the scans' SIN WCS leave tens of mas between tiles; the data's README reports 60-240 mas
+    // pair scatter for all sep detections.
+    assert!(rms < 120.0, "rms {rms} mas");
+    assert!(mad_sigma < 90.0, "robust sigma {mad_sigma} mas");
+    assert!(
+        rms > formal,
+        "scatter below the formal errors: {rms} vs {formal}"
+    );
+}
