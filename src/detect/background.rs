@@ -222,25 +222,29 @@ impl<'a> Truncated<'a> {
         self.c.count_below(x.clamp(self.lo, self.hi)) - self.base
     }
 
+    /// Inverse of the piecewise-linear CDF: a binary search over the bins, then the position
+    /// inside the bin.
     fn quantile(&self, q: f64) -> f64 {
-        let target = q * self.count;
-        let (mut lo, mut hi) = (self.lo, self.hi);
-        for _ in 0..50 {
-            let m = 0.5 * (lo + hi);
-            if self.cdf(m) >= target {
-                hi = m
-            } else {
-                lo = m
-            }
-        }
-        0.5 * (lo + hi)
+        let target = self.base + q * self.count;
+        let c = self.c;
+        // First bin whose upper cumulative count reaches the target.
+        let k = c.cum_counts[1..]
+            .partition_point(|&v| v < target)
+            .min(BINS - 1);
+        let inside = if c.counts[k] > 0.0 {
+            ((target - c.cum_counts[k]) / c.counts[k]).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (c.a + (k as f64 + inside) * c.bw).clamp(self.lo, self.hi)
     }
 
     /// Median absolute deviation about m: the d with half the retained values in [m - d, m + d].
     fn mad(&self, m: f64) -> f64 {
         let half = 0.5 * self.count;
         let (mut lo, mut hi) = (0.0, self.hi - self.lo);
-        for _ in 0..50 {
+        // 2^-32 of the range: far below the bin width.
+        for _ in 0..32 {
             let d = 0.5 * (lo + hi);
             if self.cdf(m + d) - self.cdf(m - d) >= half {
                 hi = d
