@@ -208,3 +208,91 @@ fn item7_set4_wg_offset_drifts_with_flux_g_does_not() {
         );
     }
 }
+
+#[test]
+fn moffat_method_recovers_a_moffat_star() {
+    // Set-3 stand-in: Moffat beta 3.5, FWHM 6.44 px, pixel-integrated; the moffat model is
+    // sampled at pixel centres, which at this FWHM changes beta and r0 only slightly.
+    let shape = prof::paper_set3();
+    let psf = prof::Moffat::new(shape);
+    let sp = prof::sigma_p(&psf, 6.44);
+    let mut scratch = Scratch::default();
+    let params = Params {
+        methods: vec![Method::Moffat],
+        ..Default::default()
+    };
+    for (px, py) in [(0.0, 0.0), (0.31, -0.17), (-0.45, 0.4)] {
+        let (x, y) = (40.0 + px, 40.0 + py);
+        let img = stamp(&psf, 1e6, x, y, 81);
+        let mut det = start(&img, x.round() + 0.3, y.round() - 0.2);
+        det.background = PEDESTAL + 3.0;
+        let c = center_one(
+            &img,
+            &det,
+            Method::Moffat,
+            sp,
+            &NoiseModel::synthetic(1.0),
+            &params,
+            &mut scratch,
+        );
+        assert_eq!(c.flags, 0, "{}", flags::describe(c.flags));
+        assert!(
+            (c.x - x).abs() < 2e-4 && (c.y - y).abs() < 2e-4,
+            "({}, {}) vs ({x}, {y})",
+            c.x,
+            c.y
+        );
+        let beta = c.beta.expect("moffat reports beta");
+        assert!((beta / 3.5 - 1.0).abs() < 0.05, "beta {beta}");
+        assert!((c.fwhm_px / 6.44 - 1.0).abs() < 0.03, "FWHM {}", c.fwhm_px);
+        // Inside R_f the baseline trades against the Moffat wing: 0.1 % of the peak.
+        assert!(
+            (c.background - PEDESTAL).abs() < 1e-3 * det.peak,
+            "background {}",
+            c.background
+        );
+        assert!(c.sigma_px.is_none());
+    }
+}
+
+#[test]
+fn run_reports_unavailable_methods_and_bad_params() {
+    let img = Image::filled(32, 32, 100.0);
+    let det = start(&img, 16.0, 16.0);
+    let noise = NoiseModel::synthetic(1.0);
+    let p = Params {
+        methods: vec![Method::Gauss, Method::Epsf],
+        ..Default::default()
+    };
+    assert!(matches!(
+        run(&img, &[det.clone()], 1.5, &noise, &p),
+        Err(Error::MethodUnavailable("epsf"))
+    ));
+    let p = Params {
+        fit_radius_sigma: 0.0,
+        ..Default::default()
+    };
+    assert!(matches!(
+        run(&img, &[det.clone()], 1.5, &noise, &p),
+        Err(Error::InvalidParam {
+            key: "fit_radius_sigma",
+            ..
+        })
+    ));
+    assert!(run(&img, &[det.clone()], f64::NAN, &noise, &Params::default()).is_err());
+    // A flat frame has no star: the fit fails with a flag, never a panic.
+    let c = run(&img, &[det], 1.5, &noise, &Params::default()).expect("runs");
+    assert!(
+        c.iter()
+            .all(|c| c.flags & flags::FIT_FAILED != 0 && c.x.is_nan())
+    );
+    let p: Params =
+        toml::from_str("methods = [\"gauss\", \"moffat\", \"true_epsf\"]\nweights = \"model\"")
+            .expect("toml");
+    assert_eq!(
+        p.methods,
+        vec![Method::Gauss, Method::Moffat, Method::TrueEpsf]
+    );
+    assert_eq!(p.weights, Some(Weighting::Model));
+    assert!(toml::from_str::<Params>("fit_radius = 3.0").is_err());
+}

@@ -146,3 +146,37 @@ fn set1_brightest_level_ratio_and_bound() {
         );
     }
 }
+
+#[test]
+fn set1_model_weights_reach_the_variance_weighted_column() {
+    // science.md 6.2, column "E (w = 1/V)": for a Gaussian profile the sampled-Gaussian fit with
+    // model-variance weights is the same estimator as E with 1/V weights and a free baseline.
+    for (row, (f, want)) in [(1e4, 0.0339), (1e6, 0.00334)].into_iter().enumerate() {
+        let psf = PixelGaussian::new(SIGMA_P);
+        let dparams = detect::Params {
+            fwhm_px: FWHM_PER_SIGMA * SIGMA_P,
+            ..Default::default()
+        };
+        let cparams = Params {
+            methods: vec![Method::Wgauss],
+            weights: Some(Weighting::Model),
+            ..Default::default()
+        };
+        let noise = NoiseModel::synthetic(1.0);
+        let mut dx = Vec::new();
+        for fr in 0..4 {
+            let (img, truth) =
+                grid_frame(&psf, f, 1.0, 15, 44.0, 7000 + 10 * row as u64 + fr, true);
+            let det = detect::run(&img, None, &dparams).expect("detect");
+            for c in run(&img, &det.detections, SIGMA_P, &noise, &cparams).expect("center") {
+                if c.flags & flags::FIT_FAILED == 0 {
+                    let t = truth[nearest(&truth, c.x, c.y, 2.0).expect("matched")];
+                    dx.push(c.x - t.0);
+                }
+            }
+        }
+        let s = std_mean(&dx).0;
+        eprintln!("F {f:e}: model weights std {s:.5} vs E(1/V) {want}");
+        assert!((s / want - 1.0).abs() < tolerance(dx.len()), "F {f}: {s}");
+    }
+}
