@@ -265,7 +265,7 @@ fn run_reports_unavailable_methods_and_bad_params() {
         ..Default::default()
     };
     assert!(matches!(
-        run(&img, &[det.clone()], 1.5, &noise, &p),
+        run(&img, std::slice::from_ref(&det), 1.5, &noise, &p),
         Err(Error::MethodUnavailable("epsf"))
     ));
     let p = Params {
@@ -273,13 +273,22 @@ fn run_reports_unavailable_methods_and_bad_params() {
         ..Default::default()
     };
     assert!(matches!(
-        run(&img, &[det.clone()], 1.5, &noise, &p),
+        run(&img, std::slice::from_ref(&det), 1.5, &noise, &p),
         Err(Error::InvalidParam {
             key: "fit_radius_sigma",
             ..
         })
     ));
-    assert!(run(&img, &[det.clone()], f64::NAN, &noise, &Params::default()).is_err());
+    assert!(
+        run(
+            &img,
+            std::slice::from_ref(&det),
+            f64::NAN,
+            &noise,
+            &Params::default()
+        )
+        .is_err()
+    );
     // A flat frame has no star: the fit fails with a flag, never a panic.
     let c = run(&img, &[det], 1.5, &noise, &Params::default()).expect("runs");
     assert!(
