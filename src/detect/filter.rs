@@ -36,7 +36,11 @@ pub fn smooth(
         for (t, &k) in taps.iter().enumerate() {
             // dst[i] += k * row[i + t - r] for the i where that index is inside the row.
             let (d0, s0) = if t < r { (r - t, 0) } else { (0, t - r) };
-            let len = width.saturating_sub(d0.max(s0));
+            if d0.max(s0) >= width {
+                // A frame narrower than the kernel: this tap never lands inside the row.
+                continue;
+            }
+            let len = width - d0.max(s0);
             let (d, s) = (&mut dst[d0..d0 + len], &row[s0..s0 + len]);
             for (a, &b) in d.iter_mut().zip(s) {
                 *a += k * b;

@@ -217,3 +217,27 @@ fn deterministic_and_params_from_toml() {
         Err(Error::NoBackground)
     ));
 }
+
+#[test]
+fn tiny_and_degenerate_frames_do_not_panic() {
+    for (w, h) in [(1, 1), (3, 2), (5, 40), (40, 5)] {
+        let mut img = Image::filled(w, h, 100.0);
+        img.set(w / 2, h / 2, 5000.0);
+        let out = run(&img, Some(60000.0), &Params::default()).expect("runs");
+        assert!(
+            out.detections
+                .iter()
+                .all(|d| d.x.is_finite() && d.y.is_finite())
+        );
+    }
+    let empty = Image {
+        width: 0,
+        height: 0,
+        data: Vec::new(),
+        mask: Vec::new(),
+    };
+    assert!(matches!(
+        run(&empty, None, &Params::default()),
+        Err(Error::EmptyImage { .. })
+    ));
+}
