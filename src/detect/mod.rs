@@ -185,15 +185,23 @@ pub fn run(
     )
     .ok_or(Error::NoBackground)?;
 
+    let masked = image.has_mask();
     let mut residual = vec![0.0f32; w * h];
     let mut level_row = vec![0.0; w];
     let mut rms_row = vec![0.0; w];
     for j in 0..h {
         bg.fill_row(j, &mut level_row, &mut rms_row);
-        for i in 0..w {
-            let p = j * w + i;
-            if !image.is_masked(i, j) {
-                residual[p] = (image.data[p] - level_row[i]) as f32;
+        let src = &image.data[j * w..(j + 1) * w];
+        let dst = &mut residual[j * w..(j + 1) * w];
+        // Unmasked frames take the branch-free loop, which vectorises.
+        for ((r, &v), &l) in dst.iter_mut().zip(src).zip(&level_row) {
+            *r = (v - l) as f32;
+        }
+        if masked {
+            for (i, r) in dst.iter_mut().enumerate() {
+                if image.mask[j * w + i] {
+                    *r = 0.0;
+                }
             }
         }
     }
@@ -206,16 +214,30 @@ pub fn run(
         filter::smooth(&residual, w, h, &taps, &mut tmp, &mut smoothed);
     }
     let mut above = vec![false; w * h];
+    let mut thr_row = vec![0.0f32; w];
     for j in 0..h {
-        bg.fill_row(j, &mut level_row, &mut rms_row);
-        for i in 0..w {
-            let p = j * w + i;
-            let thr = (params.threshold_sigma * rms_row[i] * nf) as f32;
-            above[p] = smoothed[p] > thr && !image.is_masked(i, j);
+        if bg.flat {
+            thr_row.fill((params.threshold_sigma * bg.sigma_bg * nf) as f32);
+        } else {
+            bg.fill_row(j, &mut level_row, &mut rms_row);
+            for (t, &r) in thr_row.iter_mut().zip(&rms_row) {
+                *t = (params.threshold_sigma * r * nf) as f32;
+            }
+        }
+        let row = &smoothed[j * w..(j + 1) * w];
+        let out = &mut above[j * w..(j + 1) * w];
+        for ((a, &v), &t) in out.iter_mut().zip(row).zip(&thr_row) {
+            *a = v > t;
+        }
+        if masked {
+            for (i, a) in out.iter_mut().enumerate() {
+                *a &= !image.mask[j * w + i];
+            }
         }
     }
     let offsets = segment::disc_offsets((params.fwhm_px / 2.0).max(2.0));
-    let (peaks, comps) = segment::find_peaks(&above, &smoothed, w, h, params.min_area_px, &offsets);
+    let (peaks, comps) =
+        segment::find_peaks(&mut above, &smoothed, w, h, params.min_area_px, &offsets);
 
     let half = params.fwhm_px.ceil() as i64;
     let mut border: Vec<f64> = Vec::with_capacity(8 * half as usize + 4);

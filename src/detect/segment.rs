@@ -33,27 +33,27 @@ pub fn disc_offsets(r: f64) -> Vec<(i64, i64)> {
 
 /// Finds the 8-connected components of `above` with at least `min_area` pixels and, in each, the
 /// pixels that are maxima of `smoothed` within `offsets` (ties go to the earlier pixel in scan
-/// order, so a flat top yields one peak).
+/// order, so a flat top yields one peak). The flood fill clears `above` as it visits, so no
+/// second frame-sized map is needed; `above` is all false afterwards.
 pub fn find_peaks(
-    above: &[bool],
+    above: &mut [bool],
     smoothed: &[f32],
     width: usize,
     height: usize,
     min_area: usize,
     offsets: &[(i64, i64)],
 ) -> (Vec<Peak>, Vec<Component>) {
-    let mut seen = vec![false; above.len()];
     let mut stack: Vec<usize> = Vec::new();
     let mut members: Vec<usize> = Vec::new();
     let mut peaks = Vec::new();
     let mut comps = Vec::new();
     for start in 0..above.len() {
-        if !above[start] || seen[start] {
+        if !above[start] {
             continue;
         }
         members.clear();
         stack.push(start);
-        seen[start] = true;
+        above[start] = false;
         while let Some(p) = stack.pop() {
             members.push(p);
             let (i, j) = ((p % width) as i64, (p / width) as i64);
@@ -64,8 +64,8 @@ pub fn find_peaks(
                         continue;
                     }
                     let q = b as usize * width + a as usize;
-                    if above[q] && !seen[q] {
-                        seen[q] = true;
+                    if above[q] {
+                        above[q] = false;
                         stack.push(q);
                     }
                 }
@@ -129,8 +129,8 @@ mod tests {
         put(10, 5, 3.0);
         put(16, 5, 3.0);
         put(0, 9, 5.0); // single pixel: below the minimum area
-        let above: Vec<bool> = s.iter().map(|&v| v > 0.5).collect();
-        let (peaks, comps) = find_peaks(&above, &s, w, h, 3, &disc_offsets(2.0));
+        let mut above: Vec<bool> = s.iter().map(|&v| v > 0.5).collect();
+        let (peaks, comps) = find_peaks(&mut above, &s, w, h, 3, &disc_offsets(2.0));
         assert_eq!(comps.len(), 2);
         assert_eq!(comps[0], Component { npix: 9, peaks: 1 });
         assert_eq!(comps[1].peaks, 2);
