@@ -65,6 +65,10 @@ pub fn clipped_stats(values: &[f32], k: f64, max_iter: usize) -> Option<ClippedS
     }
     let step = (values.len() / SAMPLE).max(1);
     let mut sample: Vec<f32> = values.iter().step_by(step).copied().collect();
+    // Quantised (whole-ADU) data get 1-ADU bins centred on the integers: spreading each count
+    // over its bin is then the uniform quantisation model, where finer bins would put steps in
+    // the median and MAD.
+    let integer = sample.iter().all(|v| v.fract() == 0.0);
     let m0 = select_median(&mut sample);
     for v in sample.iter_mut() {
         *v = (*v - m0).abs();
@@ -82,8 +86,13 @@ pub fn clipped_stats(values: &[f32], k: f64, max_iter: usize) -> Option<ClippedS
             count: values.len(),
         });
     }
-    let a = m0 - SPAN * s0;
-    let width = 2.0 * SPAN * s0;
+    // `width` is the histogram's extent, `span` the first clipping range within it.
+    let (a, width, span) = if integer && 2.0 * SPAN * s0 < BINS as f64 - 2.0 {
+        let a = (m0 - SPAN * s0).floor() - 0.5;
+        (a, BINS as f64, (2.0 * SPAN * s0).ceil() + 1.0)
+    } else {
+        (m0 - SPAN * s0, 2.0 * SPAN * s0, 2.0 * SPAN * s0)
+    };
     let scale = (BINS as f64 / width) as f32;
     let af = a as f32;
     let mut counts = [0u32; BINS];
@@ -100,7 +109,7 @@ pub fn clipped_stats(values: &[f32], k: f64, max_iter: usize) -> Option<ClippedS
         sums[k] = counts[k] as f64 * (a + (k as f64 + 0.5) * bw);
     }
     let mut lo = a;
-    let mut hi = a + width;
+    let mut hi = a + span;
     let cum = Cumulative::new(&counts, &sums, a, bw);
     let mut last: Option<ClippedStats> = None;
     for _ in 0..max_iter.max(1) {
@@ -213,25 +222,29 @@ impl<'a> Truncated<'a> {
         self.c.count_below(x.clamp(self.lo, self.hi)) - self.base
     }
 
+    /// Inverse of the piecewise-linear CDF: a binary search over the bins, then the position
+    /// inside the bin.
     fn quantile(&self, q: f64) -> f64 {
-        let target = q * self.count;
-        let (mut lo, mut hi) = (self.lo, self.hi);
-        for _ in 0..50 {
-            let m = 0.5 * (lo + hi);
-            if self.cdf(m) >= target {
-                hi = m
-            } else {
-                lo = m
-            }
-        }
-        0.5 * (lo + hi)
+        let target = self.base + q * self.count;
+        let c = self.c;
+        // First bin whose upper cumulative count reaches the target.
+        let k = c.cum_counts[1..]
+            .partition_point(|&v| v < target)
+            .min(BINS - 1);
+        let inside = if c.counts[k] > 0.0 {
+            ((target - c.cum_counts[k]) / c.counts[k]).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (c.a + (k as f64 + inside) * c.bw).clamp(self.lo, self.hi)
     }
 
     /// Median absolute deviation about m: the d with half the retained values in [m - d, m + d].
     fn mad(&self, m: f64) -> f64 {
         let half = 0.5 * self.count;
         let (mut lo, mut hi) = (0.0, self.hi - self.lo);
-        for _ in 0..50 {
+        // 2^-32 of the range: far below the bin width.
+        for _ in 0..32 {
             let d = 0.5 * (lo + hi);
             if self.cdf(m + d) - self.cdf(m - d) >= half {
                 hi = d
