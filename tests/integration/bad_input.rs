@@ -1,3 +1,5 @@
+use std::path::Path;
+
 use crate::support::*;
 
 #[test]
@@ -5,4 +7,67 @@ fn missing_pipeline_file_is_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let o = astroplate(dir.path(), &["run", "nope.toml"]);
     assert_one_line_failure(&o, &["nope.toml", "cannot read"]);
+}
+
+/// A pipeline that detects and centres the given frames, failing the run on a bad frame.
+fn detect_pipeline(dir: &Path, frame: &str) -> std::process::Output {
+    std::fs::write(
+        dir.join("p.toml"),
+        format!(
+            "[run]\non_frame_error = \"fail\"\n[input]\nframes = [\"{frame}\"]\n[[stage]]\nstage = \"detect\"\n[output]\ndir = \"out\"\n"
+        ),
+    )
+    .unwrap();
+    astroplate(dir, &["run", "p.toml"])
+}
+
+#[test]
+fn frame_glob_that_matches_nothing_is_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = detect_pipeline(dir.path(), "missing*.fits");
+    assert_one_line_failure(&o, &["p.toml", "missing*.fits", "matches no file"]);
+}
+
+#[test]
+fn truncated_fits_is_one_line_naming_the_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = vec![b' '; 2880];
+    bytes[..30].copy_from_slice(b"SIMPLE  =                    T");
+    std::fs::write(dir.path().join("cut.fits"), &bytes[..1000]).unwrap();
+    let o = detect_pipeline(dir.path(), "cut.fits");
+    assert_run_failure(&o, &["cut.fits", "read"]);
+}
+
+#[test]
+fn not_a_fits_file_is_one_line_naming_the_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("text.fits"), "hello").unwrap();
+    let o = detect_pipeline(dir.path(), "text.fits");
+    assert_run_failure(&o, &["text.fits"]);
+}
+
+#[test]
+fn unparseable_date_is_one_line_naming_file_and_key() {
+    use astroplate::image::{Card, Image, write_image};
+    let dir = tempfile::tempdir().unwrap();
+    let img = Image::filled(64, 64, 100.0);
+    write_image(
+        &dir.path().join("d.fits"),
+        &img,
+        &[Card::str("DATE-OBS", "yesterday", "")],
+    )
+    .unwrap();
+    let o = detect_pipeline(dir.path(), "d.fits");
+    assert_run_failure(&o, &["d.fits", "DATE-OBS", "yesterday"]);
+}
+
+#[test]
+fn input_files_are_not_modified() {
+    use astroplate::image::{Image, write_image};
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("flat.fits");
+    write_image(&f, &Image::filled(128, 128, 1000.0), &[]).unwrap();
+    let before = std::fs::read(&f).unwrap();
+    let _ = detect_pipeline(dir.path(), "flat.fits");
+    assert_eq!(before, std::fs::read(&f).unwrap());
 }

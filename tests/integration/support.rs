@@ -37,3 +37,19 @@ pub fn assert_one_line_failure(o: &Output, parts: &[&str]) {
     }
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// Asserts a failed run whose last stderr line (the cause) contains every one of `parts`;
+/// per-frame progress and warning lines may precede it.
+pub fn assert_run_failure(o: &Output, parts: &[&str]) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "expected failure; stderr: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let last = err
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .last()
+        .unwrap_or("");
+    for p in parts {
+        assert!(last.contains(p), "last stderr line lacks {p:?}: {last}");
+    }
+}
