@@ -141,7 +141,8 @@ impl Default for OutputSection {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "stage", rename_all = "snake_case")]
 pub enum Stage {
-    Simulate(crate::simulate::Params),
+    // Boxed: the simulator's overrides make it the largest variant by far.
+    Simulate(Box<crate::simulate::Params>),
     Detect(crate::detect::Params),
     Center(crate::center::Params),
     LoadCenters(crate::crossmatch::LoadCentersParams),

@@ -44,11 +44,7 @@ pub fn assert_run_failure(o: &Output, parts: &[&str]) {
     let err = stderr(o);
     assert!(!o.status.success(), "expected failure; stderr: {err}");
     assert!(!err.contains("panicked"), "{err}");
-    let last = err
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-        .last()
-        .unwrap_or("");
+    let last = err.lines().rfind(|l| !l.trim().is_empty()).unwrap_or("");
     for p in parts {
         assert!(last.contains(p), "last stderr line lacks {p:?}: {last}");
     }
