@@ -43,6 +43,17 @@ pub enum Smoothing {
     Twicing,
 }
 
+/// Weights of the residual samples in the per-node (weighted) median.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeWeights {
+    /// Every sample counts once (times its star's fiducial weight): science.md 5.2.
+    #[default]
+    Equal,
+    /// Samples weighted by f_s^2 / V, the inverse variance of the normalised residual.
+    InverseVariance,
+}
+
 /// A star used to build the ePSF: initial centre (e.g. a G fit), local background, and
 /// optionally an initial flux (otherwise the sum of M - B within R_E).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,6 +74,7 @@ pub struct BuildParams {
     pub kernel: KernelKind,
     pub kernel_size: usize,
     pub smoothing: Smoothing,
+    pub node_weights: NodeWeights,
     pub recentre: Recentre,
     pub interpolation: Interpolation,
     pub max_iter: usize,
@@ -90,6 +102,7 @@ impl BuildParams {
             kernel: KernelKind::SeparableQuartic,
             kernel_size: auto_kernel_size(fwhm_px, ovs),
             smoothing: Smoothing::Table,
+            node_weights: NodeWeights::Equal,
             recentre: Recentre::Moment,
             interpolation: Interpolation::Spline,
             max_iter: 10,
@@ -395,8 +408,20 @@ pub fn build_weighted(
                         continue;
                     }
                     let model = grid.as_ref().map_or(0.0, |g| g.value(dx, dy));
-                    let r = (image.get(i as usize, j as usize) - s.b) / s.f - model;
-                    samples.push(((v as usize * n + u as usize) as u32, r, s.w));
+                    let m = image.get(i as usize, j as usize);
+                    let r = (m - s.b) / s.f - model;
+                    let w = match params.node_weights {
+                        NodeWeights::Equal => s.w,
+                        // Variance of r: V / f^2 with V from the frame's noise model at the
+                        // measured level (the pixel's own count stands in for the model).
+                        NodeWeights::InverseVariance => {
+                            let nm = &params.fit.noise;
+                            let v = (m - s.b).max(0.0) / nm.gain_e_per_adu
+                                + nm.floor_adu2(nm.sky_at(s.b));
+                            s.w * s.f * s.f / v.max(1e-12)
+                        }
+                    };
+                    samples.push(((v as usize * n + u as usize) as u32, r, w));
                 }
             }
         }

@@ -30,8 +30,8 @@ mod tests_real;
 mod testutil;
 
 pub use build::{
-    BuildError, BuildParams, BuiltEpsf, IterationLog, Recentre, SampledStar, SamplingStar,
-    Smoothing, StarStatus, build, build_weighted,
+    BuildError, BuildParams, BuiltEpsf, IterationLog, NodeWeights, Recentre, SampledStar,
+    SamplingStar, Smoothing, StarStatus, build, build_weighted,
 };
 pub use field::{BuiltField, FrameEpsf, build_field};
 pub use fit::{EpsfFit, FitError, FitParams, FitStar, fit_all, fit_star, local_background};
@@ -97,6 +97,8 @@ pub struct Params {
     /// Kernel size (odd); None: smallest odd >= 1.2 FWHM ovs, clipped to [5, 31].
     pub kernel_size: Option<usize>,
     pub smoothing: Smoothing,
+    /// Weights of the residual samples in the per-node median.
+    pub node_weights: NodeWeights,
     pub recentre: Recentre,
     pub interpolation: Interpolation,
     pub max_iter: usize,
@@ -131,6 +133,7 @@ impl Default for Params {
             kernel: KernelKind::SeparableQuartic,
             kernel_size: None,
             smoothing: Smoothing::Table,
+            node_weights: NodeWeights::Equal,
             recentre: Recentre::Moment,
             interpolation: Interpolation::Spline,
             max_iter: 10,
@@ -215,6 +218,7 @@ impl Params {
             .kernel_size
             .unwrap_or(kernel::auto_kernel_size(fwhm_px, b.ovs));
         b.smoothing = self.smoothing;
+        b.node_weights = self.node_weights;
         b.recentre = self.recentre;
         b.interpolation = self.interpolation;
         b.max_iter = self.max_iter;

@@ -115,7 +115,8 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
         write_image(&p, &counts, &cc).map_err(|e| err(&p, e.to_string()))?;
         out.push(p);
         let p = dir.join(format!("{stem}_epsf{suffix}.png"));
-        contour_png(&p, b, &format!("{stem} ePSF{suffix}")).map_err(|e| err(&p, e))?;
+        let title = format!("{stem} ePSF{suffix} (contours every 0.5 dex below the peak)");
+        contour_png(&p, b, &title).map_err(|e| err(&p, e))?;
         out.push(p);
         if let Some((k, _, _)) = fid {
             log.push_str(&format!("# fiducial {k}\n"));
@@ -278,5 +279,8 @@ mod tests {
         assert!(std::fs::metadata(&paths[2]).unwrap().len() > 5000);
         let log = std::fs::read_to_string(&paths[3]).unwrap();
         assert!(log.contains("iter stars samples"), "{log}");
+        if let Ok(keep) = std::env::var("EPSF_PNG_OUT") {
+            std::fs::copy(&paths[2], keep).unwrap();
+        }
     }
 }

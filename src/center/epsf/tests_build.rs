@@ -86,6 +86,7 @@ pub fn residuals(
     render_radius: f64,
     fit: &FitParams,
     sigma_b: f64,
+    true_b: bool,
     seed: u64,
 ) -> (Vec<f64>, Vec<f64>) {
     let mut r = rng(seed);
@@ -114,7 +115,19 @@ pub fn residuals(
         })
         .collect();
     let e = fit_all(&img, &starts, built, fit);
-    let t = fit_all(&img, &starts, &field, fit);
+    // true_b: T holds the true pedestal instead of the annulus median (diagnostics).
+    let t = if true_b {
+        let s2: Vec<FitStar> = starts
+            .iter()
+            .map(|s| FitStar {
+                background: Some(1000.0),
+                ..*s
+            })
+            .collect();
+        fit_all(&img, &s2, &field, fit)
+    } else {
+        fit_all(&img, &starts, &field, fit)
+    };
     let mut de = Vec::new();
     let mut dt = Vec::new();
     for ((a, b), tr) in e.iter().zip(&t).zip(&truth) {
@@ -138,14 +151,18 @@ struct Case {
 fn ratio_e_over_t(
     case: &Case,
     kernel: Option<(KernelKind, usize)>,
+    tweak: &dyn Fn(&mut BuildParams),
+    true_b: bool,
     seed: u64,
 ) -> (f64, f64, f64, BuildReport) {
     let rf = 2.5 * case.sigma;
     let mut bp = BuildParams::new(case.fwhm, rf);
+    bp.fit.noise = crate::center::NoiseModel::synthetic(1.0);
     if let Some((k, n)) = kernel {
         bp.kernel = k;
         bp.kernel_size = n;
     }
+    tweak(&mut bp);
     let count = 15 * bp.ovs;
     let (img, stars) = sampling_frame(
         case.psf.clone(),
@@ -174,6 +191,7 @@ fn ratio_e_over_t(
         case.render_radius,
         &fit,
         1.0,
+        true_b,
         seed + 100,
     );
     (std(&de) / std(&dt), std(&de), std(&dt), report)
@@ -211,10 +229,12 @@ fn moffat(fwhm: f64, sigma_p: f64) -> Case {
     }
 }
 
+fn keep(_: &mut BuildParams) {}
+
 #[test]
 fn item5_set1_default_kernel_reaches_true_profile() {
     let case = set1();
-    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, 11);
+    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, &keep, false, 11);
     eprintln!("set1 default: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.4} {rep:?}");
     assert!(ratio <= 1.05, "std(E)/std(T) = {ratio}");
     assert!(rep.converged && rep.kernel_size == 31 && rep.ovs == 4);
@@ -223,7 +243,8 @@ fn item5_set1_default_kernel_reaches_true_profile() {
 #[test]
 fn item5_set1_5x5_kernel_fails() {
     let case = set1();
-    let (ratio, se, st, _) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), 11);
+    let (ratio, se, st, _) =
+        ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), &keep, false, 11);
     eprintln!("set1 5x5 quartic: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.3}");
     assert!(ratio > 1.05, "the 5 x 5 kernel should fail: ratio {ratio}");
 }
@@ -231,10 +252,11 @@ fn item5_set1_5x5_kernel_fails() {
 #[test]
 fn item5_moffat_fwhm_2_5() {
     let case = moffat(2.5, 1.5114);
-    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, 21);
+    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, &keep, false, 21);
     eprintln!("moffat 2.5: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.4} {rep:?}");
     assert!(ratio <= 1.05, "std(E)/std(T) = {ratio}");
-    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), 21);
+    assert!(rep.kernel_size == 13 && rep.ovs == 4);
+    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), &keep, false, 21);
     eprintln!("moffat 2.5 5x5: ratio {bad:.3}");
     assert!(bad > 1.05);
 }
@@ -242,90 +264,69 @@ fn item5_moffat_fwhm_2_5() {
 #[test]
 fn item5_moffat_fwhm_2_0() {
     let case = moffat(2.0, 1.1989);
-    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, 31);
+    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, &keep, false, 31);
     eprintln!("moffat 2.0: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.4} {rep:?}");
     assert!(ratio <= 1.05, "std(E)/std(T) = {ratio}");
-    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), 31);
+    assert!(rep.kernel_size == 15 && rep.ovs == 6);
+    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), &keep, false, 31);
     eprintln!("moffat 2.0 5x5: ratio {bad:.3}");
     assert!(bad > 1.05);
 }
 
+/// Figures for docs/epsf.md: std(E)/std(T) per case and builder variant over three
+/// realisations, T holding the annulus background (as E does) or the true pedestal.
 #[test]
 #[ignore]
-fn diag_set1() {
-    let case = set1();
-    let rf = 7.5;
-    let mut bp = BuildParams::new(case.fwhm, rf);
-    if let Ok(k) = std::env::var("DIAG_KERNEL") {
-        bp.kernel_size = k.parse().unwrap();
-        if bp.kernel_size == 1 {
-            bp.kernel = KernelKind::None;
-            bp.kernel_size = 5;
-        }
-    }
-    if std::env::var("DIAG_UPDATE").is_ok() {
-        bp.smoothing = super::build::Smoothing::Update;
-    }
-    if std::env::var("DIAG_TWICE").is_ok() {
-        bp.smoothing = super::build::Smoothing::Twicing;
-    }
-    if std::env::var("DIAG_QUADRATIC").is_ok() {
-        bp.kernel = KernelKind::SeparableQuadratic;
-    }
-    if let Ok(k) = std::env::var("DIAG_ITER") {
-        bp.max_iter = k.parse().unwrap();
-        bp.tol_px = 0.0;
-    }
-    let fit = FitParams::new(rf);
-    for sigma_b in [-1.0f64, 1.0] {
-        for seed in [11u64, 12, 13] {
-            let (img, stars) = sampling_frame(
-                case.psf.clone(),
-                60,
-                case.cell,
-                case.render_radius,
-                rf,
-                case.fwhm,
-                sigma_b,
-                seed,
-            );
-            let built = build(&img, &stars, &bp).expect("build");
-            // Table error vs truth.
-            let g = &built.grid;
-            let mut worst: f64 = 0.0;
-            let mut asym: f64 = 0.0;
-            for j in 0..g.size() {
-                for i in 0..g.size() {
-                    let (dx, dy) = (g.node_offset(i), g.node_offset(j));
-                    worst =
-                        worst.max((g.values()[j * g.size() + i] - case.psf.value(dx, dy)).abs());
-                    asym = asym.max((g.value(dx, dy) - g.value(-dx, dy)).abs());
-                }
+fn diag_item5_table() {
+    use super::build::{NodeWeights, Smoothing};
+    let cases = [
+        ("set 1", set1()),
+        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
+        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
+    ];
+    type Variant = (&'static str, Option<KernelKind>, fn(&mut BuildParams));
+    let variants: [Variant; 6] = [
+        ("default (separable quartic)", None, |_| {}),
+        (
+            "separable quadratic",
+            Some(KernelKind::SeparableQuadratic),
+            |_| {},
+        ),
+        ("5x5 quartic (photutils)", Some(KernelKind::Quartic), |_| {}),
+        ("inverse-variance node median", None, |b| {
+            b.node_weights = NodeWeights::InverseVariance
+        }),
+        ("ivw + free B in refits", None, |b| {
+            b.node_weights = NodeWeights::InverseVariance;
+            b.fit.background_free = true;
+        }),
+        ("twicing", None, |b| b.smoothing = Smoothing::Twicing),
+    ];
+    for (name, case) in cases.iter() {
+        for (label, kernel, tweak) in variants.iter() {
+            let k = kernel.map(|k| {
+                let n = if k == KernelKind::Quartic {
+                    5
+                } else {
+                    super::kernel::auto_kernel_size(case.fwhm, super::grid::auto_ovs(case.fwhm))
+                };
+                (k, n)
+            });
+            let mut a = Vec::new();
+            let mut t = Vec::new();
+            for seed in [101u64, 202, 303] {
+                a.push(ratio_e_over_t(case, k, tweak, false, seed).0);
+                t.push(ratio_e_over_t(case, k, tweak, true, seed).0);
             }
-            let field = Constant(built.grid.clone());
-            let (de, dt) = residuals(
-                case.psf.clone(),
-                &field,
-                case.flux,
-                case.cell,
-                case.render_radius,
-                &fit,
-                1.0,
-                seed + 100,
-            );
-            let d: Vec<f64> = de.iter().zip(&dt).map(|(a, b)| a - b).collect();
             eprintln!(
-                "sigma_b {sigma_b} seed {seed}: ratio {:.4} std(E-T) {:.5} max|table-truth|/peak {:.2e} max asym/peak {:.2e} iters {}",
-                std(&de) / std(&dt),
-                std(&d),
-                worst / 0.0175,
-                asym / 0.0175,
-                built.log.len()
+                "{name} | {label} | {:.3} {:.3} {:.3} | {:.3} {:.3} {:.3}",
+                a[0], a[1], a[2], t[0], t[1], t[2]
             );
         }
     }
 }
 
+/// The smoothing bias alone: the exact set-1 table smoothed once by each kernel, then fitted.
 #[test]
 #[ignore]
 fn diag_smoothed_truth() {
@@ -334,7 +335,6 @@ fn diag_smoothed_truth() {
     let case = set1();
     let fit = FitParams::new(7.5);
     for (kind, n) in [
-        (KernelKind::None, 5),
         (KernelKind::SeparableQuadratic, 31),
         (KernelKind::SeparableQuadratic, 15),
         (KernelKind::SeparableQuartic, 31),
@@ -344,8 +344,8 @@ fn diag_smoothed_truth() {
         let mut v = k.smooth(g.values(), g.size());
         let s: f64 = v.iter().sum::<f64>() / 16.0;
         v.iter_mut().for_each(|x| *x /= s);
-        let peak_err = (v[g.size() * g.size() / 2] - g.values()[g.size() * g.size() / 2])
-            / g.values()[g.size() * g.size() / 2];
+        let c = g.size() * g.size() / 2;
+        let peak_err = (v[c] - g.values()[c]) / g.values()[c];
         let sm = EpsfGrid::new(v, 4, 11, Interpolation::Spline).unwrap();
         let field = Constant(Arc::new(sm));
         let (de, dt) = residuals(
@@ -356,6 +356,7 @@ fn diag_smoothed_truth() {
             case.render_radius,
             &fit,
             1.0,
+            false,
             111,
         );
         let d: Vec<f64> = de.iter().zip(&dt).map(|(a, b)| a - b).collect();
