@@ -498,13 +498,16 @@ pub fn build_weighted(
         values.iter_mut().for_each(|v| *v /= norm);
         let g = EpsfGrid::new(values.clone(), ovs, r_e, params.interpolation)?;
         // Step 8: refit the sampling stars.
-        let mut shifts = Vec::with_capacity(st.len());
+        let used_before = st.iter().filter(|s| s.status == StarStatus::Used).count();
         let mut chi2s = Vec::with_capacity(st.len());
-        for s in st.iter_mut().filter(|s| s.status == StarStatus::Used) {
-            let fit = fit_star(image, &g, s.x, s.y, s.b, &params.fit).ok();
-            match fit {
+        let mut moved = vec![f64::NAN; st.len()];
+        for (k, s) in st.iter_mut().enumerate() {
+            if s.status != StarStatus::Used {
+                continue;
+            }
+            match fit_star(image, &g, s.x, s.y, s.b, &params.fit).ok() {
                 Some(f) if f.ok() => {
-                    shifts.push(((f.x - s.x).powi(2) + (f.y - s.y).powi(2)).sqrt());
+                    moved[k] = (f.x - s.x).hypot(f.y - s.y);
                     chi2s.push(f.reduced_chi2);
                     s.x = f.x;
                     s.y = f.y;
@@ -523,24 +526,27 @@ pub fn build_weighted(
                 }
             }
         }
-        let med_chi2 = median(&mut chi2s.clone());
-        let mut dropped = st
-            .iter()
-            .filter(|s| s.status == StarStatus::DroppedFit && s.fit.is_some())
-            .count();
+        let med_chi2 = median(&mut chi2s);
         if med_chi2.is_finite() {
             for s in st
                 .iter_mut()
                 .filter(|s| s.status == StarStatus::Used && !s.skip)
             {
-                if let Some(f) = s.fit {
-                    if f.reduced_chi2 > params.chi2_drop_factor * med_chi2 {
-                        s.status = StarStatus::DroppedChi2;
-                        dropped += 1;
-                    }
+                if s.fit
+                    .is_some_and(|f| f.reduced_chi2 > params.chi2_drop_factor * med_chi2)
+                {
+                    s.status = StarStatus::DroppedChi2;
                 }
             }
         }
+        let dropped = used_before - st.iter().filter(|s| s.status == StarStatus::Used).count();
+        // Convergence looks at the survivors only.
+        let mut shifts: Vec<f64> = st
+            .iter()
+            .zip(&moved)
+            .filter(|(s, m)| s.status == StarStatus::Used && m.is_finite())
+            .map(|(_, m)| *m)
+            .collect();
         let max_shift = shifts.iter().copied().fold(0.0, f64::max);
         let med_shift = median(&mut shifts);
         let used = st

@@ -367,3 +367,81 @@ fn diag_smoothed_truth() {
         );
     }
 }
+
+/// Separable-quadratic variants (docs/epsf.md): twicing and inverse-variance node weights.
+#[test]
+#[ignore]
+fn diag_quadratic_variants() {
+    use super::build::{NodeWeights, Smoothing};
+    let cases = [
+        ("set 1", set1()),
+        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
+        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
+    ];
+    type Variant = (&'static str, fn(&mut BuildParams));
+    let variants: [Variant; 2] = [
+        ("quadratic + twicing", |b| b.smoothing = Smoothing::Twicing),
+        ("quadratic + ivw", |b| {
+            b.node_weights = NodeWeights::InverseVariance
+        }),
+    ];
+    for (name, case) in cases.iter() {
+        let n = super::kernel::auto_kernel_size(case.fwhm, super::grid::auto_ovs(case.fwhm));
+        for (label, tweak) in variants.iter() {
+            let mut a = Vec::new();
+            let mut t = Vec::new();
+            for seed in [101u64, 202, 303] {
+                a.push(
+                    ratio_e_over_t(
+                        case,
+                        Some((KernelKind::SeparableQuadratic, n)),
+                        tweak,
+                        false,
+                        seed,
+                    )
+                    .0,
+                );
+                t.push(
+                    ratio_e_over_t(
+                        case,
+                        Some((KernelKind::SeparableQuadratic, n)),
+                        tweak,
+                        true,
+                        seed,
+                    )
+                    .0,
+                );
+            }
+            eprintln!(
+                "{name} | {label} | {:.3} {:.3} {:.3} | {:.3} {:.3} {:.3}",
+                a[0], a[1], a[2], t[0], t[1], t[2]
+            );
+        }
+    }
+}
+
+#[test]
+#[ignore]
+fn diag_quadratic_peak_bias() {
+    use super::grid::{EpsfGrid, Interpolation, auto_ovs, half_size_px};
+    use super::kernel::{Kernel, auto_kernel_size};
+    for (name, case) in [
+        ("set 1", set1()),
+        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
+        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
+    ] {
+        let ovs = auto_ovs(case.fwhm);
+        let re = half_size_px(case.fwhm, 2.5 * case.sigma);
+        let n = auto_kernel_size(case.fwhm, ovs);
+        let g = EpsfGrid::tabulate(case.psf.as_ref(), ovs, re, Interpolation::Spline).unwrap();
+        for kind in [KernelKind::SeparableQuadratic, KernelKind::SeparableQuartic] {
+            let k = Kernel::new(kind, n).unwrap();
+            let v = k.smooth(g.values(), g.size());
+            let c = g.size() * g.size() / 2;
+            eprintln!(
+                "{name} {kind:?} {n}: peak change {:.3e}",
+                (v[c] - g.values()[c]) / g.values()[c]
+            );
+        }
+    }
+}
