@@ -284,6 +284,10 @@ pub fn select_sampling_stars(
     let margin = half_size_px as f64 + params.edge_margin_px;
     let (w, h) = (image.width as f64 - 1.0, image.height as f64 - 1.0);
     let r2 = (half_size_px * half_size_px) as f64;
+    let mut by_x: Vec<usize> = (0..candidates.len())
+        .filter(|&l| candidates[l].x.is_finite())
+        .collect();
+    by_x.sort_by(|&a, &b| candidates[a].x.total_cmp(&candidates[b].x));
     let mut out = Vec::new();
     for (k, c) in candidates.iter().enumerate() {
         let Some(b) = backgrounds[k] else { continue };
@@ -296,11 +300,17 @@ pub fn select_sampling_stars(
         if !ok {
             continue;
         }
-        let crowded = candidates.iter().enumerate().any(|(l, o)| {
-            l != k
-                && (o.x - c.x).powi(2) + (o.y - c.y).powi(2) <= r2
-                && (peaks[l].is_nan() || peaks[l] > 0.01 * peaks[k])
-        });
+        // Candidates sorted by x: only those within R_E in x need the distance test.
+        let lo = by_x.partition_point(|&l| candidates[l].x < c.x - half_size_px as f64);
+        let crowded = by_x[lo..]
+            .iter()
+            .take_while(|&&l| candidates[l].x <= c.x + half_size_px as f64)
+            .any(|&l| {
+                let o = &candidates[l];
+                l != k
+                    && (o.x - c.x).powi(2) + (o.y - c.y).powi(2) <= r2
+                    && (peaks[l].is_nan() || peaks[l] > 0.01 * peaks[k])
+            });
         if !crowded {
             out.push(SamplingStar {
                 x: c.x,

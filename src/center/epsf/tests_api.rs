@@ -233,3 +233,51 @@ fn free_background_is_recovered() {
         "{f:?}"
     );
 }
+
+#[test]
+fn sampling_star_selection_rules() {
+    let psf = Arc::new(PixelGaussian::new(1.5));
+    // (x, y, flux): good, flagged, faint, near the edge, and a close pair.
+    let stars = [
+        (40.0, 40.0, 1e5),
+        (80.0, 40.0, 1e5),
+        (120.0, 40.0, 300.0),
+        (6.0, 80.0, 1e5),
+        (80.0, 100.0, 1e5),
+        (84.0, 100.0, 5e4),
+    ];
+    let truth: Vec<Truth> = stars
+        .iter()
+        .map(|&(x, y, flux)| Truth { x, y, flux })
+        .collect();
+    let img = render(
+        160,
+        140,
+        &truth,
+        &Constant(psf),
+        12.0,
+        1000.0,
+        2.0,
+        false,
+        3,
+    );
+    let cands: Vec<Candidate> = stars
+        .iter()
+        .enumerate()
+        .map(|(k, &(x, y, _))| Candidate {
+            x,
+            y,
+            flags: if k == 1 { crate::flags::SATURATED } else { 0 },
+            background: None,
+        })
+        .collect();
+    let p = Params::default();
+    let (sel, bgs) = super::select_sampling_stars(&img, &cands, 9, 3.75, 2.0, &p);
+    let xs: Vec<(f64, f64)> = sel.iter().map(|s| (s.x, s.y)).collect();
+    assert_eq!(xs, vec![(40.0, 40.0)], "{xs:?}");
+    assert!(
+        bgs.iter()
+            .all(|b| b.is_some_and(|b| (b - 1000.0).abs() < 2.0)),
+        "{bgs:?}"
+    );
+}
