@@ -141,3 +141,62 @@ pub fn build_field(
         fiducials,
     }))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::center::epsf::build::Recentre;
+    use crate::center::epsf::grid::Interpolation;
+    use crate::center::epsf::kernel::KernelKind;
+    use crate::simulate::profile::PixelGaussian;
+
+    fn table(sigma: f64) -> BuiltEpsf {
+        let g =
+            EpsfGrid::tabulate(&PixelGaussian::new(sigma), 4, 8, Interpolation::Spline).unwrap();
+        let norm = g.normalisation();
+        let v: Vec<f64> = g.values().iter().map(|x| x / norm).collect();
+        BuiltEpsf {
+            grid: Arc::new(EpsfGrid::new(v, 4, 8, Interpolation::Spline).unwrap()),
+            recentre: Recentre::Moment,
+            kernel: KernelKind::None,
+            kernel_size: 5,
+            sample_counts: Vec::new(),
+            stars: Vec::new(),
+            log: Vec::new(),
+            warnings: Vec::new(),
+            converged: true,
+            effective_stars: 0.0,
+        }
+    }
+
+    #[test]
+    fn blend_is_bilinear_in_the_tables_and_normalised() {
+        // 2 x 1 fiducials on 200 x 100: centres at x = 49.5 and 149.5.
+        let f = BuiltField {
+            width: 200,
+            height: 100,
+            nx: 2,
+            ny: 1,
+            fiducials: vec![table(1.5), table(2.5)],
+        };
+        let (a, b) = (&f.fiducials[0].grid, &f.fiducials[1].grid);
+        let at_a = f.at(49.5, 50.0);
+        assert_eq!(at_a.value(0.3, -0.4), a.value(0.3, -0.4));
+        let mid = f.at(99.5, 50.0);
+        for &(dx, dy) in &[(0.0, 0.0), (0.37, -1.2), (2.9, 3.1)] {
+            let want = 0.5 * (a.value(dx, dy) + b.value(dx, dy));
+            assert!((mid.value(dx, dy) - want).abs() < 1e-15, "{dx} {dy}");
+            let (_, gx, _) = mid.value_grad(dx, dy);
+            let wx = 0.5 * (a.value_grad(dx, dy).1 + b.value_grad(dx, dy).1);
+            assert!((gx - wx).abs() < 1e-14);
+        }
+        // Unit sum over the nodes, like every fiducial.
+        let q = f.at(120.0, 10.0);
+        let s: f64 = (0..65)
+            .flat_map(|j| (0..65).map(move |i| (i, j)))
+            .map(|(i, j)| q.value((i as f64 - 32.0) / 4.0, (j as f64 - 32.0) / 4.0))
+            .sum::<f64>()
+            / 16.0;
+        assert!((s - 1.0).abs() < 1e-12, "{s}");
+    }
+}

@@ -477,8 +477,12 @@ mod tests {
         // Keys: ~2e-5 and ~1e-4 (acceptable fallback); check it is worse but bounded.
         let k1 = max_interp_error(&PixelGaussian::new(3.0), 4, 11, Interpolation::Keys);
         let k2 = max_interp_error(&PixelGaussian::new(1.2), 6, 6, Interpolation::Keys);
+        // The FWHM 2.0 Moffat (beta 1.2, sigma_P 1.2) at ovs 6: science.md quotes 2.9e-5.
+        let m = crate::center::epsf::testutil::PixelMoffat::from_fwhm(2.0, 1.2, 25.0);
+        let e3 = max_interp_error(&m, 6, 6, Interpolation::Spline);
+        assert!(e3 < 5e-5, "Moffat FWHM 2 ovs 6 spline {e3:e}");
         eprintln!(
-            "interpolation error / peak: spline sigma 3 ovs 4 {e:e}, sigma 1.2 ovs 6 {e2:e}; keys {k1:e}, {k2:e}"
+            "interpolation error / peak: spline sigma 3 ovs 4 {e:e}, sigma 1.2 ovs 6 {e2:e}, Moffat FWHM 2 ovs 6 {e3:e}; keys {k1:e}, {k2:e}"
         );
         assert!(k1 < 5e-5 && k1 > 1e-6, "keys sigma 3 {k1:e}");
         assert!(k2 < 3e-4 && k2 > 1e-5, "keys sigma 1.2 {k2:e}");
