@@ -207,3 +207,79 @@ fn irac_ch2_epsf_against_the_flight_psf() {
         ef[2]
     );
 }
+
+#[test]
+#[ignore]
+fn diag_irac_convergence() {
+    let dir = shared_real()
+        .unwrap()
+        .join("spitzer_irac_glimpse_photutils_datasets");
+    let (img, _) = read_image(&dir.join("spitzer_example_image.fits"), None).unwrap();
+    let det = detect::run(
+        &img,
+        None,
+        &detect::Params {
+            fwhm_px: 1.9,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let fwhm = det.fwhm_px;
+    let sigma = fwhm / 2.354_820_045_030_949;
+    let noise = NoiseModel {
+        gain_e_per_adu: 1.0,
+        read_noise_e: det.background.sigma_bg,
+        sky_adu: Some(0.0),
+        quantisation_adu: 0.0,
+    };
+    let cp = center::Params {
+        methods: vec![Method::Gauss],
+        ..Default::default()
+    };
+    let g = center::run(&img, &det.detections, sigma, &noise, &cp).unwrap();
+    let cands: Vec<Candidate> = g
+        .iter()
+        .zip(&det.detections)
+        .filter(|(c, _)| c.flags & flags::FIT_FAILED == 0)
+        .map(|(c, d)| Candidate {
+            x: c.x,
+            y: c.y,
+            flags: d.flags,
+            background: None,
+        })
+        .collect();
+    let p = Params::default();
+    let bp = p.build_params(fwhm, sigma, &noise);
+    let (stars, _) = super::select_sampling_stars(
+        &img,
+        &cands,
+        bp.half_size_px,
+        bp.fit.fit_radius_px,
+        det.background.sigma_bg,
+        &p,
+    );
+    let mut b9 = bp.clone();
+    b9.max_iter = 9;
+    b9.tol_px = 0.0;
+    let mut b10 = bp.clone();
+    b10.max_iter = 10;
+    b10.tol_px = 0.0;
+    let r9 = super::build(&img, &stars, &b9).unwrap();
+    let r10 = super::build(&img, &stars, &b10).unwrap();
+    let mut v: Vec<(f64, usize)> = r9
+        .stars
+        .iter()
+        .zip(&r10.stars)
+        .enumerate()
+        .map(|(k, (a, b))| ((a.x - b.x).hypot(a.y - b.y), k))
+        .collect();
+    v.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for &(d, k) in v.iter().take(8) {
+        let s = &r10.stars[k];
+        let f = s.fit.unwrap();
+        eprintln!(
+            "shift {d:.4} star ({:.2},{:.2}) flux {:.1} chi2r {:.2} npix {} windows {} iters {} status {:?}",
+            s.x, s.y, s.flux, f.reduced_chi2, f.n_pixels, f.windows, f.iterations, s.status
+        );
+    }
+}
