@@ -75,7 +75,7 @@ impl Field {
             Field::Pmra => &["pmra"],
             Field::Pmdec => &["pmdec", "pmde"],
             Field::Parallax => &["parallax", "plx"],
-            Field::GMag => &["phot_g_mean_mag", "gmag", "g"],
+            Field::GMag => &["phot_g_mean_mag", "=Gmag", "=GMAG"],
             Field::RefEpoch => &["ref_epoch", "epoch"],
             Field::ParamsSolved => &["astrometric_params_solved", "solved"],
             Field::Ruwe => &["ruwe"],
@@ -202,10 +202,27 @@ impl Layout {
         let mut column = [None; N_FIELDS];
         let mut scale = [1.0; N_FIELDS];
         let mut names: [String; N_FIELDS] = Default::default();
-        let find = |name: &str| {
-            columns
+        // An exact match wins; otherwise a unique case-insensitive one. A candidate written "=Name" must
+        // match exactly (Gmag is Gaia G in VizieR tables, gmag is often Pan-STARRS g).
+        let find = |name: &str| -> Option<usize> {
+            let (name, exact_only) = match name.strip_prefix('=') {
+                Some(n) => (n, true),
+                None => (name.trim(), false),
+            };
+            if let Some(i) = columns.iter().position(|c| c.name.trim() == name) {
+                return Some(i);
+            }
+            if exact_only {
+                return None;
+            }
+            let mut ci = columns
                 .iter()
-                .position(|c| c.name.trim().eq_ignore_ascii_case(name.trim()))
+                .enumerate()
+                .filter(|(_, c)| c.name.trim().eq_ignore_ascii_case(name));
+            match (ci.next(), ci.next()) {
+                (Some((i, _)), None) => Some(i),
+                _ => None,
+            }
         };
         for f in FIELDS {
             let found = match f.mapped(map) {
@@ -364,10 +381,11 @@ pub(crate) struct Builder<'p> {
     pub stats: ReadStats,
 }
 
-/// The epoch for rows without their own, from the parameters and what the file declares.
+/// The epoch for rows without their own, from the parameters and what the file says.
 ///
-/// `declared` is the file's own statement (VOTable COOSYS epoch, a RELEASE parameter, FITS header);
-/// `inferred` is a release recognised from columns that exist only in EDR3/DR3.
+/// `declared` is the file's own statement (VOTable COOSYS epoch or RELEASE parameter); `inferred` is a
+/// release recognised from columns that exist only in EDR3/DR3. A parameter that contradicts either is an
+/// error rather than a silent choice.
 pub(crate) fn fallback_epoch(
     path: &Path,
     params: &Params,
@@ -377,17 +395,21 @@ pub(crate) fn fallback_epoch(
     let hint = params
         .ref_epoch_jyear
         .or(params.data_release.map(DataRelease::ref_epoch_jyear));
-    if let (Some(h), Some(d)) = (hint, declared)
-        && (h - d).abs() > 1e-9
-    {
-        return Err(Error::Params {
-            path: path.to_path_buf(),
-            message: format!("the parameters give epoch J{h} but the file declares J{d}"),
-        });
+    let inferred = inferred.map(DataRelease::ref_epoch_jyear);
+    for (file, how) in [
+        (declared, "declares"),
+        (inferred, "has columns of Gaia EDR3/DR3, epoch"),
+    ] {
+        if let (Some(h), Some(d)) = (hint, file)
+            && (h - d).abs() > 1e-9
+        {
+            return Err(Error::Params {
+                path: path.to_path_buf(),
+                message: format!("the parameters give epoch J{h} but the file {how} J{d}"),
+            });
+        }
     }
-    Ok(hint
-        .or(declared)
-        .or(inferred.map(DataRelease::ref_epoch_jyear)))
+    Ok(hint.or(declared).or(inferred))
 }
 
 /// A release recognised from columns that exist only in Gaia EDR3/DR3 `gaia_source` (all at J2016.0).

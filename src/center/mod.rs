@@ -14,6 +14,8 @@ pub mod models;
 pub mod window;
 
 #[cfg(test)]
+mod tests_profiles;
+#[cfg(test)]
 mod tests_set1;
 #[cfg(test)]
 pub(crate) mod testsim;
@@ -47,6 +49,8 @@ pub enum Method {
     Epsf,
     /// Fit of the generating profile of a synthetic frame (the paper's T).
     TrueEpsf,
+    /// Centres measured elsewhere, read by the `load_centers` stage (not a fitting method).
+    Loaded,
 }
 
 impl Method {
@@ -57,6 +61,7 @@ impl Method {
             Method::Moffat => "moffat",
             Method::Epsf => "epsf",
             Method::TrueEpsf => "true_epsf",
+            Method::Loaded => "loaded",
         }
     }
 
@@ -97,6 +102,8 @@ pub struct Params {
     pub sigma_range: [f64; 2],
     /// Include the background as a nuisance parameter of the Cramer-Rao bound.
     pub crlb_background: bool,
+    /// The `epsf` and `true_epsf` methods' own parameters (`[stage.epsf]`).
+    pub epsf: epsf::Params,
 }
 
 impl Default for Params {
@@ -112,6 +119,7 @@ impl Default for Params {
             max_shift_px: 1.5,
             sigma_range: [0.3, 3.0],
             crlb_background: true,
+            epsf: epsf::Params::default(),
         }
     }
 }
@@ -203,8 +211,11 @@ pub fn run(
     for &m in &params.methods {
         match m {
             Method::Gauss | Method::Wgauss | Method::Moffat => {}
-            // ---- ePSF methods: implemented in center::epsf (ePSF branch); the lead wires them here.
-            Method::Epsf | Method::TrueEpsf => return Err(Error::MethodUnavailable(m.name())),
+            // The ePSF methods need the frame's built ePSF or its generating profile: the
+            // pipeline's center stage runs them through `center::epsf`.
+            Method::Epsf | Method::TrueEpsf | Method::Loaded => {
+                return Err(Error::MethodUnavailable(m.name()));
+            }
         }
     }
     let mut scratch = Scratch::default();
@@ -341,7 +352,7 @@ pub fn center_one(
                 }
             })
         }
-        Method::Epsf | Method::TrueEpsf => {
+        Method::Epsf | Method::TrueEpsf | Method::Loaded => {
             c.flags |= flags::FIT_NO_CONVERGENCE;
             return c;
         }

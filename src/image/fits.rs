@@ -132,6 +132,15 @@ pub fn write_image_with(
             opts.bscale, opts.bzero
         )));
     }
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("gz"))
+    {
+        // A plain FITS file under a .gz name would mislead every other tool.
+        return Err(bad(
+            "gzip output is not supported; use tile compression (Compression::Rice, .fz)".into(),
+        ));
+    }
     for c in cards {
         check_card(c).map_err(&bad)?;
     }
@@ -189,8 +198,9 @@ fn check_card(c: &Card) -> Result<(), String> {
             "keyword {key:?}: only A-Z, 0-9, '-' and '_' are allowed"
         ));
     }
-    if key.len() > 8 {
-        return Err(format!("keyword {key:?} is longer than 8 characters"));
+    // Longer keys are written with the HIERARCH convention, as cfitsio and astropy read them.
+    if key.len() > 60 {
+        return Err(format!("keyword {key:?} is too long for a card"));
     }
     if is_structural(key) || matches!(key, "COMMENT" | "HISTORY" | "CONTINUE") {
         return Err(format!(
@@ -428,10 +438,7 @@ pub fn read_image(path: &Path, hdu: Option<HduSelector>) -> Result<(Image, Heade
             if *i >= nhdu as usize {
                 return Err(ImageError::HduNotFound {
                     path: path.to_path_buf(),
-                    hdu: format!(
-                        "{} (the file has {nhdu})",
-                        hdu.clone().unwrap_or(HduSelector::Index(0))
-                    ),
+                    hdu: format!("#{i} (the file has {nhdu})"),
                 });
             }
             *i as c_int + 1
@@ -482,6 +489,8 @@ impl Fits {
         let c = c_path(path)?;
         let mut ptr = ptr::null_mut();
         let mut status = 0;
+        // Stale messages from earlier calls would otherwise show up as this file's detail.
+        unsafe { sys::ffcmsg() };
         unsafe { sys::ffdkopn(&mut ptr, c.as_ptr(), sys::READONLY as c_int, &mut status) };
         let f = Fits {
             ptr,
@@ -653,9 +662,9 @@ impl Fits {
         let mut bitpix = 0;
         unsafe { sys::ffgidt(self.ptr, &mut bitpix, &mut status) };
         self.check(status, "reading BITPIX")?;
-        let raw = Header::from_parts(Vec::new(), records.clone(), bitpix, 0.0, 1.0, None);
+        // Scaling keywords are structural (not in `cards`), so they are taken from the records.
         let find = |key: &str| -> Option<CardValue> {
-            raw.records()
+            records
                 .iter()
                 .find(|r| r.get(..8).map(str::trim_end) == Some(key) && r.get(8..10) == Some("= "))
                 .and_then(|r| parse_value(strip_comment(&r[10..])))
@@ -792,7 +801,11 @@ fn float_record(key: &str, v: f64, comment: &str) -> String {
         };
         s = format!("{m}E{}", &e[1..]);
     }
-    let mut rec = format!("{key:<8}= {s:>20}");
+    let mut rec = if key.len() > 8 {
+        format!("HIERARCH {key} = {s}")
+    } else {
+        format!("{key:<8}= {s:>20}")
+    };
     if !comment.is_empty() {
         rec.push_str(" / ");
         rec.push_str(comment);
@@ -832,7 +845,7 @@ fn translate(path: &Path, op: &str, status: c_int) -> ImageError {
     let detail = msgs
         .into_iter()
         .find(|s| !s.trim().is_empty())
-        .map(|s| format!("{text}: {}", s.trim()))
+        .map(|s| format!("{text}: {}", s.trim().trim_end_matches(':')))
         .unwrap_or(text.clone());
     let path = path.to_path_buf();
     match status as u32 {

@@ -26,6 +26,9 @@ pub struct CenterRow {
     pub chi2_reduced: f64,
     pub snr: f64,
     pub crlb_px: f64,
+    /// Measured position through the method's plate (NaN without one).
+    pub ra: f64,
+    pub dec: f64,
 }
 
 pub const CENTER_COLUMNS: &[&str] = &[
@@ -43,6 +46,8 @@ pub const CENTER_COLUMNS: &[&str] = &[
     "chi2_reduced",
     "snr",
     "crlb_px",
+    "ra",
+    "dec",
 ];
 
 impl CenterRow {
@@ -62,6 +67,8 @@ impl CenterRow {
             chi2_reduced: c.chi2_reduced,
             snr: c.snr,
             crlb_px: c.crlb_px,
+            ra: f64::NAN,
+            dec: f64::NAN,
         }
     }
 }
