@@ -43,6 +43,17 @@ pub enum Smoothing {
     Twicing,
 }
 
+/// Weights of the residual samples in the per-node (weighted) median.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeWeights {
+    /// Every sample counts once (times its star's fiducial weight): science.md 5.2.
+    #[default]
+    Equal,
+    /// Samples weighted by f_s^2 / V, the inverse variance of the normalised residual.
+    InverseVariance,
+}
+
 /// A star used to build the ePSF: initial centre (e.g. a G fit), local background, and
 /// optionally an initial flux (otherwise the sum of M - B within R_E).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,6 +74,7 @@ pub struct BuildParams {
     pub kernel: KernelKind,
     pub kernel_size: usize,
     pub smoothing: Smoothing,
+    pub node_weights: NodeWeights,
     pub recentre: Recentre,
     pub interpolation: Interpolation,
     pub max_iter: usize,
@@ -90,6 +102,7 @@ impl BuildParams {
             kernel: KernelKind::SeparableQuartic,
             kernel_size: auto_kernel_size(fwhm_px, ovs),
             smoothing: Smoothing::Table,
+            node_weights: NodeWeights::Equal,
             recentre: Recentre::Moment,
             interpolation: Interpolation::Spline,
             max_iter: 10,
@@ -395,8 +408,20 @@ pub fn build_weighted(
                         continue;
                     }
                     let model = grid.as_ref().map_or(0.0, |g| g.value(dx, dy));
-                    let r = (image.get(i as usize, j as usize) - s.b) / s.f - model;
-                    samples.push(((v as usize * n + u as usize) as u32, r, s.w));
+                    let m = image.get(i as usize, j as usize);
+                    let r = (m - s.b) / s.f - model;
+                    let w = match params.node_weights {
+                        NodeWeights::Equal => s.w,
+                        // Variance of r: V / f^2 with V from the frame's noise model at the
+                        // measured level (the pixel's own count stands in for the model).
+                        NodeWeights::InverseVariance => {
+                            let nm = &params.fit.noise;
+                            let v = (m - s.b).max(0.0) / nm.gain_e_per_adu
+                                + nm.floor_adu2(nm.sky_at(s.b));
+                            s.w * s.f * s.f / v.max(1e-12)
+                        }
+                    };
+                    samples.push(((v as usize * n + u as usize) as u32, r, w));
                 }
             }
         }
@@ -473,13 +498,16 @@ pub fn build_weighted(
         values.iter_mut().for_each(|v| *v /= norm);
         let g = EpsfGrid::new(values.clone(), ovs, r_e, params.interpolation)?;
         // Step 8: refit the sampling stars.
-        let mut shifts = Vec::with_capacity(st.len());
+        let used_before = st.iter().filter(|s| s.status == StarStatus::Used).count();
         let mut chi2s = Vec::with_capacity(st.len());
-        for s in st.iter_mut().filter(|s| s.status == StarStatus::Used) {
-            let fit = fit_star(image, &g, s.x, s.y, s.b, &params.fit).ok();
-            match fit {
+        let mut moved = vec![f64::NAN; st.len()];
+        for (k, s) in st.iter_mut().enumerate() {
+            if s.status != StarStatus::Used {
+                continue;
+            }
+            match fit_star(image, &g, s.x, s.y, s.b, &params.fit).ok() {
                 Some(f) if f.ok() => {
-                    shifts.push(((f.x - s.x).powi(2) + (f.y - s.y).powi(2)).sqrt());
+                    moved[k] = (f.x - s.x).hypot(f.y - s.y);
                     chi2s.push(f.reduced_chi2);
                     s.x = f.x;
                     s.y = f.y;
@@ -498,24 +526,27 @@ pub fn build_weighted(
                 }
             }
         }
-        let med_chi2 = median(&mut chi2s.clone());
-        let mut dropped = st
-            .iter()
-            .filter(|s| s.status == StarStatus::DroppedFit && s.fit.is_some())
-            .count();
+        let med_chi2 = median(&mut chi2s);
         if med_chi2.is_finite() {
             for s in st
                 .iter_mut()
                 .filter(|s| s.status == StarStatus::Used && !s.skip)
             {
-                if let Some(f) = s.fit {
-                    if f.reduced_chi2 > params.chi2_drop_factor * med_chi2 {
-                        s.status = StarStatus::DroppedChi2;
-                        dropped += 1;
-                    }
+                if s.fit
+                    .is_some_and(|f| f.reduced_chi2 > params.chi2_drop_factor * med_chi2)
+                {
+                    s.status = StarStatus::DroppedChi2;
                 }
             }
         }
+        let dropped = used_before - st.iter().filter(|s| s.status == StarStatus::Used).count();
+        // Convergence looks at the survivors only.
+        let mut shifts: Vec<f64> = st
+            .iter()
+            .zip(&moved)
+            .filter(|(s, m)| s.status == StarStatus::Used && m.is_finite())
+            .map(|(_, m)| *m)
+            .collect();
         let max_shift = shifts.iter().copied().fold(0.0, f64::max);
         let med_shift = median(&mut shifts);
         let used = st

@@ -25,11 +25,13 @@ mod tests_api;
 #[cfg(test)]
 mod tests_build;
 #[cfg(test)]
+mod tests_real;
+#[cfg(test)]
 mod testutil;
 
 pub use build::{
-    BuildError, BuildParams, BuiltEpsf, IterationLog, Recentre, SampledStar, SamplingStar,
-    Smoothing, StarStatus, build, build_weighted,
+    BuildError, BuildParams, BuiltEpsf, IterationLog, NodeWeights, Recentre, SampledStar,
+    SamplingStar, Smoothing, StarStatus, build, build_weighted,
 };
 pub use field::{BuiltField, FrameEpsf, build_field};
 pub use fit::{EpsfFit, FitError, FitParams, FitStar, fit_all, fit_star, local_background};
@@ -95,6 +97,8 @@ pub struct Params {
     /// Kernel size (odd); None: smallest odd >= 1.2 FWHM ovs, clipped to [5, 31].
     pub kernel_size: Option<usize>,
     pub smoothing: Smoothing,
+    /// Weights of the residual samples in the per-node median.
+    pub node_weights: NodeWeights,
     pub recentre: Recentre,
     pub interpolation: Interpolation,
     pub max_iter: usize,
@@ -129,6 +133,7 @@ impl Default for Params {
             kernel: KernelKind::SeparableQuartic,
             kernel_size: None,
             smoothing: Smoothing::Table,
+            node_weights: NodeWeights::Equal,
             recentre: Recentre::Moment,
             interpolation: Interpolation::Spline,
             max_iter: 10,
@@ -213,6 +218,7 @@ impl Params {
             .kernel_size
             .unwrap_or(kernel::auto_kernel_size(fwhm_px, b.ovs));
         b.smoothing = self.smoothing;
+        b.node_weights = self.node_weights;
         b.recentre = self.recentre;
         b.interpolation = self.interpolation;
         b.max_iter = self.max_iter;
@@ -278,6 +284,10 @@ pub fn select_sampling_stars(
     let margin = half_size_px as f64 + params.edge_margin_px;
     let (w, h) = (image.width as f64 - 1.0, image.height as f64 - 1.0);
     let r2 = (half_size_px * half_size_px) as f64;
+    let mut by_x: Vec<usize> = (0..candidates.len())
+        .filter(|&l| candidates[l].x.is_finite())
+        .collect();
+    by_x.sort_by(|&a, &b| candidates[a].x.total_cmp(&candidates[b].x));
     let mut out = Vec::new();
     for (k, c) in candidates.iter().enumerate() {
         let Some(b) = backgrounds[k] else { continue };
@@ -290,11 +300,17 @@ pub fn select_sampling_stars(
         if !ok {
             continue;
         }
-        let crowded = candidates.iter().enumerate().any(|(l, o)| {
-            l != k
-                && (o.x - c.x).powi(2) + (o.y - c.y).powi(2) <= r2
-                && (peaks[l].is_nan() || peaks[l] > 0.01 * peaks[k])
-        });
+        // Candidates sorted by x: only those within R_E in x need the distance test.
+        let lo = by_x.partition_point(|&l| candidates[l].x < c.x - half_size_px as f64);
+        let crowded = by_x[lo..]
+            .iter()
+            .take_while(|&&l| candidates[l].x <= c.x + half_size_px as f64)
+            .any(|&l| {
+                let o = &candidates[l];
+                l != k
+                    && (o.x - c.x).powi(2) + (o.y - c.y).powi(2) <= r2
+                    && (peaks[l].is_nan() || peaks[l] > 0.01 * peaks[k])
+            });
         if !crowded {
             out.push(SamplingStar {
                 x: c.x,
