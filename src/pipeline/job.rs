@@ -205,6 +205,7 @@ pub fn astrometry(
                     tangent_ra: matched.tangent_deg.0,
                     tangent_dec: matched.tangent_deg.1,
                 });
+                write_plate_products(plan, frame, method, &sol, matched.tangent_deg, ctx, &rows)?;
                 result.astrometry.extend(rows);
                 plates.push((method, sol, matched.tangent_rad));
             }
@@ -504,4 +505,62 @@ pub fn process_loaded(
     )?;
     write_parts(&plan.parts_dir, frame, &result)?;
     Ok(result)
+}
+
+/// The plate as a TAN-SIP WCS header (`<method>.wcs.fits`, a 1 x 1 image carrying the cards,
+/// IMAGEW/IMAGEH giving the frame size) and, with `[output] plots`, the check plots.
+#[allow(clippy::too_many_arguments)]
+fn write_plate_products(
+    plan: &Plan,
+    frame: &FrameInput,
+    method: Method,
+    sol: &plate::PlateSolution,
+    tangent_deg: (f64, f64),
+    ctx: &FrameContext,
+    rows: &[AstrometryRow],
+) -> Result<(), PipelineError> {
+    let dir = plan.parts_dir.join(&frame.name);
+    std::fs::create_dir_all(&dir).map_err(|source| PipelineError::Write {
+        path: dir.clone(),
+        source,
+    })?;
+    let sip =
+        plate::to_wcs(sol, tangent_deg.0, tangent_deg.1).map_err(|e| fail(frame, "plate", e))?;
+    let mut cards = sip.wcs.to_cards();
+    cards.push(crate::image::Card::int(
+        "IMAGEW",
+        ctx.width as i64,
+        "frame width (px)",
+    ));
+    cards.push(crate::image::Card::int(
+        "IMAGEH",
+        ctx.height as i64,
+        "frame height (px)",
+    ));
+    let path = dir.join(format!("{}.wcs.fits", method.name()));
+    crate::image::write_image(&path, &crate::image::Image::filled(1, 1, 0.0), &cards)
+        .map_err(|e| fail(frame, "plate", e))?;
+    if plan.file.output.plots {
+        let stars: Vec<plate::plot::PlotStar> = rows
+            .iter()
+            .map(|r| plate::plot::PlotStar {
+                x: r.x - 1.0,
+                y: r.y - 1.0,
+                mag: if r.g.is_finite() { r.g } else { r.mag_inst },
+                dxi_mas: r.dxi_mas,
+                deta_mas: r.deta_mas,
+                used: r.used,
+            })
+            .collect();
+        let title = format!("{} {}", frame.name, method.name());
+        plate::plot::check_plots(
+            &dir.join(method.name()),
+            &title,
+            &stars,
+            ctx.width as f64,
+            ctx.height as f64,
+        )
+        .map_err(|e| fail(frame, "plate", e))?;
+    }
+    Ok(())
 }

@@ -91,7 +91,7 @@ pub fn center_all(
                         }
                         std::fs::create_dir_all(products_dir)
                             .map_err(|e| format!("{}: {e}", products_dir.display()))?;
-                        epsf::products::write_products(products_dir, "epsf", &field)
+                        epsf::products::write_products(products_dir, m.name(), &field)
                             .map_err(|e| e.to_string())?;
                         (
                             fits,
