@@ -63,7 +63,9 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
     let find = |name: &str| file.stages.iter().find(|s| s.name() == name);
 
     if let Some(Stage::Simulate(p)) = find("simulate") {
-        let dir = out.join("sim");
+        // Alone (`astroplate simulate`) it writes into the output folder itself; before other
+        // stages into `sim/` beside their products.
+        let dir = if file.stages.len() == 1 { out.to_path_buf() } else { out.join("sim") };
         let summary = crate::simulate::run(p, &dir).map_err(|e| stage_err("simulate", e))?;
         log.line(format!(
             "simulate: {} frames, {} truth rows -> {}",
