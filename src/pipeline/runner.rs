@@ -65,7 +65,11 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
     if let Some(Stage::Simulate(p)) = find("simulate") {
         // Alone (`astroplate simulate`) it writes into the output folder itself; before other
         // stages into `sim/` beside their products.
-        let dir = if file.stages.len() == 1 { out.to_path_buf() } else { out.join("sim") };
+        let dir = if file.stages.len() == 1 {
+            out.to_path_buf()
+        } else {
+            out.join("sim")
+        };
         let summary = crate::simulate::run(p, &dir).map_err(|e| stage_err("simulate", e))?;
         log.line(format!(
             "simulate: {} frames, {} truth rows -> {}",

@@ -21,6 +21,9 @@ pub struct TruthRow {
     pub dx_motion_mas: f64,
     pub dy_motion_mas: f64,
     pub profile_id: u32,
+    /// True sky position at the frame's epoch (degrees), before image motion; None on the
+    /// paper sets, which have no sky.
+    pub ra_dec_deg: Option<(f64, f64)>,
 }
 
 /// Writes `truth.csv`. Coordinates with 9 decimals (1e-9 px), so the truth is exact for any
@@ -34,14 +37,19 @@ pub fn write_truth(path: &Path, rows: &[TruthRow]) -> Result<(), Error> {
     let mut w = std::io::BufWriter::new(file);
     writeln!(
         w,
-        "frame,source_id,x,y,flux,g,dx_motion_mas,dy_motion_mas,profile_id"
+        "frame,source_id,x,y,flux,g,dx_motion_mas,dy_motion_mas,profile_id,ra,dec"
     )
     .map_err(io)?;
     for r in rows {
         let g = r.g.map_or(String::new(), |g| format!("{g:.6}"));
+        let (ra, dec) = r
+            .ra_dec_deg
+            .map_or((String::new(), String::new()), |(a, d)| {
+                (format!("{a:.12}"), format!("{d:.12}"))
+            });
         writeln!(
             w,
-            "{},{},{:.9},{:.9},{:.6},{},{:.4},{:.4},{}",
+            "{},{},{:.9},{:.9},{:.6},{},{:.4},{:.4},{},{},{}",
             r.frame,
             r.source_id,
             r.x,
@@ -50,7 +58,9 @@ pub fn write_truth(path: &Path, rows: &[TruthRow]) -> Result<(), Error> {
             g,
             r.dx_motion_mas,
             r.dy_motion_mas,
-            r.profile_id
+            r.profile_id,
+            ra,
+            dec
         )
         .map_err(io)?;
     }

@@ -270,6 +270,7 @@ fn truth_rows(name: &str, stars: &[TruthStar]) -> Vec<TruthRow> {
             dx_motion_mas: 0.0,
             dy_motion_mas: 0.0,
             profile_id: t.profile_id,
+            ra_dec_deg: None,
         })
         .collect()
 }

@@ -139,3 +139,89 @@ scale_arcsec_per_px = 0.209
     );
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+/// Issue 6 acceptance: on a simulated night without image motion, the plate's RA/Dec of bright
+/// stars agree with the true positions to better than twice their centering error.
+#[test]
+fn plate_positions_agree_with_truth_within_twice_the_centering_error() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("still.toml"),
+        r#"
+[[stage]]
+stage = "simulate"
+preset = "ynao-1m-m35"
+frames = 2
+width = 1024
+height = 1024
+n_stars = 200
+image_motion_mas = 0.0
+seed = 11
+[[stage]]
+stage = "detect"
+[[stage]]
+stage = "center"
+methods = ["wgauss"]
+[[stage]]
+stage = "match"
+[[stage]]
+stage = "plate"
+order = 3
+[instrument]
+scale_arcsec_per_px = 0.209
+"#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = astroplate(
+        dir.path(),
+        &["run", "still.toml", "--out", out.to_str().unwrap()],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let truth: std::collections::HashMap<(String, String), (f64, f64)> =
+        read_csv(&out.join("sim/truth.csv"))
+            .into_iter()
+            .map(|r| {
+                (
+                    (r["frame"].clone(), r["source_id"].clone()),
+                    (r["ra"].parse().unwrap(), r["dec"].parse().unwrap()),
+                )
+            })
+            .collect();
+    let centers: std::collections::HashMap<(String, String), (f64, f64)> =
+        read_csv(&out.join("centers.csv"))
+            .into_iter()
+            .map(|r| {
+                (
+                    (r["frame"].clone(), r["star"].clone()),
+                    (
+                        r["snr"].parse().unwrap_or(0.0),
+                        r["x_err"].parse().unwrap_or(f64::NAN),
+                    ),
+                )
+            })
+            .collect();
+    let (mut d2, mut e2, mut n) = (0.0, 0.0, 0usize);
+    for r in read_csv(&out.join("astrometry.csv")) {
+        let (snr, x_err) = centers[&(r["frame"].clone(), r["star"].clone())];
+        if r["used"] != "true" || !(snr > 100.0) || !x_err.is_finite() {
+            continue;
+        }
+        let (ra_t, dec_t) = truth[&(r["frame"].clone(), r["source_id"].clone())];
+        let (ra, dec): (f64, f64) = (r["ra"].parse().unwrap(), r["dec"].parse().unwrap());
+        let da = (ra - ra_t) * dec_t.to_radians().cos() * 3.6e6;
+        let dd = (dec - dec_t) * 3.6e6;
+        d2 += (da * da + dd * dd) / 2.0;
+        e2 += (x_err * 209.0).powi(2);
+        n += 1;
+    }
+    assert!(n >= 50, "{n} bright stars");
+    let (rms, err) = ((d2 / n as f64).sqrt(), (e2 / n as f64).sqrt());
+    eprintln!(
+        "bright stars: {n}, RA/Dec rms vs truth {rms:.2} mas per axis, centering error {err:.2} mas"
+    );
+    assert!(
+        rms < 2.0 * err,
+        "rms {rms:.2} mas vs centering error {err:.2} mas"
+    );
+}

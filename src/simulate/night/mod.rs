@@ -412,6 +412,7 @@ impl Night {
                     dx_motion_mas: mx,
                     dy_motion_mas: my,
                     profile_id: 0,
+                    ra_dec_deg: Some((ra, dec)),
                 });
             }
         }
