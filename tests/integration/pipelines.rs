@@ -204,7 +204,7 @@ scale_arcsec_per_px = 0.209
     let (mut d2, mut e2, mut n) = (0.0, 0.0, 0usize);
     for r in read_csv(&out.join("astrometry.csv")) {
         let (snr, x_err) = centers[&(r["frame"].clone(), r["star"].clone())];
-        if r["used"] != "true" || !(snr > 100.0) || !x_err.is_finite() {
+        if r["used"] != "true" || snr.is_nan() || snr <= 100.0 || !x_err.is_finite() {
             continue;
         }
         let (ra_t, dec_t) = truth[&(r["frame"].clone(), r["source_id"].clone())];
