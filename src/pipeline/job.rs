@@ -204,6 +204,11 @@ pub fn astrometry(
                     epoch_jyear: ctx.epoch_jyear.unwrap_or(f64::NAN),
                     tangent_ra: matched.tangent_deg.0,
                     tangent_dec: matched.tangent_deg.1,
+                    found: matched.found.clone(),
+                    false_match_probability: matched.false_match_probability,
+                    scale_arcsec_per_px: matched.scale_arcsec_per_px,
+                    rotation_deg: matched.rotation_deg,
+                    parity: matched.parity.clone(),
                 });
                 write_plate_products(plan, frame, method, &sol, matched.tangent_deg, ctx, &rows)?;
                 result.astrometry.extend(rows);
@@ -237,6 +242,11 @@ pub struct Matched {
     pub pairs: Vec<(usize, usize)>,
     pub tangent_rad: (f64, f64),
     pub tangent_deg: (f64, f64),
+    pub found: String,
+    pub false_match_probability: f64,
+    pub scale_arcsec_per_px: f64,
+    pub rotation_deg: f64,
+    pub parity: String,
 }
 
 fn match_frame(
@@ -316,6 +326,11 @@ fn match_frame(
         pairs: r.pairs.iter().map(|p| (ids[p.det], p.ref_index)).collect(),
         tangent_rad: tangent,
         tangent_deg: (tangent.0.to_degrees(), tangent.1.to_degrees()),
+        found: format!("{:?}", r.found).to_lowercase(),
+        false_match_probability: r.false_match_probability,
+        scale_arcsec_per_px: r.scale_arcsec_per_px,
+        rotation_deg: r.rotation_deg,
+        parity: format!("{:?}", r.parity).to_lowercase(),
     })
 }
 

@@ -123,6 +123,12 @@ pub struct PlateRow {
     pub epoch_jyear: f64,
     pub tangent_ra: f64,
     pub tangent_dec: f64,
+    /// How the matcher found the frame's orientation (hint, offset vote, pattern match).
+    pub found: String,
+    pub false_match_probability: f64,
+    pub scale_arcsec_per_px: f64,
+    pub rotation_deg: f64,
+    pub parity: String,
 }
 
 pub const PLATE_COLUMNS: &[&str] = &[
@@ -139,6 +145,11 @@ pub const PLATE_COLUMNS: &[&str] = &[
     "epoch_jyear",
     "tangent_ra",
     "tangent_dec",
+    "found",
+    "false_match_probability",
+    "scale_arcsec_per_px",
+    "rotation_deg",
+    "parity",
 ];
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -163,3 +174,97 @@ pub const PREMIUM_COLUMNS: &[&str] = &[
     "std_xi_mas",
     "std_eta_mas",
 ];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The header serde would write for one row.
+    fn serde_header<T: Serialize>(row: &T) -> Vec<String> {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(row).unwrap();
+        let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        text.lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .map(str::to_string)
+            .collect()
+    }
+
+    #[test]
+    fn column_lists_match_the_row_fields() {
+        let c = CenterRow::new(
+            "f",
+            &Center {
+                star: 0,
+                method: crate::center::Method::Gauss,
+                x: 0.0,
+                y: 0.0,
+                x_err: 0.0,
+                y_err: 0.0,
+                flux: 0.0,
+                background: 0.0,
+                sigma_px: None,
+                beta: None,
+                fwhm_px: 0.0,
+                chi2_reduced: 0.0,
+                iterations: 0,
+                npix: 0,
+                flags: 0,
+                snr: 0.0,
+                crlb_px: 0.0,
+            },
+        );
+        assert_eq!(serde_header(&c), CENTER_COLUMNS);
+        let a = AstrometryRow {
+            frame: String::new(),
+            star: 0,
+            method: String::new(),
+            source_id: 0,
+            x: 0.0,
+            y: 0.0,
+            g: 0.0,
+            ra: 0.0,
+            dec: 0.0,
+            dxi_mas: 0.0,
+            deta_mas: 0.0,
+            used: true,
+            mag_inst: 0.0,
+            flags: 0,
+        };
+        assert_eq!(serde_header(&a), ASTROMETRY_COLUMNS);
+        let p = PlateRow {
+            frame: String::new(),
+            method: String::new(),
+            order: 4,
+            magnitude_term: false,
+            n_used: 0,
+            n_rejected: 0,
+            rms_xi_mas: 0.0,
+            rms_eta_mas: 0.0,
+            requested_order: 4,
+            n_matched: 0,
+            epoch_jyear: 0.0,
+            tangent_ra: 0.0,
+            tangent_dec: 0.0,
+            found: String::new(),
+            false_match_probability: 0.0,
+            scale_arcsec_per_px: 0.0,
+            rotation_deg: 0.0,
+            parity: String::new(),
+        };
+        assert_eq!(serde_header(&p), PLATE_COLUMNS);
+        let q = PremiumRow {
+            method: String::new(),
+            sep_lo_arcsec: 0.0,
+            sep_hi_arcsec: 0.0,
+            n_pairs: 0,
+            std_mas: 0.0,
+            mean_mas: 0.0,
+            std_xi_mas: 0.0,
+            std_eta_mas: 0.0,
+        };
+        assert_eq!(serde_header(&q), PREMIUM_COLUMNS);
+    }
+}

@@ -103,14 +103,6 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
         .unwrap_or_else(|e| panic!("frame {}: {e}", f.name));
         assert_eq!(red.matching.parity, Parity::Mirrored, "frame {}", f.name);
         if f.name == "1" {
-            let rows = astrometry_rows(&f.name, "gauss", &red, &dets, &sky);
-            assert_eq!(rows.len(), red.matching.pairs.len());
-            assert!(
-                rows.iter()
-                    .all(|r| r.source_id > 0 && r.x >= 1.0 && r.g < 25.0)
-            );
-            let pr = plate_row(&f.name, "gauss", &red);
-            assert_eq!((pr.order, pr.n_used + pr.n_rejected), (4, rows.len()));
             eprintln!("M67 frame 1: {}", red.matching.summary());
             // With the orientation known the hint path (offset vote) finds the same pairs.
             let oriented = Hint {

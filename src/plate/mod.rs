@@ -9,13 +9,11 @@ mod fit;
 #[cfg(test)]
 mod m67_tests;
 pub mod plot;
-mod products;
 mod reduce;
 mod terms;
 mod wcs;
 
 pub use fit::{Fallback, PlateInput, PlateSolution, StarResidual, fit};
-pub use products::{AstrometryRow, PlateRow, astrometry_rows, plate_row};
 pub use reduce::{
     FrameReduction, MatchInfo, ReducedStar, SkyStar, catalogue_centre, instrumental_mag,
     reduce_frame,
