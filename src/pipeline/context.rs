@@ -32,7 +32,8 @@ pub struct FrameContext {
     pub fwhm_override_px: Option<f64>,
 }
 
-fn angle(a: &Option<AngleKey>, hours: bool) -> Result<Option<f64>, String> {
+/// An `[instrument]` angle in degrees: a number, or a sexagesimal string (hours for RA).
+pub(super) fn angle(a: &Option<AngleKey>, hours: bool) -> Result<Option<f64>, String> {
     match a {
         None => Ok(None),
         Some(AngleKey::Degrees(d)) => Ok(Some(*d)),

@@ -438,14 +438,10 @@ pub fn process_loaded(
         crossmatch::load_centers::parse_epoch(e)
     });
     let instrument = (
-        file.instrument.ra_deg.as_ref().and_then(|a| match a {
-            super::config::AngleKey::Degrees(d) => Some(*d),
-            super::config::AngleKey::Text(t) => crate::image::parse_sexagesimal(t, true).ok(),
-        }),
-        file.instrument.dec_deg.as_ref().and_then(|a| match a {
-            super::config::AngleKey::Degrees(d) => Some(*d),
-            super::config::AngleKey::Text(t) => crate::image::parse_sexagesimal(t, false).ok(),
-        }),
+        super::context::angle(&file.instrument.ra_deg, true)
+            .map_err(|e| fail(frame, "load_centers", e))?,
+        super::context::angle(&file.instrument.dec_deg, false)
+            .map_err(|e| fail(frame, "load_centers", e))?,
     );
     let pointing = match (loaded.ra_deg, loaded.dec_deg, instrument) {
         (Some(a), Some(d), _) => Some((a, d)),
