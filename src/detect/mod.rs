@@ -19,6 +19,21 @@ use crate::center::{FWHM_PER_SIGMA, Weighting};
 use crate::flags;
 use crate::image::Image;
 
+/// Frame-sized working buffers, kept per thread between frames: fresh ones cost a page fault per
+/// 4 KiB and a zeroing pass, about a quarter of the detection time of a 2048^2 frame. Every
+/// element is overwritten before it is read, so stale contents never reach a result.
+#[derive(Default)]
+struct Buffers {
+    residual: Vec<f32>,
+    smoothed: Vec<f32>,
+    tmp: Vec<f32>,
+    above: Vec<bool>,
+}
+
+thread_local! {
+    static BUFFERS: std::cell::RefCell<Buffers> = std::cell::RefCell::new(Buffers::default());
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     #[error("image is empty ({width} x {height})")]
@@ -186,7 +201,21 @@ pub fn run(
     .ok_or(Error::NoBackground)?;
 
     let masked = image.has_mask();
-    let mut residual = vec![0.0f32; w * h];
+    let mut buffers = BUFFERS.with(|b| std::mem::take(&mut *b.borrow_mut()));
+    for v in [
+        &mut buffers.residual,
+        &mut buffers.smoothed,
+        &mut buffers.tmp,
+    ] {
+        v.resize(w * h, 0.0);
+    }
+    buffers.above.resize(w * h, false);
+    let Buffers {
+        residual,
+        smoothed,
+        tmp,
+        above,
+    } = &mut buffers;
     let mut level_row = vec![0.0; w];
     let mut rms_row = vec![0.0; w];
     for j in 0..h {
@@ -208,12 +237,7 @@ pub fn run(
     let sigma_k = params.fwhm_px / FWHM_PER_SIGMA;
     let taps = filter::gaussian_taps(sigma_k);
     let nf = filter::noise_factor(&taps);
-    let mut smoothed = vec![0.0f32; w * h];
-    {
-        let mut tmp = vec![0.0f32; w * h];
-        filter::smooth(&residual, w, h, &taps, &mut tmp, &mut smoothed);
-    }
-    let mut above = vec![false; w * h];
+    filter::smooth(residual, w, h, &taps, tmp, smoothed);
     let mut thr_row = vec![0.0f32; w];
     for j in 0..h {
         if bg.flat {
@@ -236,8 +260,7 @@ pub fn run(
         }
     }
     let offsets = segment::disc_offsets((params.fwhm_px / 2.0).max(2.0));
-    let (peaks, comps) =
-        segment::find_peaks(&mut above, &smoothed, w, h, params.min_area_px, &offsets);
+    let (peaks, comps) = segment::find_peaks(above, smoothed, w, h, params.min_area_px, &offsets);
 
     let half = params.fwhm_px.ceil() as i64;
     let mut border: Vec<f64> = Vec::with_capacity(8 * half as usize + 4);
@@ -349,6 +372,7 @@ pub fn run(
             params,
         );
     }
+    BUFFERS.with(|b| *b.borrow_mut() = buffers);
     Ok(DetectOutput {
         detections: dets,
         background: bg,
