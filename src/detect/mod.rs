@@ -315,7 +315,7 @@ pub fn run(
         let rms = bg.rms_at(pk.i as f64, pk.j as f64);
         let mut f = 0;
         if is_sharp(
-            &residual,
+            residual,
             w,
             h,
             pk.i,
