@@ -193,6 +193,31 @@ pub struct Center {
     pub crlb_px: f64,
 }
 
+impl Center {
+    /// A star not (yet) measured by `method`: every figure NaN, only the flags known.
+    pub fn unmeasured(star: usize, method: Method, flags: u32) -> Self {
+        Center {
+            star,
+            method,
+            x: f64::NAN,
+            y: f64::NAN,
+            x_err: f64::NAN,
+            y_err: f64::NAN,
+            flux: f64::NAN,
+            background: f64::NAN,
+            sigma_px: None,
+            beta: None,
+            fwhm_px: f64::NAN,
+            chi2_reduced: f64::NAN,
+            iterations: 0,
+            npix: 0,
+            flags,
+            snr: f64::NAN,
+            crlb_px: f64::NAN,
+        }
+    }
+}
+
 /// Centres every detection by every method of `params`. `frame_sigma_px` is the frame's PSF sigma
 /// (FWHM / 2.35482 from detection, or sigma_P on synthetic sets). Deterministic and free of
 /// shared state, so frames can run in parallel; one pair of pixel buffers serves all stars.
@@ -257,25 +282,7 @@ pub fn center_one(
         background_adu: det.background,
         floor_adu2: noise.floor_adu2(sky),
     });
-    let mut c = Center {
-        star: det.id,
-        method,
-        x: f64::NAN,
-        y: f64::NAN,
-        x_err: f64::NAN,
-        y_err: f64::NAN,
-        flux: f64::NAN,
-        background: f64::NAN,
-        sigma_px: None,
-        beta: None,
-        fwhm_px: f64::NAN,
-        chi2_reduced: f64::NAN,
-        iterations: 0,
-        npix: 0,
-        flags: det.flags,
-        snr: f64::NAN,
-        crlb_px: f64::NAN,
-    };
+    let mut c = Center::unmeasured(det.id, method, det.flags);
     let amp0 = det.peak.max(1.0);
     let summary = match method {
         Method::Gauss | Method::Wgauss => {

@@ -481,23 +481,10 @@ pub fn process_loaded(
             flux: s.flux,
         });
         centers.push(Center {
-            star: id,
-            method: Method::Loaded,
             x: s.x,
             y: s.y,
-            x_err: f64::NAN,
-            y_err: f64::NAN,
             flux: s.flux,
-            background: f64::NAN,
-            sigma_px: None,
-            beta: None,
-            fwhm_px: f64::NAN,
-            chi2_reduced: f64::NAN,
-            iterations: 0,
-            npix: 0,
-            flags: s.flags,
-            snr: f64::NAN,
-            crlb_px: f64::NAN,
+            ..Center::unmeasured(id, Method::Loaded, s.flags)
         });
     }
     let mut result = FrameResult {

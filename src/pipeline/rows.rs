@@ -194,28 +194,7 @@ mod tests {
 
     #[test]
     fn column_lists_match_the_row_fields() {
-        let c = CenterRow::new(
-            "f",
-            &Center {
-                star: 0,
-                method: crate::center::Method::Gauss,
-                x: 0.0,
-                y: 0.0,
-                x_err: 0.0,
-                y_err: 0.0,
-                flux: 0.0,
-                background: 0.0,
-                sigma_px: None,
-                beta: None,
-                fwhm_px: 0.0,
-                chi2_reduced: 0.0,
-                iterations: 0,
-                npix: 0,
-                flags: 0,
-                snr: 0.0,
-                crlb_px: 0.0,
-            },
-        );
+        let c = CenterRow::new("f", &Center::unmeasured(0, crate::center::Method::Gauss, 0));
         assert_eq!(serde_header(&c), CENTER_COLUMNS);
         let a = AstrometryRow {
             frame: String::new(),

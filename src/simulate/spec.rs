@@ -481,31 +481,16 @@ impl std::str::FromStr for ProfileSpec {
 
 #[cfg(test)]
 mod tests {
-    use super::super::profile::{paper_set2, paper_set4, paper_set5};
+    use super::super::paper_run::{set4_spec, set5_spec};
+    use super::super::profile::{paper_set2, paper_set5};
     use super::*;
 
     fn examples() -> Vec<ProfileSpec> {
         vec![
             ProfileSpec::Gaussian { sigma: 3.0 },
             ProfileSpec::Moffat(paper_set2(2.0)),
-            ProfileSpec::Mixture {
-                parts: paper_set4()
-                    .into_iter()
-                    .map(|(weight, dx, dy, s)| Part {
-                        weight,
-                        dx,
-                        dy,
-                        profile: ProfileSpec::Moffat(s),
-                    })
-                    .collect(),
-            },
-            ProfileSpec::Fiducial {
-                width: 2048,
-                height: 2048,
-                nx: 3,
-                ny: 3,
-                tables: paper_set5().into_iter().map(ProfileSpec::Moffat).collect(),
-            },
+            set4_spec(),
+            set5_spec(2048, 2048),
             ProfileSpec::ShapeField {
                 width: 1900,
                 height: 1900,
