@@ -7,7 +7,8 @@ use serde::{Deserialize, Serialize};
 use super::{PipelineError, products};
 use crate::report::lines::{self, Labels, Series};
 
-/// A row of `premium.csv` (the columns `compare` reads).
+/// A row of `premium.csv`: only the interface's required columns, so that `compare` also reads
+/// tables written by other tools or older runs (the run's own rows are `rows::PremiumRow`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PremiumRow {
     pub method: String,

@@ -71,6 +71,12 @@ pub fn describe(file: &PipelineFile) -> Result<String, PipelineError> {
         "instrument",
         &toml::Value::try_from(&file.instrument).map_err(err)?,
     );
+    section(
+        &mut out,
+        "[catalog]",
+        "catalog",
+        &toml::Value::try_from(&file.catalog).map_err(err)?,
+    );
     for (k, stage) in file.stages.iter().enumerate() {
         let title = format!("[[stage]] {} = {}", k + 1, stage.name());
         section(
