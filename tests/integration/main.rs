@@ -3,5 +3,6 @@
 
 mod bad_input;
 mod check;
+mod golden;
 mod pipelines;
 mod support;
