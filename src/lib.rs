@@ -7,12 +7,14 @@
 //! Pixel convention inside the crate: 0-based, pixel (i, j) = column i, row j, centred on (i, j).
 //! Files use the FITS convention (first pixel centre at 1.0, 1.0); conversion happens only at I/O.
 
+pub mod astrometry;
 pub mod catalog;
 pub mod center;
 pub mod crossmatch;
 pub mod detect;
 pub mod flags;
 pub mod image;
+pub mod load_centers;
 pub mod pipeline;
 pub mod plate;
 pub mod premium;

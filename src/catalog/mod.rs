@@ -120,6 +120,27 @@ impl Catalog {
     }
 }
 
+/// The centre of a set of stars at their catalogue positions (normalised mean of the unit
+/// vectors), degrees: the pointing for a frame that has none, when the catalogue was extracted
+/// around the field. None for no stars.
+pub fn centre_deg(stars: &[CatalogStar]) -> Option<(f64, f64)> {
+    let mut v = [0.0; 3];
+    for s in stars {
+        let (a, d) = (s.ra_deg.to_radians(), s.dec_deg.to_radians());
+        v[0] += d.cos() * a.cos();
+        v[1] += d.cos() * a.sin();
+        v[2] += d.sin();
+    }
+    let r = v[0].hypot(v[1]);
+    if stars.is_empty() || (r == 0.0 && v[2] == 0.0) {
+        return None;
+    }
+    Some((
+        v[1].atan2(v[0]).to_degrees().rem_euclid(360.0),
+        v[2].atan2(r).to_degrees(),
+    ))
+}
+
 /// Reads a reference catalogue, detecting the format unless `params.format` names it.
 pub fn read(path: &Path, params: &Params) -> Result<Catalog, Error> {
     check_params(path, params)?;

@@ -3,14 +3,16 @@
 //! Every method starts from the same detections and builds its own window S around its own
 //! centre (science.md 4.1). `gauss` and `wgauss` fit a sampled circular Gaussian plus baseline
 //! (unit and 1/max(M, 1) weights, science.md 4.2); `moffat` fits a circular Moffat with free beta
-//! plus baseline (1/M weights). `epsf` and `true_epsf` live in `center::epsf` (built by the ePSF
-//! work) and are wired in by the pipeline.
+//! plus baseline (1/M weights). `epsf` and `true_epsf` live in `center::epsf`; [`run_frame`] measures
+//! every method on a frame's detections, the ePSF ones included.
 
 pub mod bound;
 pub mod epsf;
 pub mod fit;
+mod frame;
 pub mod lsq;
 pub mod models;
+mod truth;
 pub mod window;
 
 #[cfg(test)]
@@ -24,6 +26,8 @@ pub(crate) mod testsim;
 
 pub use bound::{NoiseModel, cramer_rao, merline_howell_snr, predicted_snr};
 pub use fit::Scratch;
+pub use frame::{FrameCenters, FrameNoise, MethodReport, run_frame};
+pub use truth::SimulatedTruth;
 pub use window::Weighting;
 
 use crate::detect::Detection;
@@ -51,8 +55,6 @@ pub enum Method {
     Epsf,
     /// Fit of the generating profile of a synthetic frame (the paper's T).
     TrueEpsf,
-    /// Centres measured elsewhere, read by the `load_centers` stage (not a fitting method).
-    Loaded,
 }
 
 impl Method {
@@ -63,8 +65,13 @@ impl Method {
             Method::Moffat => "moffat",
             Method::Epsf => "epsf",
             Method::TrueEpsf => "true_epsf",
-            Method::Loaded => "loaded",
         }
+    }
+
+    /// Fits an ePSF (built, or the generating one), so needs the frame's detections and a
+    /// Gaussian start: [`run_frame`], not [`run`].
+    pub fn is_epsf(self) -> bool {
+        matches!(self, Method::Epsf | Method::TrueEpsf)
     }
 
     /// The method's own weighting when `Params::weights` does not override it.
@@ -78,10 +85,16 @@ impl Method {
 
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    #[error("centering method `{0}` is not available in this build of the center stage")]
+    #[error("centering method `{0}` needs the frame's detections and ePSF: use center::run_frame")]
     MethodUnavailable(&'static str),
     #[error("center parameter `{key}`: {reason}")]
     InvalidParam { key: &'static str, reason: String },
+    #[error("epsf: {0}")]
+    Epsf(#[from] epsf::Error),
+    #[error("true_epsf needs a simulated frame (SIMPSF header keyword)")]
+    NoTrueProfile,
+    #[error("{key}: {reason}")]
+    SimulatedHeader { key: &'static str, reason: String },
 }
 
 /// Parameters of the `center` stage (science.md 4.1 defaults).
@@ -164,7 +177,6 @@ impl Params {
 pub struct Center {
     /// The detection id within the frame.
     pub star: usize,
-    pub method: Method,
     pub x: f64,
     pub y: f64,
     /// Formal errors: diagonal of (J^T W J)^-1 times the reduced chi2 (px).
@@ -194,11 +206,10 @@ pub struct Center {
 }
 
 impl Center {
-    /// A star not (yet) measured by `method`: every figure NaN, only the flags known.
-    pub fn unmeasured(star: usize, method: Method, flags: u32) -> Self {
+    /// A star not (yet) measured: every figure NaN, only the flags known.
+    pub fn unmeasured(star: usize, flags: u32) -> Self {
         Center {
             star,
-            method,
             x: f64::NAN,
             y: f64::NAN,
             x_err: f64::NAN,
@@ -215,6 +226,53 @@ impl Center {
             snr: f64::NAN,
             crlb_px: f64::NAN,
         }
+    }
+
+    /// -2.5 log10(flux) of the fitted flux (NaN for a non-positive flux).
+    pub fn instrumental_mag(&self) -> f64 {
+        instrumental_mag(self.flux)
+    }
+}
+
+/// Instrumental magnitude -2.5 log10(flux); NaN for a non-positive flux.
+pub fn instrumental_mag(flux: f64) -> f64 {
+    if flux > 0.0 {
+        -2.5 * flux.log10()
+    } else {
+        f64::NAN
+    }
+}
+
+/// A frame's centres by method: per method one Vec aligned with the detections (index = the
+/// detection id), so a star's centre is an index, not a search.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Centers {
+    sets: Vec<(Method, Vec<Center>)>,
+}
+
+impl Centers {
+    /// Adds (or replaces) one method's centres.
+    pub fn insert(&mut self, method: Method, centers: Vec<Center>) {
+        match self.sets.iter_mut().find(|(m, _)| *m == method) {
+            Some((_, c)) => *c = centers,
+            None => self.sets.push((method, centers)),
+        }
+    }
+
+    pub fn get(&self, method: Method) -> Option<&[Center]> {
+        self.sets
+            .iter()
+            .find(|(m, _)| *m == method)
+            .map(|(_, c)| c.as_slice())
+    }
+
+    /// (method, centres) in insertion order.
+    pub fn iter(&self) -> impl Iterator<Item = (Method, &[Center])> {
+        self.sets.iter().map(|(m, c)| (*m, c.as_slice()))
+    }
+
+    pub fn methods(&self) -> impl Iterator<Item = Method> + '_ {
+        self.sets.iter().map(|(m, _)| *m)
     }
 }
 
@@ -238,9 +296,8 @@ pub fn run(
     for &m in &params.methods {
         match m {
             Method::Gauss | Method::Wgauss | Method::Moffat => {}
-            // The ePSF methods need the frame's built ePSF or its generating profile: the
-            // pipeline's center stage runs them through `center::epsf`.
-            Method::Epsf | Method::TrueEpsf | Method::Loaded => {
+            // The ePSF methods need the frame's built ePSF or its generating profile.
+            Method::Epsf | Method::TrueEpsf => {
                 return Err(Error::MethodUnavailable(m.name()));
             }
         }
@@ -282,7 +339,7 @@ pub fn center_one(
         background_adu: det.background,
         floor_adu2: noise.floor_adu2(sky),
     });
-    let mut c = Center::unmeasured(det.id, method, det.flags);
+    let mut c = Center::unmeasured(det.id, det.flags);
     let amp0 = det.peak.max(1.0);
     let summary = match method {
         Method::Gauss | Method::Wgauss => {
@@ -361,7 +418,7 @@ pub fn center_one(
                 }
             })
         }
-        Method::Epsf | Method::TrueEpsf | Method::Loaded => {
+        Method::Epsf | Method::TrueEpsf => {
             c.flags |= flags::FIT_NO_CONVERGENCE;
             return c;
         }

@@ -6,15 +6,11 @@
 //!
 //! ("match" is a Rust keyword, hence the module name.) See docs/crossmatch.md.
 
-pub mod load_centers;
 mod nearest;
 mod pattern;
 mod run;
 mod similarity;
 
-pub use load_centers::{
-    LoadCentersError, LoadCentersParams, LoadedCenters, LoadedFrame, LoadedStar, load_centers,
-};
 pub use nearest::{Pair, PointTree, mutual_matches};
 pub use run::{Found, MatchPair, MatchResult, PatternReport, run};
 pub use similarity::{Parity, Similarity, decompose};

@@ -99,9 +99,12 @@ impl FrameMeta {
             reason,
         };
         let date_obs_utc = match &o.date_obs_utc {
-            Some(s) => Some(match time::parse_fits_date(s) {
-                Ok(FitsDate::DateTime(t)) => t,
-                Ok(FitsDate::Date(d)) => d.and_hms_opt(0, 0, 0).unwrap_or_default(),
+            Some(s) => Some(match time::parse_epoch(s).map(time::EpochText::utc) {
+                Ok(Some(t)) => t,
+                Ok(None) => {
+                    let why = "a Julian year gives no exposure start: write a UTC date and time";
+                    return Err(bad("date_obs_utc (override)", s.clone(), why.into()));
+                }
                 Err(e) => return Err(bad("date_obs_utc (override)", s.clone(), e)),
             }),
             None => header_date_utc(h).map_err(|(k, v, r)| bad(&k, v, r))?,

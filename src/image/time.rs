@@ -147,6 +147,59 @@ pub fn parse_fits_date(value: &str) -> Result<FitsDate, String> {
     }
 }
 
+/// An epoch as a user writes one (`[input] epoch`, a frame table's epoch column).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EpochText {
+    /// An ISO 8601 date or date-time, UTC; a bare date is midnight.
+    Utc(NaiveDateTime),
+    /// A Julian year (1900-2100), or a JD (> 2400000) converted to one.
+    JulianYear(f64),
+}
+
+/// The one parser of user-written epochs: an ISO 8601 UTC time (any DATE-OBS form), a Julian
+/// year or a JD.
+pub fn parse_epoch(s: &str) -> Result<EpochText, String> {
+    if let Ok(v) = s.trim().parse::<f64>() {
+        return if (1900.0..=2100.0).contains(&v) {
+            Ok(EpochText::JulianYear(v))
+        } else if v > 2_400_000.0 {
+            Ok(EpochText::JulianYear(2000.0 + (v - 2_451_545.0) / 365.25))
+        } else {
+            Err(format!("{v} is neither a Julian year (1900-2100) nor a JD"))
+        };
+    }
+    Ok(match parse_fits_date(s)? {
+        FitsDate::DateTime(t) => EpochText::Utc(t),
+        FitsDate::Date(d) => EpochText::Utc(d.and_hms_opt(0, 0, 0).unwrap_or_default()),
+    })
+}
+
+impl EpochText {
+    /// The instant, for a frame whose exposure start it gives; None for a bare Julian year.
+    pub fn utc(self) -> Option<NaiveDateTime> {
+        match self {
+            EpochText::Utc(t) => Some(t),
+            EpochText::JulianYear(_) => None,
+        }
+    }
+
+    /// Julian year with UTC taken as TT, as the `load_centers` path has always done: the ~69 s
+    /// difference moves a star by < 1e-4 mas at Gaia proper motions. Frames read from FITS go
+    /// through [`utc_to_tt`] instead.
+    pub fn julian_year_utc_as_tt(self) -> f64 {
+        match self {
+            EpochText::JulianYear(j) => j,
+            EpochText::Utc(t) => {
+                let j2000 = NaiveDate::from_ymd_opt(2000, 1, 1)
+                    .and_then(|d| d.and_hms_opt(12, 0, 0))
+                    .unwrap_or_default();
+                let days = (t - j2000).num_milliseconds() as f64 / 86_400_000.0;
+                2000.0 + days / 365.25
+            }
+        }
+    }
+}
+
 /// Parses `hh:mm[:ss[.fff...]]` (TIME-OBS, UT, UTSTART). Fractions are kept to the nanosecond.
 pub fn parse_time_of_day(value: &str) -> Result<NaiveTime, String> {
     let v = value.trim();

@@ -118,6 +118,41 @@ pub struct InstrumentSection {
     pub exptime_s: Option<f64>,
 }
 
+impl InputSection {
+    /// `[input] epoch`, parsed (the same parser reads a frame table's epochs).
+    pub fn parsed_epoch(&self) -> Result<Option<crate::image::time::EpochText>, String> {
+        self.epoch
+            .as_deref()
+            .map(|e| {
+                crate::image::time::parse_epoch(e).map_err(|why| format!("[input] epoch: {why}"))
+            })
+            .transpose()
+    }
+}
+
+impl InstrumentSection {
+    /// `[instrument] ra_deg` and `dec_deg` in degrees.
+    pub fn pointing_deg(&self) -> Result<(Option<f64>, Option<f64>), String> {
+        Ok((angle(&self.ra_deg, true)?, angle(&self.dec_deg, false)?))
+    }
+}
+
+/// An `[instrument]` angle in degrees: a number, or a sexagesimal string (hours for RA).
+fn angle(a: &Option<AngleKey>, hours: bool) -> Result<Option<f64>, String> {
+    match a {
+        None => Ok(None),
+        Some(AngleKey::Degrees(d)) => Ok(Some(*d)),
+        Some(AngleKey::Text(t)) => {
+            crate::image::parse_sexagesimal(t, hours)
+                .map(Some)
+                .map_err(|e| {
+                    let key = if hours { "ra_deg" } else { "dec_deg" };
+                    format!("[instrument] {key}: {e}")
+                })
+        }
+    }
+}
+
 /// `[output]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -145,7 +180,7 @@ pub enum Stage {
     Simulate(Box<crate::simulate::Params>),
     Detect(crate::detect::Params),
     Center(crate::center::Params),
-    LoadCenters(crate::crossmatch::LoadCentersParams),
+    LoadCenters(crate::load_centers::Params),
     Match(crate::crossmatch::Params),
     Plate(crate::plate::Params),
     Premium(crate::premium::Params),

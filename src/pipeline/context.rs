@@ -1,13 +1,10 @@
-//! What the per-frame stages need to know about a frame, from its header with the pipeline
-//! file's `[instrument]` and `[input]` overrides applied.
+//! What the per-frame stages need to know about a FITS frame, from its header with the run's
+//! `[instrument]` and `[input]` values applied.
 
 use std::path::Path;
-use std::sync::Arc;
 
-use super::PipelineFile;
-use super::config::AngleKey;
-use crate::image::{FrameMeta, Header, Image, MetaOverrides, Wcs};
-use crate::psf::PsfField;
+use super::plan::Plan;
+use crate::image::{FrameMeta, Header, Image, ImageError, MetaOverrides, Wcs};
 
 /// The frame's facts, resolved.
 pub struct FrameContext {
@@ -22,32 +19,6 @@ pub struct FrameContext {
     pub gain_e_per_adu: Option<f64>,
     pub read_noise_e: Option<f64>,
     pub wcs: Option<Wcs>,
-    /// The generating profile of a simulated frame (SIMPSF), for `true_epsf`.
-    pub true_psf: Option<Arc<dyn PsfField>>,
-    /// The synthetic frame's noise (SIGMAB with SKYNOISE = 'gaussian': Gaussian sigma_B on a noiseless pedestal).
-    pub synthetic_sigma_b: Option<f64>,
-    /// Synthetic paper sets fit with sigma = sigma_P (SIMSIGP) and the nominal FWHM of the
-    /// generating profile (science.md 4, item 5).
-    pub sigma_override_px: Option<f64>,
-    pub fwhm_override_px: Option<f64>,
-}
-
-/// An `[instrument]` angle in degrees: a number, or a sexagesimal string (hours for RA).
-pub(super) fn angle(a: &Option<AngleKey>, hours: bool) -> Result<Option<f64>, String> {
-    match a {
-        None => Ok(None),
-        Some(AngleKey::Degrees(d)) => Ok(Some(*d)),
-        Some(AngleKey::Text(t)) => {
-            crate::image::parse_sexagesimal(t, hours)
-                .map(Some)
-                .map_err(|e| {
-                    format!(
-                        "[instrument] {}: {e}",
-                        if hours { "ra_deg" } else { "dec_deg" }
-                    )
-                })
-        }
-    }
 }
 
 impl FrameContext {
@@ -55,42 +26,33 @@ impl FrameContext {
         path: &Path,
         header: &Header,
         image: &Image,
-        file: &PipelineFile,
-    ) -> Result<Self, String> {
-        let ins = &file.instrument;
+        plan: &Plan,
+    ) -> Result<Self, ImageError> {
         // Gain, read noise, saturation and scale from the file override the header; pointing
-        // and date are fallbacks "for frames whose header has none" (interface.md).
-        let overrides = MetaOverrides {
-            gain_e_per_adu: ins.gain_e_per_adu,
-            read_noise_e: ins.read_noise_e,
-            saturation_adu: ins.saturation_adu,
-            scale_arcsec_per_px: ins.scale_arcsec_per_px,
-            ..Default::default()
-        };
-        let mut meta = FrameMeta::from_header(path, image.width, image.height, header, &overrides)
-            .map_err(|e| e.to_string())?;
+        // and date are fallbacks for frames whose header has none.
+        let overrides = &plan.overrides;
+        let mut meta = FrameMeta::from_header(path, image.width, image.height, header, overrides)?;
         if meta.date_obs_utc.is_none() || meta.exptime_s.is_none() || meta.ra_deg.is_none() {
             let fallback = MetaOverrides {
                 date_obs_utc: meta
                     .date_obs_utc
                     .is_none()
-                    .then(|| file.input.epoch.clone())
+                    .then(|| plan.epoch_text.clone())
                     .flatten(),
-                exptime_s: meta.exptime_s.is_none().then_some(ins.exptime_s).flatten(),
-                ra_deg: if meta.ra_deg.is_none() {
-                    angle(&ins.ra_deg, true)?
-                } else {
-                    None
-                },
-                dec_deg: if meta.dec_deg.is_none() {
-                    angle(&ins.dec_deg, false)?
-                } else {
-                    None
-                },
-                ..overrides
+                exptime_s: meta.exptime_s.is_none().then_some(plan.exptime_s).flatten(),
+                ra_deg: meta
+                    .ra_deg
+                    .is_none()
+                    .then_some(plan.pointing_deg.0)
+                    .flatten(),
+                dec_deg: meta
+                    .dec_deg
+                    .is_none()
+                    .then_some(plan.pointing_deg.1)
+                    .flatten(),
+                ..overrides.clone()
             };
-            meta = FrameMeta::from_header(path, image.width, image.height, header, &fallback)
-                .map_err(|e| e.to_string())?;
+            meta = FrameMeta::from_header(path, image.width, image.height, header, &fallback)?;
         }
         let pointing = match (meta.ra_deg, meta.dec_deg) {
             (Some(a), Some(d)) => Some((a.to_radians(), d.to_radians())),
@@ -105,19 +67,6 @@ impl FrameContext {
         let scale = meta
             .scale_arcsec_per_px
             .or_else(|| meta.wcs.as_ref().map(|w| w.scale_arcsec_per_px()));
-        let spec = crate::simulate::ProfileSpec::from_header("SIMPSF", |k| {
-            header.get_str(k).map(str::to_string)
-        })
-        .transpose()
-        .map_err(|e| format!("SIMPSF: {e}"))?;
-        let true_psf = spec
-            .as_ref()
-            .map(|s| s.build().map_err(|e| format!("SIMPSF: {e}")))
-            .transpose()?;
-        // The paper's sets: a noiseless pedestal with Gaussian noise sigma_B, fitted with
-        // sigma = sigma_P and the nominal FWHM (science.md 4, item 5).
-        let paper_set = header.get_f64("SIMSIGP").is_some();
-        let gaussian_noise = header.get_str("SKYNOISE") == Some("gaussian");
         Ok(FrameContext {
             width: image.width,
             height: image.height,
@@ -128,36 +77,19 @@ impl FrameContext {
             gain_e_per_adu: meta.gain_e_per_adu,
             read_noise_e: meta.read_noise_e,
             wcs: meta.wcs,
-            true_psf,
-            synthetic_sigma_b: if gaussian_noise {
-                header.get_f64("SIGMAB")
-            } else {
-                None
-            },
-            sigma_override_px: header.get_f64("SIMSIGP"),
-            fwhm_override_px: if paper_set {
-                spec.as_ref().map(|s| s.fwhm_px())
-            } else {
-                None
-            },
         })
     }
 
-    /// The header WCS's linear part about (a0, d0), for the matcher's hint.
-    pub fn wcs_affine(&self, a0: f64, d0: f64) -> Option<crate::crossmatch::Affine> {
-        let w = self.wcs.as_ref()?;
-        let at = |x: f64, y: f64| -> Option<(f64, f64)> {
-            let (a, d) = w.pixel_to_world(x, y);
-            crate::catalog::projection::project(a.to_radians(), d.to_radians(), a0, d0)
-        };
-        let (cx, cy) = (self.width as f64 / 2.0, self.height as f64 / 2.0);
-        let (x0, e0) = at(cx, cy)?;
-        let (x1, e1) = at(cx + 1.0, cy)?;
-        let (x2, e2) = at(cx, cy + 1.0)?;
-        let (dxx, dxy, dex, dey) = (x1 - x0, x2 - x0, e1 - e0, e2 - e0);
-        Some(crate::crossmatch::Affine {
-            xi: [x0 - dxx * cx - dxy * cy, dxx, dxy],
-            eta: [e0 - dex * cx - dey * cy, dex, dey],
-        })
+    /// The frame as the astrometry sees it.
+    pub fn info(&self) -> crate::astrometry::FrameInfo<'_> {
+        crate::astrometry::FrameInfo {
+            width_px: self.width as f64,
+            height_px: self.height as f64,
+            epoch_jyear: self.epoch_jyear,
+            pointing_rad: self.pointing_rad,
+            scale_arcsec_per_px: self.scale_arcsec_per_px,
+            orientation: None,
+            wcs: self.wcs.as_ref(),
+        }
     }
 }

@@ -13,7 +13,7 @@ pub mod frames;
 pub mod job;
 pub mod keys;
 pub mod log;
-pub mod methods;
+pub mod plan;
 pub mod products;
 pub mod progress;
 pub mod rows;

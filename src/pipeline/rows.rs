@@ -51,11 +51,12 @@ pub const CENTER_COLUMNS: &[&str] = &[
 ];
 
 impl CenterRow {
-    pub fn new(frame: &str, c: &Center) -> Self {
+    /// `method` is the centering method's name, or `loaded` for centres read by `load_centers`.
+    pub fn new(frame: &str, method: &str, c: &Center) -> Self {
         CenterRow {
             frame: frame.to_string(),
             star: c.star,
-            method: c.method.name().to_string(),
+            method: method.to_string(),
             x: fits(c.x),
             y: fits(c.y),
             flux: c.flux,
@@ -194,7 +195,7 @@ mod tests {
 
     #[test]
     fn column_lists_match_the_row_fields() {
-        let c = CenterRow::new("f", &Center::unmeasured(0, crate::center::Method::Gauss, 0));
+        let c = CenterRow::new("f", "gauss", &Center::unmeasured(0, 0));
         assert_eq!(serde_header(&c), CENTER_COLUMNS);
         let a = AstrometryRow {
             frame: String::new(),

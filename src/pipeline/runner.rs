@@ -1,15 +1,15 @@
 //! Runs a validated pipeline file: run-level stages (simulate, premium) around one parallel pass
 //! over the frames for the per-frame stages.
 
-use std::collections::HashMap;
 use std::path::Path;
 
 use rayon::prelude::*;
 
 use super::config::{OnFrameError, Stage};
 use super::frames::{self, FrameInput};
-use super::job::{self, FrameResult, Plan};
+use super::job::{self, FrameResult};
 use super::log::{FrameLog, RunLog};
+use super::plan::Plan;
 use super::rows::{ASTROMETRY_COLUMNS, CENTER_COLUMNS, PLATE_COLUMNS, PREMIUM_COLUMNS, PremiumRow};
 use super::{PipelineError, PipelineFile, products};
 use crate::{catalog, premium};
@@ -81,23 +81,7 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
         catalog_path = catalog_path.or(summary.catalog.clone());
     }
 
-    let plan_detect = match find("detect") {
-        Some(Stage::Detect(p)) => Some(p),
-        _ => None,
-    };
-    let plan_center = match find("center") {
-        Some(Stage::Center(p)) => Some(p),
-        _ => None,
-    };
-    let plan_match = match find("match") {
-        Some(Stage::Match(p)) => Some(p),
-        _ => None,
-    };
-    let plan_plate = match find("plate") {
-        Some(Stage::Plate(p)) => Some(p),
-        _ => None,
-    };
-    let catalog = match (plan_match, &catalog_path) {
+    let catalog = match (find("match"), &catalog_path) {
         (Some(_), Some(path)) => {
             let c = catalog::read(path, &file.catalog).map_err(|e| stage_err("match", e))?;
             log.line(format!(
@@ -111,7 +95,7 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
     };
     let loaded = match find("load_centers") {
         Some(Stage::LoadCenters(p)) => {
-            let l = crate::crossmatch::load_centers(p, &file.base_dir)
+            let l = crate::load_centers::run(p, &file.base_dir)
                 .map_err(|e| stage_err("load_centers", e))?;
             log.line(format!(
                 "load_centers: {} frames, {} stars, frame {} x {} px",
@@ -134,18 +118,10 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
         }
         _ => None,
     };
-    if plan_detect.is_none() && loaded.is_none() {
+    let plan = Plan::resolve(file, catalog.as_ref(), out.join("frames"))?;
+    if plan.detect.is_none() && loaded.is_none() {
         return Ok(());
     }
-    let plan = Plan {
-        file,
-        detect: plan_detect,
-        center: plan_center,
-        matching: plan_match,
-        plate: plan_plate,
-        catalog: catalog.as_ref(),
-        parts_dir: out.join("frames"),
-    };
     let results = run_frames(
         &plan,
         &inputs,
@@ -169,26 +145,11 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
 fn run_frames(
     plan: &Plan,
     inputs: &[FrameInput],
-    loaded: Option<&crate::crossmatch::LoadedCenters>,
+    loaded: Option<&crate::load_centers::LoadedCenters>,
     policy: OnFrameError,
     log: &RunLog,
 ) -> Result<Vec<Option<FrameResult>>, PipelineError> {
     let progress = super::progress::Progress::new(inputs.len());
-    // Frames without their own pointing fall back on the catalogue's centre (the catalogue was
-    // extracted around the field).
-    let catalogue_centre = plan.catalog.and_then(|c| {
-        let sky: Vec<crate::plate::SkyStar> = c
-            .stars
-            .iter()
-            .map(|s| crate::plate::SkyStar {
-                ra_deg: s.ra_deg,
-                dec_deg: s.dec_deg,
-                mag: s.g_mag.unwrap_or(f64::NAN),
-                source_id: s.source_id,
-            })
-            .collect();
-        crate::plate::catalogue_centre(&sky)
-    });
     let outcomes: Vec<(FrameLog, Result<FrameResult, PipelineError>)> = inputs
         .par_iter()
         .map(|f| {
@@ -199,7 +160,6 @@ fn run_frames(
                     f,
                     &l.frames[f.index],
                     (l.width_px, l.height_px),
-                    catalogue_centre,
                     &mut flog,
                 ),
                 None => job::process(plan, f, &mut flog),
@@ -263,19 +223,7 @@ fn run_premium(
         return Err(stage_err("premium", "no frame has an observation epoch"));
     }
     let mean_epoch = epochs.iter().sum::<f64>() / epochs.len() as f64;
-    let stars: HashMap<i64, premium::StarInfo> = catalog
-        .stars
-        .iter()
-        .map(|s| {
-            let (ra, dec) = s.at_epoch(mean_epoch);
-            let info = premium::StarInfo {
-                ra_deg: ra,
-                dec_deg: dec,
-                g_mag: s.g_mag.unwrap_or(f64::NAN),
-            };
-            (s.source_id, info)
-        })
-        .collect();
+    let stars = premium::catalogue_at_epoch(&catalog.stars, mean_epoch);
     let mut methods: Vec<String> = Vec::new();
     for r in results.iter().flatten() {
         for p in &r.plates {

@@ -6,18 +6,11 @@
 //! mas. Pixels are 0-based. See docs/plate.md.
 
 mod fit;
-#[cfg(test)]
-mod m67_tests;
 pub mod plot;
-mod reduce;
 mod terms;
 mod wcs;
 
 pub use fit::{Fallback, PlateInput, PlateSolution, StarResidual, fit};
-pub use reduce::{
-    FrameReduction, MatchInfo, ReducedStar, SkyStar, catalogue_centre, instrumental_mag,
-    reduce_frame,
-};
 pub use terms::{MAX_ORDER, Normalisation, eval_terms, exponents, n_terms, term_name};
 pub use wcs::{SipWcs, to_wcs};
 
@@ -99,8 +92,6 @@ pub enum Error {
         "plate: the design matrix is singular (stars collinear or clustered, or constant magnitudes with the magnitude term)"
     )]
     Singular,
-    #[error("{0}")]
-    Match(Box<crate::crossmatch::Error>),
     #[error("plate: invalid frame size {width_px} x {height_px}")]
     BadFrame { width_px: f64, height_px: f64 },
 }

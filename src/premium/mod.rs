@@ -70,6 +70,26 @@ pub struct Premium {
     pub curve: Option<Curve>,
 }
 
+/// The catalogue as the premium sees it: every star at the run's mean epoch (pairs are
+/// separations on the sky, so one epoch for the whole run), by source id.
+pub fn catalogue_at_epoch(
+    stars: &[crate::catalog::CatalogStar],
+    mean_epoch_jyear: f64,
+) -> std::collections::HashMap<i64, StarInfo> {
+    stars
+        .iter()
+        .map(|s| {
+            let (ra, dec) = s.at_epoch(mean_epoch_jyear);
+            let info = StarInfo {
+                ra_deg: ra,
+                dec_deg: dec,
+                g_mag: s.g_mag.unwrap_or(f64::NAN),
+            };
+            (s.source_id, info)
+        })
+        .collect()
+}
+
 /// Pairs, bins and (optionally) the curve for one method's residuals.
 pub fn run(
     residuals: &[Residual],

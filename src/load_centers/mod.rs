@@ -1,11 +1,16 @@
 //! The `load_centers` stage: centroids measured elsewhere, one CSV row per star per frame, in
-//! place of `detect` + `center` (interface.md), with an optional per-frame table of pointings
-//! and epochs.
+//! place of `detect` + `center`, with an optional per-frame table of pointings and epochs.
+//!
+//! An input of its own, beside FITS frames (`image`): it neither matches nor centres, it hands
+//! already measured stars to the same astrometry as the frames' own centres.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+
+use crate::center::Center;
+use crate::image::time::{EpochText, parse_epoch};
 
 /// Column names of the centroid table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,7 +64,7 @@ impl Default for FrameColumns {
 /// Parameters of the `load_centers` stage. Paths are relative to the pipeline file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct LoadCentersParams {
+pub struct Params {
     pub path: PathBuf,
     pub columns: CenterColumns,
     pub frames_path: Option<PathBuf>,
@@ -71,9 +76,9 @@ pub struct LoadCentersParams {
     pub height_px: Option<f64>,
 }
 
-impl Default for LoadCentersParams {
+impl Default for Params {
     fn default() -> Self {
-        LoadCentersParams {
+        Params {
             path: PathBuf::new(),
             columns: CenterColumns::default(),
             frames_path: None,
@@ -107,24 +112,32 @@ pub struct LoadedFrame {
 }
 
 impl LoadedFrame {
-    /// The stars as match input, those with any of the `exclude` flag bits left out; the second
-    /// vector maps each detection back to its index in `stars`.
-    pub fn detections(&self, exclude: u32) -> (Vec<super::Detection>, Vec<usize>) {
+    /// The stars as detections: what ranks them for the match, and where an unusable centre
+    /// falls back to.
+    pub fn detections(&self) -> Vec<crate::crossmatch::Detection> {
+        self.stars
+            .iter()
+            .map(|s| crate::crossmatch::Detection {
+                x: s.x,
+                y: s.y,
+                flux: s.flux,
+            })
+            .collect()
+    }
+
+    /// The stars as centres (star id = row order within the frame): only position, flux and
+    /// flags are known.
+    pub fn centers(&self) -> Vec<Center> {
         self.stars
             .iter()
             .enumerate()
-            .filter(|(_, s)| s.flags & exclude == 0)
-            .map(|(i, s)| {
-                (
-                    super::Detection {
-                        x: s.x,
-                        y: s.y,
-                        flux: s.flux,
-                    },
-                    i,
-                )
+            .map(|(id, s)| Center {
+                x: s.x,
+                y: s.y,
+                flux: s.flux,
+                ..Center::unmeasured(id, s.flags)
             })
-            .unzip()
+            .collect()
     }
 }
 
@@ -137,7 +150,7 @@ pub struct LoadedCenters {
 }
 
 #[derive(Debug, thiserror::Error)]
-pub enum LoadCentersError {
+pub enum Error {
     #[error("load_centers: key `path` is required (the centroid CSV)")]
     NoPath,
     #[error("load_centers: cannot read {path}: {source}")]
@@ -175,15 +188,12 @@ pub enum LoadCentersError {
 }
 
 /// Reads the centroid table (and frame table) of `params`, resolving relative paths against `base_dir`.
-pub fn load_centers(
-    params: &LoadCentersParams,
-    base_dir: &Path,
-) -> Result<LoadedCenters, LoadCentersError> {
+pub fn run(params: &Params, base_dir: &Path) -> Result<LoadedCenters, Error> {
     if params.path.as_os_str().is_empty() {
-        return Err(LoadCentersError::NoPath);
+        return Err(Error::NoPath);
     }
     if !(params.pixel_origin == 0.0 || params.pixel_origin == 1.0) {
-        return Err(LoadCentersError::BadParam(format!(
+        return Err(Error::BadParam(format!(
             "pixel_origin = {} (must be 0 or 1)",
             params.pixel_origin
         )));
@@ -212,18 +222,18 @@ pub fn load_centers(
     let mut by_name: HashMap<String, usize> = HashMap::new();
     let (mut max_x, mut max_y) = (0.0f64, 0.0f64);
     for rec in rdr.records() {
-        let rec = rec.map_err(|source| LoadCentersError::Csv {
+        let rec = rec.map_err(|source| Error::Csv {
             path: path.clone(),
             source,
         })?;
         let line = rec.position().map_or(0, |p| p.line());
         let field = |i: usize| rec.get(i).unwrap_or("").trim();
-        let num = |i: usize, name: &str| -> Result<f64, LoadCentersError> {
+        let num = |i: usize, name: &str| -> Result<f64, Error> {
             let v = field(i);
             v.parse::<f64>()
                 .ok()
                 .filter(|x| x.is_finite())
-                .ok_or_else(|| LoadCentersError::BadValue {
+                .ok_or_else(|| Error::BadValue {
                     path: path.clone(),
                     line,
                     column: name.to_string(),
@@ -242,7 +252,7 @@ pub fn load_centers(
         let flags = match (i_flags, &c.flags) {
             (Some(i), Some(n)) if !field(i).is_empty() => {
                 let v = field(i);
-                v.parse::<u32>().map_err(|_| LoadCentersError::BadValue {
+                v.parse::<u32>().map_err(|_| Error::BadValue {
                     path: path.clone(),
                     line,
                     column: n.clone(),
@@ -273,7 +283,7 @@ pub fn load_centers(
         });
     }
     if frames.is_empty() {
-        return Err(LoadCentersError::Empty { path });
+        return Err(Error::Empty { path });
     }
     if let Some(fp) = &params.frames_path {
         read_frame_table(
@@ -298,7 +308,7 @@ fn read_frame_table(
     fc: &FrameColumns,
     centers_path: &Path,
     frames: &mut [LoadedFrame],
-) -> Result<(), LoadCentersError> {
+) -> Result<(), Error> {
     let mut rdr = open(fpath)?;
     let header = headers(&mut rdr, fpath)?;
     let col = |name: &str, key: &str| column(&header, name, key, fpath);
@@ -312,13 +322,13 @@ fn read_frame_table(
         .transpose()?;
     let mut table: HashMap<String, (f64, f64, Option<f64>)> = HashMap::new();
     for rec in rdr.records() {
-        let rec = rec.map_err(|source| LoadCentersError::Csv {
+        let rec = rec.map_err(|source| Error::Csv {
             path: fpath.to_path_buf(),
             source,
         })?;
         let line = rec.position().map_or(0, |p| p.line());
         let field = |i: usize| rec.get(i).unwrap_or("").trim();
-        let bad = |i: usize, column: &str, what: &'static str| LoadCentersError::BadValue {
+        let bad = |i: usize, column: &str, what: &'static str| Error::BadValue {
             path: fpath.to_path_buf(),
             line,
             column: column.to_string(),
@@ -338,7 +348,8 @@ fn read_frame_table(
         let epoch = match (i_epoch, &fc.epoch) {
             (Some(i), Some(n)) if !field(i).is_empty() => Some(
                 parse_epoch(field(i))
-                    .ok_or_else(|| bad(i, n, "an epoch (ISO 8601 UTC, Julian year or JD)"))?,
+                    .map(EpochText::julian_year_utc_as_tt)
+                    .map_err(|_| bad(i, n, "an epoch (ISO 8601 UTC, Julian year or JD)"))?,
             ),
             _ => None,
         };
@@ -346,7 +357,7 @@ fn read_frame_table(
     }
     for f in frames.iter_mut() {
         let Some(&(ra, dec, epoch)) = table.get(&f.name) else {
-            return Err(LoadCentersError::FrameNotInTable {
+            return Err(Error::FrameNotInTable {
                 frame: f.name.clone(),
                 path: centers_path.to_path_buf(),
                 frames_path: fpath.to_path_buf(),
@@ -359,44 +370,18 @@ fn read_frame_table(
     Ok(())
 }
 
-/// Julian year of an epoch written as an ISO 8601 UTC time, a Julian year or a JD. UTC is
-/// taken as TT: the 69 s difference moves a star by < 1e-4 mas at Gaia proper motions.
-pub fn parse_epoch(s: &str) -> Option<f64> {
-    if let Ok(v) = s.parse::<f64>() {
-        return if (1900.0..=2100.0).contains(&v) {
-            Some(v)
-        } else if v > 2_400_000.0 {
-            Some(2000.0 + (v - 2_451_545.0) / 365.25)
-        } else {
-            None
-        };
-    }
-    let t = chrono::NaiveDateTime::parse_from_str(s.trim_end_matches('Z'), "%Y-%m-%dT%H:%M:%S%.f")
-        .or_else(|_| {
-            chrono::NaiveDate::parse_from_str(s, "%Y-%m-%d")
-                .map(|d| d.and_hms_opt(0, 0, 0).unwrap_or_default())
-        })
-        .ok()?;
-    let j2000 = chrono::NaiveDate::from_ymd_opt(2000, 1, 1)?.and_hms_opt(12, 0, 0)?;
-    let days = (t - j2000).num_milliseconds() as f64 / 86_400_000.0;
-    Some(2000.0 + days / 365.25)
-}
-
-fn open(path: &Path) -> Result<csv::Reader<std::fs::File>, LoadCentersError> {
-    let f = std::fs::File::open(path).map_err(|source| LoadCentersError::Io {
+fn open(path: &Path) -> Result<csv::Reader<std::fs::File>, Error> {
+    let f = std::fs::File::open(path).map_err(|source| Error::Io {
         path: path.to_path_buf(),
         source,
     })?;
     Ok(csv::ReaderBuilder::new().flexible(false).from_reader(f))
 }
 
-fn headers(
-    rdr: &mut csv::Reader<std::fs::File>,
-    path: &Path,
-) -> Result<Vec<String>, LoadCentersError> {
+fn headers(rdr: &mut csv::Reader<std::fs::File>, path: &Path) -> Result<Vec<String>, Error> {
     Ok(rdr
         .headers()
-        .map_err(|source| LoadCentersError::Csv {
+        .map_err(|source| Error::Csv {
             path: path.to_path_buf(),
             source,
         })?
@@ -405,16 +390,11 @@ fn headers(
         .collect())
 }
 
-fn column(
-    header: &[String],
-    name: &str,
-    key: &str,
-    path: &Path,
-) -> Result<usize, LoadCentersError> {
+fn column(header: &[String], name: &str, key: &str, path: &Path) -> Result<usize, Error> {
     header
         .iter()
         .position(|h| h.eq_ignore_ascii_case(name))
-        .ok_or_else(|| LoadCentersError::MissingColumn {
+        .ok_or_else(|| Error::MissingColumn {
             path: path.to_path_buf(),
             column: name.to_string(),
             key: key.to_string(),
@@ -423,77 +403,4 @@ fn column(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn write(dir: &Path, name: &str, text: &str) {
-        std::fs::write(dir.join(name), text).expect("write");
-    }
-
-    #[test]
-    fn reads_frames_with_mapping_and_frame_table() {
-        let dir = tempfile::tempdir().expect("tmp");
-        write(
-            dir.path(),
-            "c.csv",
-            "frame,x_pix,y_pix,flux_gauss,q\na,1.5,2.0,100,0\nb,10,20,5e3,1\na,2048.0,3.0,7,0\n",
-        );
-        write(
-            dir.path(),
-            "f.csv",
-            "frame,ra_center_deg,dec_center_deg,when\nb,10.5,-3.25,2015-04-24T16:00:00\na,11.0,-3.0,2015.31\n",
-        );
-        let p: LoadCentersParams = toml::from_str(
-            r#"path = "c.csv"
-columns = { frame = "frame", x = "x_pix", y = "y_pix", flux = "flux_gauss", flags = "q" }
-frames_path = "f.csv"
-frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg", epoch = "when" }"#,
-        )
-        .expect("params");
-        let got = load_centers(&p, dir.path()).expect("load");
-        assert_eq!(got.frames.len(), 2);
-        let a = &got.frames[0];
-        assert_eq!(a.name, "a");
-        assert_eq!(a.stars.len(), 2);
-        assert_eq!(
-            (a.stars[0].x, a.stars[0].y, a.stars[0].flux),
-            (0.5, 1.0, 100.0)
-        );
-        assert_eq!(
-            (a.ra_deg, a.dec_deg, a.epoch_jyear),
-            (Some(11.0), Some(-3.0), Some(2015.31))
-        );
-        let b = &got.frames[1];
-        assert_eq!(b.stars[0].flags, 1);
-        assert_eq!(b.detections(1).0.len(), 0);
-        let (d, idx) = a.detections(crate::flags::UNUSABLE);
-        assert_eq!((d.len(), idx), (2, vec![0, 1]));
-        // 2015-04-24T16:00 UTC = JD 2457137.1667 -> J2000 + 5592.1667 / 365.25 = J2015.31052
-        assert!((b.epoch_jyear.expect("epoch") - 2015.31052).abs() < 1e-5);
-        assert_eq!((got.width_px, got.height_px), (2048.0, 20.0));
-    }
-
-    #[test]
-    fn errors_name_file_column_and_line() {
-        let dir = tempfile::tempdir().expect("tmp");
-        write(dir.path(), "c.csv", "frame,x,y,flux\na,1,2,3\na,1,oops,3\n");
-        let mut p = LoadCentersParams {
-            path: "c.csv".into(),
-            ..LoadCentersParams::default()
-        };
-        let e = load_centers(&p, dir.path()).unwrap_err().to_string();
-        assert!(
-            e.contains("c.csv line 3") && e.contains("`y`") && e.contains("oops"),
-            "{e}"
-        );
-        p.columns.flux = "flux_gauss".into();
-        let e = load_centers(&p, dir.path()).unwrap_err().to_string();
-        assert!(
-            e.contains("no column `flux_gauss`") && e.contains("columns.flux"),
-            "{e}"
-        );
-        let e = load_centers(&LoadCentersParams::default(), dir.path()).unwrap_err();
-        assert!(matches!(e, LoadCentersError::NoPath));
-        assert!(toml::from_str::<LoadCentersParams>("path = \"x\"\ncolumn = {}").is_err());
-    }
-}
+mod tests;

@@ -1,0 +1,328 @@
+//! One frame from measured stars to positions on the sky: the catalogue propagated to the
+//! frame's epoch and projected about the pointing once, the match (`crossmatch`, shared by every
+//! centering method), one plate per method (`plate`), and every star's (ra, dec) through it.
+//!
+//! This is the only place a frame is solved: the pipeline, the M67 tests and the plate bench all
+//! come through [`match_frame`] / [`FrameMatch::plate`] (or [`solve_frame`], which chains them).
+//! Pixels are 0-based throughout; FITS coordinates are made only when products are written.
+
+mod error;
+#[cfg(test)]
+mod tests;
+
+pub use error::Error;
+
+use crate::catalog::CatalogStar;
+use crate::catalog::projection::{deproject, project};
+use crate::center::{Center, instrumental_mag};
+use crate::crossmatch::{self, Detection, FrameGeometry, Hint, MatchResult, Parity, RefStar};
+use crate::flags;
+use crate::image::Wcs;
+use crate::plate::{self, MagnitudeSource, PlateInput, PlateSolution};
+
+const RAD_PER_ARCSEC: f64 = std::f64::consts::PI / 180.0 / 3600.0;
+
+/// Catalogue magnitude given to stars without G: fainter than any real star, so they rank last
+/// in the pattern match.
+const NO_G_MAG: f64 = 99.0;
+
+/// What is known about a frame before it is solved.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FrameInfo<'a> {
+    pub width_px: f64,
+    pub height_px: f64,
+    /// Mid-exposure epoch (Julian year, TT).
+    pub epoch_jyear: Option<f64>,
+    /// Pointing (tangent point of the catalogue's projection for the match), radians.
+    pub pointing_rad: Option<(f64, f64)>,
+    /// Approximate pixel scale.
+    pub scale_arcsec_per_px: Option<f64>,
+    /// Orientation (rotation in degrees, parity) when known; None lets the pattern match find it.
+    pub orientation: Option<(f64, Parity)>,
+    /// The header's celestial WCS: its linear part near the centre starts the match.
+    pub wcs: Option<&'a Wcs>,
+}
+
+/// A frame's measured stars. Index `i` of every slice is star (detection) `i`.
+#[derive(Debug, Clone, Copy)]
+pub struct Stars<'a> {
+    /// The detections: the position of a star whose reference fit failed, and the flux that
+    /// ranks stars for the pattern match.
+    pub detected: &'a [Detection],
+    /// The centres of the method whose positions are matched (the first centering method).
+    pub reference: &'a [Center],
+}
+
+/// The catalogue at one frame's epoch.
+#[derive(Debug, Clone)]
+pub struct FrameCatalogue<'a> {
+    pub stars: &'a [CatalogStar],
+    /// (ra, dec) in degrees at the frame's epoch, in `stars` order.
+    pub at_epoch_deg: Vec<(f64, f64)>,
+}
+
+/// The match of a frame, shared by every centering method (all fit the same detections).
+#[derive(Debug, Clone)]
+pub struct FrameMatch<'a> {
+    pub catalogue: FrameCatalogue<'a>,
+    pub matching: MatchResult,
+    /// The frame centre the match found: the tangent point of the plates.
+    pub tangent_rad: (f64, f64),
+    /// Every match, in the matcher's order.
+    pub pairs: Vec<MatchedStar>,
+    width_px: f64,
+    height_px: f64,
+}
+
+/// A star and its catalogue star.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchedStar {
+    pub star: usize,
+    /// Index into the catalogue's stars.
+    pub catalog_index: usize,
+    /// The catalogue star's standard coordinates about the tangent point, radians (None when
+    /// it does not project); computed once for all methods.
+    pub standard_rad: Option<(f64, f64)>,
+}
+
+/// A matched star that entered a method's plate fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FittedStar {
+    pub star: usize,
+    /// Index into the catalogue's stars.
+    pub catalog_index: usize,
+    /// The magnitude the fit used (`magnitude_source`).
+    pub mag: f64,
+    /// Measured position through the plate, degrees.
+    pub ra_deg: f64,
+    pub dec_deg: f64,
+}
+
+/// One method's plate.
+#[derive(Debug, Clone)]
+pub struct MethodPlate {
+    pub solution: PlateSolution,
+    /// In the order of `solution.residuals`.
+    pub fitted: Vec<FittedStar>,
+    /// Every star's (ra, dec) in degrees through the plate with its instrumental magnitude; NaN
+    /// where the method's fit failed.
+    pub sky_deg: Vec<(f64, f64)>,
+}
+
+/// A solved frame.
+#[derive(Debug, Clone)]
+pub struct FrameSolution<'a> {
+    pub matched: FrameMatch<'a>,
+    /// One per method of [`solve_frame`]'s `methods`, in order.
+    pub plates: Vec<MethodPlate>,
+}
+
+/// Matches a frame's stars with the catalogue.
+pub fn match_frame<'a>(
+    frame: &FrameInfo,
+    stars: &Stars,
+    catalogue: &'a [CatalogStar],
+    params: &crossmatch::Params,
+) -> Result<FrameMatch<'a>, Error> {
+    let epoch = frame.epoch_jyear.ok_or(Error::NoEpoch)?;
+    let (a0, d0) = frame.pointing_rad.ok_or(Error::NoPointing)?;
+    let scale = frame.scale_arcsec_per_px.ok_or(Error::NoScale)?;
+    let dets: Vec<Detection> = stars
+        .detected
+        .iter()
+        .enumerate()
+        .map(|(i, d)| match stars.reference.get(i) {
+            Some(c) if c.flags & flags::FIT_FAILED == 0 => Detection {
+                x: c.x,
+                y: c.y,
+                flux: d.flux,
+            },
+            _ => *d,
+        })
+        .collect();
+    let at_epoch_deg: Vec<(f64, f64)> = catalogue.iter().map(|s| s.at_epoch(epoch)).collect();
+    // The whole catalogue, not only the part near the field: the match's statistics see every
+    // star, and the products must not depend on how the catalogue was cut.
+    let refs: Vec<RefStar> = catalogue
+        .iter()
+        .zip(&at_epoch_deg)
+        .enumerate()
+        .filter_map(|(k, (s, &(ra, dec)))| {
+            let (xi, eta) = project(ra.to_radians(), dec.to_radians(), a0, d0)?;
+            Some(RefStar {
+                xi_rad: xi,
+                eta_rad: eta,
+                mag: s.g_mag.unwrap_or(NO_G_MAG),
+                index: k,
+            })
+        })
+        .collect();
+    let geometry = FrameGeometry {
+        width_px: frame.width_px,
+        height_px: frame.height_px,
+    };
+    let hint = hint(frame, scale, (a0, d0), &geometry);
+    let matching = crossmatch::run(&dets, &refs, &geometry, &hint, params)?;
+    let tangent_rad = deproject(
+        matching.offset_xi_arcsec * RAD_PER_ARCSEC,
+        matching.offset_eta_arcsec * RAD_PER_ARCSEC,
+        a0,
+        d0,
+    );
+    let pairs = matching
+        .pairs
+        .iter()
+        .map(|p| {
+            let (ra, dec) = at_epoch_deg[p.ref_index];
+            let std = project(
+                ra.to_radians(),
+                dec.to_radians(),
+                tangent_rad.0,
+                tangent_rad.1,
+            );
+            MatchedStar {
+                star: p.det,
+                catalog_index: p.ref_index,
+                standard_rad: std,
+            }
+        })
+        .collect();
+    Ok(FrameMatch {
+        catalogue: FrameCatalogue {
+            stars: catalogue,
+            at_epoch_deg,
+        },
+        matching,
+        tangent_rad,
+        pairs,
+        width_px: frame.width_px,
+        height_px: frame.height_px,
+    })
+}
+
+/// The matcher's start: the header WCS where it places the frame, else scale (and orientation
+/// when known) about the pointing. The scale stays the resolved one, so `[instrument]` still
+/// overrides a header's.
+fn hint(frame: &FrameInfo, scale: f64, pointing: (f64, f64), geometry: &FrameGeometry) -> Hint {
+    let wcs = frame.wcs.and_then(|w| {
+        Hint::from_wcs(
+            w,
+            pointing.0.to_degrees(),
+            pointing.1.to_degrees(),
+            geometry,
+        )
+    });
+    Hint {
+        scale_arcsec_per_px: scale,
+        rotation_deg: frame.orientation.map(|o| o.0),
+        parity: frame.orientation.map(|o| o.1),
+        wcs: wcs.and_then(|h| h.wcs),
+    }
+}
+
+impl FrameMatch<'_> {
+    /// (star, catalogue index) of every match.
+    pub fn star_pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.pairs.iter().map(|p| (p.star, p.catalog_index))
+    }
+
+    pub fn tangent_deg(&self) -> (f64, f64) {
+        (
+            self.tangent_rad.0.to_degrees(),
+            self.tangent_rad.1.to_degrees(),
+        )
+    }
+
+    /// Fits one method's plate on the matches: `centers` are that method's, aligned with the
+    /// stars. Matches whose centre is unusable, or (with the magnitude term) whose magnitude is
+    /// not finite, stay out.
+    pub fn plate(&self, centers: &[Center], params: &plate::Params) -> Result<MethodPlate, Error> {
+        let mut inputs = Vec::with_capacity(self.pairs.len());
+        let mut fitted = Vec::with_capacity(self.pairs.len());
+        for &MatchedStar {
+            star,
+            catalog_index: cat,
+            standard_rad: std,
+        } in &self.pairs
+        {
+            let Some(c) = centers.get(star) else {
+                continue;
+            };
+            if c.flags & flags::UNUSABLE != 0 {
+                continue;
+            }
+            let Some((xi, eta)) = std else {
+                continue;
+            };
+            let mag = match params.magnitude_source {
+                MagnitudeSource::Instrumental => instrumental_mag(c.flux),
+                MagnitudeSource::GaiaG => self.catalogue.stars[cat].g_mag.unwrap_or(f64::NAN),
+            };
+            if params.magnitude_term && !mag.is_finite() {
+                continue;
+            }
+            inputs.push(PlateInput {
+                x: c.x,
+                y: c.y,
+                xi_rad: xi,
+                eta_rad: eta,
+                mag,
+                weight: None,
+            });
+            fitted.push(FittedStar {
+                star,
+                catalog_index: cat,
+                mag,
+                ra_deg: f64::NAN,
+                dec_deg: f64::NAN,
+            });
+        }
+        let solution = plate::fit(&inputs, self.width_px, self.height_px, params)?;
+        let (a0, d0) = self.tangent_rad;
+        let sky = |x: f64, y: f64, mag: f64| {
+            let (xi, eta) = solution.apply(x, y, mag);
+            let (a, d) = deproject(xi, eta, a0, d0);
+            (a.to_degrees(), d.to_degrees())
+        };
+        for (f, inp) in fitted.iter_mut().zip(&inputs) {
+            (f.ra_deg, f.dec_deg) = sky(inp.x, inp.y, inp.mag);
+        }
+        let sky_deg = centers
+            .iter()
+            .map(|c| {
+                if c.flags & flags::FIT_FAILED == 0 {
+                    sky(c.x, c.y, instrumental_mag(c.flux))
+                } else {
+                    (f64::NAN, f64::NAN)
+                }
+            })
+            .collect();
+        Ok(MethodPlate {
+            solution,
+            fitted,
+            sky_deg,
+        })
+    }
+}
+
+/// Matches a frame and fits one plate per method: `methods` holds each method's centres,
+/// aligned with `stars`; the first is the one matched (`stars.reference` is ignored).
+pub fn solve_frame<'a>(
+    frame: &FrameInfo,
+    detected: &[Detection],
+    methods: &[&[Center]],
+    catalogue: &'a [CatalogStar],
+    matching: &crossmatch::Params,
+    plate: &plate::Params,
+) -> Result<FrameSolution<'a>, Error> {
+    let stars = Stars {
+        detected,
+        reference: methods.first().copied().unwrap_or(&[]),
+    };
+    let matched = match_frame(frame, &stars, catalogue, matching)?;
+    let plates = methods
+        .iter()
+        .map(|c| matched.plate(c, plate))
+        .collect::<Result<_, _>>()?;
+    Ok(FrameSolution { matched, plates })
+}

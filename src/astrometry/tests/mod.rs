@@ -1,0 +1,216 @@
+//! The astrometry path on synthetic frames with known truth (this file) and on the real
+//! 72-frame M67 centroid set against Gaia DR3 (`m67_*`, one file per claim).
+
+mod m67;
+mod m67_failures;
+mod m67_frame1;
+mod m67_orders;
+mod m67_products;
+
+use super::*;
+use crate::crossmatch::{Found, Similarity};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
+
+const AS: f64 = std::f64::consts::PI / 180.0 / 3600.0;
+
+/// A catalogue star at J2016 without proper motion.
+pub(super) fn star(source_id: i64, ra_deg: f64, dec_deg: f64, g: f64) -> CatalogStar {
+    CatalogStar {
+        source_id,
+        ra_deg,
+        dec_deg,
+        ra_error_mas: None,
+        dec_error_mas: None,
+        pmra_mas_yr: None,
+        pmdec_mas_yr: None,
+        parallax_mas: None,
+        g_mag: Some(g),
+        ref_epoch_jyear: 2016.0,
+        n_params: None,
+        ruwe: None,
+    }
+}
+
+/// Detections at (x, y, flux) and the same stars as centres.
+fn measured(xyf: &[(f64, f64, f64)]) -> (Vec<Detection>, Vec<Center>) {
+    xyf.iter()
+        .enumerate()
+        .map(|(i, &(x, y, flux))| {
+            (
+                Detection { x, y, flux },
+                Center {
+                    x,
+                    y,
+                    flux,
+                    ..Center::unmeasured(i, 0)
+                },
+            )
+        })
+        .unzip()
+}
+
+fn frame_2048(pointing_deg: (f64, f64), scale: f64) -> FrameInfo<'static> {
+    FrameInfo {
+        width_px: 2048.0,
+        height_px: 2048.0,
+        epoch_jyear: Some(2016.0),
+        pointing_rad: Some((pointing_deg.0.to_radians(), pointing_deg.1.to_radians())),
+        scale_arcsec_per_px: Some(scale),
+        orientation: None,
+        wcs: None,
+    }
+}
+
+/// A sky about (100, +30) deg seen by a 2048^2 frame at 0.5"/px, rotated 10 deg, whose
+/// centroids are biased along x by `bias_px_per_mag` x (G - 15), as wG is for an
+/// asymmetric PSF, with 0.01 px noise. Flux = 10^(-0.4 (G - 25)).
+fn biased_frame(bias_px_per_mag: f64) -> (Vec<(f64, f64, f64)>, Vec<CatalogStar>) {
+    let mut rng = Pcg64::seed_from_u64(77);
+    let (a0, d0) = (100f64.to_radians(), 30f64.to_radians());
+    let sim = Similarity::new(
+        1023.5,
+        1023.5,
+        0.5 * AS,
+        10f64.to_radians(),
+        Parity::Direct,
+        [0.0, 0.0],
+    );
+    let mut sky = Vec::new();
+    let mut dets = Vec::new();
+    for k in 0..1500 {
+        let (xi, eta) = (
+            rng.random_range(-900.0..900.0) * AS,
+            rng.random_range(-900.0..900.0) * AS,
+        );
+        let (ra, dec) = deproject(xi, eta, a0, d0);
+        let g = rng.random_range(12.0..18.0);
+        sky.push(star(k, ra.to_degrees(), dec.to_degrees(), g));
+        // Invert the similarity: u = (w - t) / c.
+        let c2 = sim.c[0] * sim.c[0] + sim.c[1] * sim.c[1];
+        let u = [
+            (xi * sim.c[0] + eta * sim.c[1]) / c2,
+            (eta * sim.c[0] - xi * sim.c[1]) / c2,
+        ];
+        let (x, y) = (1023.5 + u[0], 1023.5 + u[1]);
+        if !(0.0..2048.0).contains(&x) || !(0.0..2048.0).contains(&y) {
+            continue;
+        }
+        let nx = rng.random_range(-0.017..0.017);
+        let ny = rng.random_range(-0.017..0.017);
+        dets.push((
+            x + bias_px_per_mag * (g - 15.0) + nx,
+            y + ny,
+            10f64.powf(-0.4 * (g - 25.0)),
+        ));
+    }
+    (dets, sky)
+}
+
+#[test]
+fn the_magnitude_term_absorbs_a_brightness_dependent_bias() {
+    let (xyf, sky) = biased_frame(0.02);
+    let (dets, centers) = measured(&xyf);
+    let frame = frame_2048((100.0, 30.0), 0.5);
+    let run = |p: &plate::Params| {
+        let s = solve_frame(
+            &frame,
+            &dets,
+            &[&centers],
+            &sky,
+            &crossmatch::Params::default(),
+            p,
+        )
+        .expect("solve");
+        s.plates[0].solution.clone()
+    };
+    let plain = run(&plate::Params::default());
+    for source in [MagnitudeSource::Instrumental, MagnitudeSource::GaiaG] {
+        let s = run(&plate::Params {
+            magnitude_term: true,
+            magnitude_source: source,
+            ..plate::Params::default()
+        });
+        assert_eq!(s.n_constants(), 32);
+        let nt = s.xi_coeffs_rad.len() - 1;
+        // 0.02 px/mag at 0.5"/px = 10 mas/mag along the pixel x axis, rotated by 10 deg; the
+        // term corrects the bias, so it points the other way.
+        let am = s.xi_coeffs_rad[nt] * plate::MAS_PER_RAD;
+        let bm = s.eta_coeffs_rad[nt] * plate::MAS_PER_RAD;
+        assert!((am.hypot(bm) - 10.0).abs() < 0.3, "{source:?}: {am} {bm}");
+        assert!(
+            ((-bm).atan2(-am).to_degrees() - 10.0).abs() < 2.0,
+            "{source:?}: {am} {bm}"
+        );
+        // The noise alone: 0.017/sqrt(3) px = 4.9 mas per axis.
+        assert!(
+            s.rms_xi_mas < 5.5 && s.rms_eta_mas < 5.5,
+            "{source:?}: {} {}",
+            s.rms_xi_mas,
+            s.rms_eta_mas
+        );
+    }
+    // Without the term the bias stays in the residuals: 10 cos 10 deg x std(G) (1.73) ~ 17 mas.
+    assert!(plain.rms_xi_mas > 14.0, "{}", plain.rms_xi_mas);
+}
+
+/// A header WCS with strong SIP distortion (20 px at the corners), rotated 37 deg: the hint's
+/// linear part, taken over +-100 px about the centre, starts the match without the pattern
+/// match, and the plate recovers every star.
+#[test]
+fn a_distorted_header_wcs_starts_the_match() {
+    let mut rng = Pcg64::seed_from_u64(5);
+    let (c, s) = (37f64.to_radians().cos(), 37f64.to_radians().sin());
+    let k = 0.5 / 3600.0;
+    let mut sip_a = vec![vec![0.0; 3]; 3];
+    let mut sip_b = vec![vec![0.0; 3]; 3];
+    sip_a[2][0] = 1.0e-5;
+    sip_a[1][1] = -0.6e-5;
+    sip_b[0][2] = 0.8e-5;
+    sip_b[2][0] = 0.5e-5;
+    let mut wcs = Wcs::tan(
+        [150.0, -20.0],
+        [1024.5, 1024.5],
+        [[-k * c, k * s], [k * s, k * c]],
+    );
+    wcs.sip = Some(crate::image::Sip {
+        a_order: 2,
+        a: sip_a,
+        b: sip_b,
+        ap_order: 0,
+        ap: Vec::new(),
+        bp: Vec::new(),
+    });
+    let mut xyf = Vec::new();
+    let mut sky = Vec::new();
+    for id in 0..600 {
+        let (x, y) = (rng.random_range(0.0..2048.0), rng.random_range(0.0..2048.0));
+        let g = rng.random_range(12.0..18.0);
+        let (ra, dec) = wcs.pixel_to_world(x, y);
+        sky.push(star(id, ra, dec, g));
+        xyf.push((x, y, 10f64.powf(-0.4 * (g - 25.0))));
+    }
+    let (dets, centers) = measured(&xyf);
+    let frame = FrameInfo {
+        wcs: Some(&wcs),
+        ..frame_2048((150.0, -20.0), 0.5)
+    };
+    let stars = Stars {
+        detected: &dets,
+        reference: &centers,
+    };
+    let params = crossmatch::Params {
+        pattern: crossmatch::PatternMode::Never,
+        ..crossmatch::Params::default()
+    };
+    let m = match_frame(&frame, &stars, &sky, &params).expect("match");
+    assert!(
+        matches!(m.matching.found, Found::Hint | Found::OffsetVote),
+        "{:?}",
+        m.matching.found
+    );
+    assert!(m.pairs.len() >= 590, "{} pairs", m.pairs.len());
+    assert!(m.star_pairs().all(|(s, k)| s == k));
+    let p = m.plate(&centers, &plate::Params::default()).expect("plate");
+    assert!(p.solution.rms_xi_mas < 1.0 && p.solution.rms_eta_mas < 1.0);
+}

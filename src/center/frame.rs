@@ -1,0 +1,228 @@
+//! Every asked method on one frame's detections, ePSF included.
+
+use std::sync::Arc;
+
+use super::epsf::{self, Candidate, EpsfFit, FrameEpsf};
+use super::{
+    Center, Centers, Error, FWHM_PER_SIGMA, Method, NoiseModel, Params, SimulatedTruth, bound,
+};
+use crate::detect::DetectOutput;
+use crate::flags;
+use crate::image::Image;
+use crate::psf::PsfField;
+
+/// A frame's facts that centering needs besides its pixels and detections.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FrameNoise<'a> {
+    pub gain_e_per_adu: Option<f64>,
+    pub read_noise_e: Option<f64>,
+    /// The simulator's header keys, when the frame is simulated.
+    pub truth: Option<&'a SimulatedTruth>,
+}
+
+impl FrameNoise<'_> {
+    /// The noise model for weights, S/N and the Cramer-Rao bound.
+    pub fn model(&self) -> NoiseModel {
+        match self.truth.and_then(|t| t.gaussian_sigma_b_adu) {
+            Some(sb) => NoiseModel::synthetic(sb),
+            None => NoiseModel {
+                gain_e_per_adu: self.gain_e_per_adu.unwrap_or(1.0),
+                read_noise_e: self.read_noise_e.unwrap_or(0.0),
+                ..NoiseModel::default()
+            },
+        }
+    }
+}
+
+/// One method's outcome on a frame.
+#[derive(Debug)]
+pub struct MethodReport {
+    pub method: Method,
+    pub fitted: usize,
+    pub failed: usize,
+    /// The ePSF builder's warnings (`epsf` only).
+    pub warnings: Vec<String>,
+}
+
+/// What [`run_frame`] measured.
+pub struct FrameCenters {
+    pub centers: Centers,
+    /// Per method, in method order.
+    pub reports: Vec<MethodReport>,
+    /// The ePSF built from the frame's stars (`epsf`), for its products.
+    pub epsf: Option<Arc<FrameEpsf>>,
+}
+
+/// Centres every detection by every method of `params`, in method order. The ePSF methods start
+/// from the Gaussian fit, or the detection where it failed (docs/method); the Gaussian fit is
+/// made for them when `gauss` is not asked.
+pub fn run_frame(
+    image: &Image,
+    det: &DetectOutput,
+    frame: &FrameNoise,
+    params: &Params,
+) -> Result<FrameCenters, Error> {
+    let truth = frame.truth;
+    let sigma = truth
+        .and_then(|t| t.sigma_p_px)
+        .unwrap_or(det.fwhm_px / FWHM_PER_SIGMA);
+    let fwhm = truth.and_then(|t| t.nominal_fwhm_px).unwrap_or(det.fwhm_px);
+    let noise = frame.model();
+    let analytic = |m: Method| {
+        let one = Params {
+            methods: vec![m],
+            ..params.clone()
+        };
+        super::run(image, &det.detections, sigma, &noise, &one)
+    };
+    let wants_epsf = params.methods.iter().any(|m| m.is_epsf());
+    let own_gauss = match wants_epsf && !params.methods.contains(&Method::Gauss) {
+        true => Some(analytic(Method::Gauss)?),
+        false => None,
+    };
+    let mut out = FrameCenters {
+        centers: Centers::default(),
+        reports: Vec::new(),
+        epsf: None,
+    };
+    for &m in &params.methods {
+        let mut warnings = Vec::new();
+        let centers = match m {
+            Method::Gauss | Method::Wgauss | Method::Moffat => analytic(m)?,
+            Method::Epsf | Method::TrueEpsf => {
+                let g: &[Center] = match &own_gauss {
+                    Some(own) => own,
+                    None => out.centers.get(Method::Gauss).unwrap_or(&[]),
+                };
+                let candidates = candidates(det, g);
+                let ep = &params.epsf;
+                let (fits, psf): (Vec<EpsfFit>, Arc<dyn PsfField>) = if m == Method::Epsf {
+                    let (fits, field) = epsf::run_frame(
+                        image,
+                        &candidates,
+                        fwhm,
+                        sigma,
+                        det.background.sigma_bg,
+                        &noise,
+                        ep,
+                    )?;
+                    warnings = field.warnings();
+                    let field = Arc::new(field);
+                    out.epsf = Some(field.clone());
+                    (fits, field as Arc<dyn PsfField>)
+                } else {
+                    let profile = truth
+                        .and_then(|t| t.profile.clone())
+                        .ok_or(Error::NoTrueProfile)?;
+                    let fp = ep.fit_params(sigma, &noise);
+                    let stars: Vec<epsf::FitStar> = candidates
+                        .iter()
+                        .map(|c| epsf::FitStar {
+                            x: c.x,
+                            y: c.y,
+                            background: c.background,
+                        })
+                        .collect();
+                    let mut fits = epsf::fit_all(image, &stars, profile.as_ref(), &fp);
+                    for (f, c) in fits.iter_mut().zip(&candidates) {
+                        f.flags |= c.flags;
+                    }
+                    (fits, profile)
+                };
+                let rf = ep.fit_radius_sigma * sigma;
+                fits.iter()
+                    .zip(&det.detections)
+                    .map(|(f, d)| {
+                        to_center(
+                            f,
+                            d.id,
+                            fwhm,
+                            rf,
+                            &noise,
+                            psf.as_ref(),
+                            params.crlb_background,
+                        )
+                    })
+                    .collect()
+            }
+        };
+        let failed = centers
+            .iter()
+            .filter(|c| c.flags & flags::FIT_FAILED != 0)
+            .count();
+        out.reports.push(MethodReport {
+            method: m,
+            fitted: centers.len() - failed,
+            failed,
+            warnings,
+        });
+        out.centers.insert(m, centers);
+    }
+    Ok(out)
+}
+
+fn candidates(det: &DetectOutput, gauss: &[Center]) -> Vec<Candidate> {
+    det.detections
+        .iter()
+        .map(|d| {
+            let g = gauss.get(d.id).filter(|c| c.flags & flags::FIT_FAILED == 0);
+            let (x, y) = g.map_or((d.x, d.y), |c| (c.x, c.y));
+            Candidate {
+                x,
+                y,
+                flags: d.flags,
+                background: None,
+            }
+        })
+        .collect()
+}
+
+fn to_center(
+    f: &EpsfFit,
+    star: usize,
+    fwhm_px: f64,
+    fit_radius_px: f64,
+    noise: &NoiseModel,
+    psf: &dyn PsfField,
+    crlb_background: bool,
+) -> Center {
+    let ok = f.flags & flags::FIT_FAILED == 0;
+    let nan_unless = |v: f64| if ok { v } else { f64::NAN };
+    let sky = noise.sky_at(f.background);
+    let crlb = match ok {
+        true => bound::cramer_rao(
+            psf.at(f.x, f.y).as_ref(),
+            f.x,
+            f.y,
+            f.flux,
+            sky,
+            noise,
+            fit_radius_px,
+            crlb_background,
+        )
+        .map_or(f64::NAN, |(sx, sy)| ((sx * sx + sy * sy) / 2.0).sqrt()),
+        false => f64::NAN,
+    };
+    Center {
+        star,
+        x: nan_unless(f.x),
+        y: nan_unless(f.y),
+        x_err: nan_unless(f.x_err),
+        y_err: nan_unless(f.y_err),
+        flux: f.flux,
+        background: f.background,
+        sigma_px: None,
+        beta: None,
+        fwhm_px,
+        chi2_reduced: f.reduced_chi2,
+        iterations: f.iterations,
+        npix: f.n_pixels,
+        flags: f.flags,
+        snr: if ok {
+            bound::predicted_snr(noise, f.flux, f.n_pixels, sky)
+        } else {
+            f64::NAN
+        },
+        crlb_px: crlb,
+    }
+}
