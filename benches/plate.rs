@@ -1,17 +1,24 @@
-//! Match + order-4 plate fit for a 2048^2 frame with 1000 detected stars, on one core.
-//! Prints the median wall time per frame of: the hint path (pointing, rotation and parity
-//! known, offset vote), the pattern path (scale only), and the plate fit alone.
+//! Match + order-4 plate fit for a 2048^2 frame with 1000 detected stars, on one core, through
+//! the path every frame takes (`astrometry::solve_frame`: catalogue propagated and projected,
+//! match, plate). Prints the median wall time per frame of: the hint path (pointing, rotation
+//! and parity known, offset vote), the pattern path (scale only), and the plate fit alone.
 //!
 //! cargo bench --bench plate
 
 use std::time::Instant;
 
-use astroplate::crossmatch::{self, Detection, FrameGeometry, Hint, Parity, RefStar, Similarity};
+use astroplate::astrometry::{self, FrameInfo};
+use astroplate::catalog::CatalogStar;
+use astroplate::catalog::projection::{deproject, project};
+use astroplate::center::Center;
+use astroplate::crossmatch::{self, Detection, Parity, Similarity};
 use astroplate::plate::{self, PlateInput};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 
 const AS: f64 = std::f64::consts::PI / 180.0 / 3600.0;
+/// The pointing: the tangent point of the synthetic sky.
+const POINTING_DEG: (f64, f64) = (132.8, 11.8);
 
 fn inverse(s: &Similarity, w: [f64; 2]) -> (f64, f64) {
     let dw = [w[0] - s.t[0], w[1] - s.t[1]];
@@ -24,20 +31,31 @@ fn inverse(s: &Similarity, w: [f64; 2]) -> (f64, f64) {
 }
 
 /// A catalogue over 40' x 40' dense enough for ~1000 detections in the 19.8' frame.
-fn sky(truth: &Similarity, seed: u64) -> (Vec<RefStar>, Vec<Detection>) {
+fn sky(truth: &Similarity, seed: u64) -> (Vec<CatalogStar>, Vec<Detection>) {
     let mut rng = Pcg64::seed_from_u64(seed);
     let half = 20.0 * 60.0 * AS;
-    let cat: Vec<RefStar> = (0..5000)
-        .map(|k| RefStar {
-            xi_rad: rng.random_range(-half..half),
-            eta_rad: rng.random_range(-half..half),
-            mag: 12.0 + 8.0 * rng.random_range(0.0f64..1.0).powf(0.3),
-            index: k,
-        })
-        .collect();
+    let (a0, d0) = (POINTING_DEG.0.to_radians(), POINTING_DEG.1.to_radians());
+    let mut cat = Vec::new();
     let mut dets = Vec::new();
-    for c in &cat {
-        let (x, y) = inverse(truth, [c.xi_rad, c.eta_rad]);
+    for k in 0..5000 {
+        let (xi, eta) = (rng.random_range(-half..half), rng.random_range(-half..half));
+        let mag = 12.0 + 8.0 * rng.random_range(0.0f64..1.0).powf(0.3);
+        let (ra, dec) = deproject(xi, eta, a0, d0);
+        cat.push(CatalogStar {
+            source_id: k,
+            ra_deg: ra.to_degrees(),
+            dec_deg: dec.to_degrees(),
+            ra_error_mas: None,
+            dec_error_mas: None,
+            pmra_mas_yr: None,
+            pmdec_mas_yr: None,
+            parallax_mas: None,
+            g_mag: Some(mag),
+            ref_epoch_jyear: 2016.0,
+            n_params: None,
+            ruwe: None,
+        });
+        let (x, y) = inverse(truth, [xi, eta]);
         if (0.0..2048.0).contains(&x)
             && (0.0..2048.0).contains(&y)
             && rng.random_range(0.0..1.0) > 0.12
@@ -45,7 +63,7 @@ fn sky(truth: &Similarity, seed: u64) -> (Vec<RefStar>, Vec<Detection>) {
             dets.push(Detection {
                 x: x + 0.05 * rng.random_range(-1.0..1.0),
                 y: y + 0.05 * rng.random_range(-1.0..1.0),
-                flux: 1e8 * 10f64.powf(-0.4 * (c.mag + rng.random_range(-0.3..0.3))),
+                flux: 1e8 * 10f64.powf(-0.4 * (mag + rng.random_range(-0.3..0.3))),
             });
         }
     }
@@ -68,46 +86,51 @@ fn main() {
         [15.0 * AS, -9.0 * AS],
     );
     let (cat, dets) = sky(&truth, 1);
-    let frame = FrameGeometry {
+    let centers: Vec<Center> = dets
+        .iter()
+        .enumerate()
+        .map(|(i, d)| Center {
+            x: d.x,
+            y: d.y,
+            flux: d.flux,
+            ..Center::unmeasured(i, 0)
+        })
+        .collect();
+    let frame = FrameInfo {
         width_px: 2048.0,
         height_px: 2048.0,
+        epoch_jyear: Some(2016.0),
+        pointing_rad: Some((POINTING_DEG.0.to_radians(), POINTING_DEG.1.to_radians())),
+        scale_arcsec_per_px: Some(0.58),
+        orientation: None,
+        wcs: None,
     };
     let params = crossmatch::Params::default();
     let plate_params = plate::Params::default();
     let runs = 41;
     let mut report = Vec::new();
-    for (name, hint) in [
+    let solve = |frame: &FrameInfo| {
+        astrometry::solve_frame(frame, &dets, &[&centers], &cat, &params, &plate_params)
+            .expect("solve")
+    };
+    for (name, orientation) in [
         (
             "hint (rotation + parity known, offset vote)",
-            Hint {
-                scale_arcsec_per_px: 0.58,
-                rotation_deg: Some(0.0),
-                parity: Some(Parity::Mirrored),
-                wcs: None,
-            },
+            Some((0.0, Parity::Mirrored)),
         ),
-        ("pattern (scale only)", Hint::scale_only(0.58)),
+        ("pattern (scale only)", None),
     ] {
+        let frame = FrameInfo {
+            orientation,
+            ..frame
+        };
         let mut times = Vec::new();
         let mut n_pairs = 0;
         for _ in 0..runs {
             let t0 = Instant::now();
-            let m = crossmatch::run(&dets, &cat, &frame, &hint, &params).expect("match");
-            let inputs: Vec<PlateInput> = m
-                .pairs
-                .iter()
-                .map(|p| PlateInput {
-                    x: dets[p.det].x,
-                    y: dets[p.det].y,
-                    xi_rad: cat[p.cat].xi_rad,
-                    eta_rad: cat[p.cat].eta_rad,
-                    mag: cat[p.cat].mag,
-                    weight: None,
-                })
-                .collect();
-            let sol = plate::fit(&inputs, 2048.0, 2048.0, &plate_params).expect("plate");
+            let s = solve(&frame);
             times.push(t0.elapsed().as_secs_f64() * 1e3);
-            n_pairs = sol.n_used;
+            n_pairs = s.plates[0].solution.n_used;
         }
         report.push(format!(
             "match + order-4 plate, {} detections, {}: {} ({} stars in the plate fit)",
@@ -117,17 +140,22 @@ fn main() {
             n_pairs
         ));
     }
-    let m = crossmatch::run(&dets, &cat, &frame, &Hint::scale_only(0.58), &params).expect("match");
-    let inputs: Vec<PlateInput> = m
-        .pairs
+    let s = solve(&frame);
+    let (a1, d1) = s.matched.tangent_rad;
+    let inputs: Vec<PlateInput> = s.plates[0]
+        .fitted
         .iter()
-        .map(|p| PlateInput {
-            x: dets[p.det].x,
-            y: dets[p.det].y,
-            xi_rad: cat[p.cat].xi_rad,
-            eta_rad: cat[p.cat].eta_rad,
-            mag: cat[p.cat].mag,
-            weight: None,
+        .filter_map(|f| {
+            let (ra, dec) = s.matched.catalogue.at_epoch_deg[f.catalog_index];
+            let (xi, eta) = project(ra.to_radians(), dec.to_radians(), a1, d1)?;
+            Some(PlateInput {
+                x: centers[f.star].x,
+                y: centers[f.star].y,
+                xi_rad: xi,
+                eta_rad: eta,
+                mag: f.mag,
+                weight: None,
+            })
         })
         .collect();
     let mut times = Vec::new();
