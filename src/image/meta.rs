@@ -105,7 +105,7 @@ impl FrameMeta {
                     let why = "a Julian year gives no exposure start: write a UTC date and time";
                     return Err(bad("date_obs_utc (override)", s.clone(), why.into()));
                 }
-                Err(e) => return Err(bad("date_obs_utc (override)", s.clone(), e)),
+                Err(e) => return Err(bad("date_obs_utc (override)", s.clone(), e.reason)),
             }),
             None => header_date_utc(h).map_err(|(k, v, r)| bad(&k, v, r))?,
         };

@@ -156,19 +156,31 @@ pub enum EpochText {
     JulianYear(f64),
 }
 
+/// A user-written epoch that is none of the accepted forms.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{value:?}: {reason}")]
+pub struct EpochError {
+    pub value: String,
+    pub reason: String,
+}
+
 /// The one parser of user-written epochs: an ISO 8601 UTC time (any DATE-OBS form), a Julian
 /// year or a JD.
-pub fn parse_epoch(s: &str) -> Result<EpochText, String> {
+pub fn parse_epoch(s: &str) -> Result<EpochText, EpochError> {
+    let err = |reason: String| EpochError {
+        value: s.to_string(),
+        reason,
+    };
     if let Ok(v) = s.trim().parse::<f64>() {
         return if (1900.0..=2100.0).contains(&v) {
             Ok(EpochText::JulianYear(v))
         } else if v > 2_400_000.0 {
             Ok(EpochText::JulianYear(2000.0 + (v - 2_451_545.0) / 365.25))
         } else {
-            Err(format!("{v} is neither a Julian year (1900-2100) nor a JD"))
+            Err(err("neither a Julian year (1900-2100) nor a JD".into()))
         };
     }
-    Ok(match parse_fits_date(s)? {
+    Ok(match parse_fits_date(s).map_err(err)? {
         FitsDate::DateTime(t) => EpochText::Utc(t),
         FitsDate::Date(d) => EpochText::Utc(d.and_hms_opt(0, 0, 0).unwrap_or_default()),
     })
@@ -265,6 +277,29 @@ pub fn parse_yymmdd(value: &str) -> Result<NaiveDate, String> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn epochs_parse_as_utc_times_julian_years_or_jds() {
+        use super::{EpochText, parse_epoch};
+        // 2015-04-24T16:00 UTC = JD 2457137.1667 -> J2000 + 5592.1667 / 365.25 = J2015.31052
+        let t = parse_epoch("2015-04-24T16:00:00Z").unwrap();
+        assert!(matches!(t, EpochText::Utc(_)));
+        assert!((t.julian_year_utc_as_tt() - 2015.31052).abs() < 1e-5);
+        assert_eq!(parse_epoch("2015.31"), Ok(EpochText::JulianYear(2015.31)));
+        let jd = parse_epoch("2457137.1667").unwrap().julian_year_utc_as_tt();
+        assert!((jd - 2015.31052).abs() < 1e-5);
+        assert!(parse_epoch("1500").is_err());
+        assert!(
+            parse_epoch("yesterday")
+                .unwrap_err()
+                .to_string()
+                .contains("yesterday")
+        );
+        assert_eq!(
+            parse_epoch("2015-04-24").unwrap().utc(),
+            parse_epoch("2015-04-24T00:00").unwrap().utc()
+        );
+    }
+
     use super::*;
 
     fn dt(s: &str) -> NaiveDateTime {

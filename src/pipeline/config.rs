@@ -118,22 +118,31 @@ pub struct InstrumentSection {
     pub exptime_s: Option<f64>,
 }
 
-impl InputSection {
-    /// `[input] epoch`, parsed (the same parser reads a frame table's epochs).
-    pub fn parsed_epoch(&self) -> Result<Option<crate::image::time::EpochText>, String> {
-        self.epoch
-            .as_deref()
-            .map(|e| {
-                crate::image::time::parse_epoch(e).map_err(|why| format!("[input] epoch: {why}"))
-            })
-            .transpose()
+impl PipelineFile {
+    fn invalid(&self, message: String) -> PipelineError {
+        PipelineError::Invalid {
+            path: self.source.clone(),
+            message,
+        }
     }
-}
 
-impl InstrumentSection {
+    /// `[input] epoch`, parsed (the same parser reads a frame table's epochs).
+    pub fn input_epoch(&self) -> Result<Option<crate::image::time::EpochText>, PipelineError> {
+        self.input
+            .epoch
+            .as_deref()
+            .map(crate::image::time::parse_epoch)
+            .transpose()
+            .map_err(|e| self.invalid(format!("[input] epoch: {e}")))
+    }
+
     /// `[instrument] ra_deg` and `dec_deg` in degrees.
-    pub fn pointing_deg(&self) -> Result<(Option<f64>, Option<f64>), String> {
-        Ok((angle(&self.ra_deg, true)?, angle(&self.dec_deg, false)?))
+    pub fn instrument_pointing_deg(&self) -> Result<(Option<f64>, Option<f64>), PipelineError> {
+        let ins = &self.instrument;
+        Ok((
+            angle(&ins.ra_deg, true).map_err(|e| self.invalid(e))?,
+            angle(&ins.dec_deg, false).map_err(|e| self.invalid(e))?,
+        ))
     }
 }
 

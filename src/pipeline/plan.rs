@@ -39,10 +39,6 @@ impl<'a> Plan<'a> {
         catalog: Option<&'a Catalog>,
         parts_dir: PathBuf,
     ) -> Result<Self, PipelineError> {
-        let invalid = |message: String| PipelineError::Invalid {
-            path: file.source.clone(),
-            message,
-        };
         let find = |name: &str| file.stages.iter().find(|s| s.name() == name);
         let ins = &file.instrument;
         Ok(Plan {
@@ -54,10 +50,10 @@ impl<'a> Plan<'a> {
                 scale_arcsec_per_px: ins.scale_arcsec_per_px,
                 ..Default::default()
             },
-            pointing_deg: ins.pointing_deg().map_err(invalid)?,
+            pointing_deg: file.instrument_pointing_deg()?,
             exptime_s: ins.exptime_s,
             epoch_text: file.input.epoch.clone(),
-            epoch: file.input.parsed_epoch().map_err(invalid)?,
+            epoch: file.input_epoch()?,
             default_pointing_deg: catalog.and_then(|c| crate::catalog::centre_deg(&c.stars)),
             plots: file.output.plots,
             detect: match find("detect") {

@@ -108,8 +108,8 @@ pub fn validate(file: &PipelineFile) -> Result<(), PipelineError> {
             )));
         }
     }
-    file.input.parsed_epoch().map_err(invalid)?;
-    file.instrument.pointing_deg().map_err(invalid)?;
+    file.input_epoch()?;
+    file.instrument_pointing_deg()?;
     if let Some(s) = file.instrument.scale_arcsec_per_px {
         if s.is_nan() || s <= 0.0 {
             return Err(invalid(format!(
