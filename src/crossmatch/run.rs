@@ -118,42 +118,7 @@ pub fn run(
     hint: &Hint,
     params: &Params,
 ) -> Result<MatchResult, Error> {
-    params.validate()?;
-    if !(hint.scale_arcsec_per_px.is_finite() && hint.scale_arcsec_per_px > 0.0) {
-        return Err(Error::BadHint(format!(
-            "scale_arcsec_per_px = {} (must be > 0)",
-            hint.scale_arcsec_per_px
-        )));
-    }
-    if !(frame.width_px >= 2.0 && frame.height_px >= 2.0) {
-        return Err(Error::BadHint(format!(
-            "frame size {} x {}",
-            frame.width_px, frame.height_px
-        )));
-    }
-    for (index, d) in detections.iter().enumerate() {
-        if !(d.x.is_finite() && d.y.is_finite()) {
-            return Err(Error::NonFinite {
-                what: "detection",
-                index,
-            });
-        }
-    }
-    for (index, c) in catalog.iter().enumerate() {
-        if !(c.xi_rad.is_finite() && c.eta_rad.is_finite()) {
-            return Err(Error::NonFinite {
-                what: "catalogue star",
-                index,
-            });
-        }
-    }
-    let needed = params.min_matches.max(9);
-    if detections.len() < needed {
-        return Err(Error::TooFewDetections {
-            n: detections.len(),
-            needed,
-        });
-    }
+    check_inputs(detections, catalog, frame, hint, params)?;
     let cat_pts: Vec<[f64; 2]> = catalog.iter().map(|c| [c.xi_rad, c.eta_rad]).collect();
     let ctx = Ctx {
         det_px: detections.iter().map(|d| [d.x, d.y]).collect(),
@@ -278,6 +243,54 @@ pub fn run(
         radius_px,
         model,
     })
+}
+
+/// Rejects what no match can come of: bad parameters or hint, non-finite positions, too few
+/// detections.
+fn check_inputs(
+    detections: &[Detection],
+    catalog: &[RefStar],
+    frame: &FrameGeometry,
+    hint: &Hint,
+    params: &Params,
+) -> Result<(), Error> {
+    params.validate()?;
+    if !(hint.scale_arcsec_per_px.is_finite() && hint.scale_arcsec_per_px > 0.0) {
+        return Err(Error::BadHint(format!(
+            "scale_arcsec_per_px = {} (must be > 0)",
+            hint.scale_arcsec_per_px
+        )));
+    }
+    if !(frame.width_px >= 2.0 && frame.height_px >= 2.0) {
+        return Err(Error::BadHint(format!(
+            "frame size {} x {}",
+            frame.width_px, frame.height_px
+        )));
+    }
+    for (index, d) in detections.iter().enumerate() {
+        if !(d.x.is_finite() && d.y.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "detection",
+                index,
+            });
+        }
+    }
+    for (index, c) in catalog.iter().enumerate() {
+        if !(c.xi_rad.is_finite() && c.eta_rad.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "catalogue star",
+                index,
+            });
+        }
+    }
+    let needed = params.min_matches.max(9);
+    if detections.len() < needed {
+        return Err(Error::TooFewDetections {
+            n: detections.len(),
+            needed,
+        });
+    }
+    Ok(())
 }
 
 /// The linear model the hint describes (rotation 0 and direct parity when not given).
