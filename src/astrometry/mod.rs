@@ -104,8 +104,9 @@ pub struct MethodPlate {
     pub solution: PlateSolution,
     /// In the order of `solution.residuals`.
     pub fitted: Vec<FittedStar>,
-    /// Every star's (ra, dec) in degrees through the plate with its instrumental magnitude; NaN
-    /// where the method's fit failed.
+    /// Every star's (ra, dec) in degrees through the plate, with the magnitude of the plate's
+    /// `magnitude_source`; NaN where the method's fit failed (or, with the magnitude term on
+    /// `gaia_g`, where the star has no match).
     pub sky_deg: Vec<(f64, f64)>,
 }
 
@@ -287,11 +288,28 @@ impl FrameMatch<'_> {
         for (f, inp) in fitted.iter_mut().zip(&inputs) {
             (f.ra_deg, f.dec_deg) = sky(inp.x, inp.y, inp.mag);
         }
+        // Each star with the magnitude the model was fitted on: with `gaia_g` that is its
+        // match's G (an unmatched star has none, so no position when the term is on).
+        let mut g_of_star = vec![f64::NAN; centers.len()];
+        if params.magnitude_source == MagnitudeSource::GaiaG {
+            for p in &self.pairs {
+                if let Some(g) = g_of_star.get_mut(p.star) {
+                    *g = self.catalogue.stars[p.catalog_index]
+                        .g_mag
+                        .unwrap_or(f64::NAN);
+                }
+            }
+        }
         let sky_deg = centers
             .iter()
-            .map(|c| {
+            .zip(&g_of_star)
+            .map(|(c, &g)| {
+                let mag = match params.magnitude_source {
+                    MagnitudeSource::Instrumental => instrumental_mag(c.flux),
+                    MagnitudeSource::GaiaG => g,
+                };
                 if c.flags & flags::FIT_FAILED == 0 {
-                    sky(c.x, c.y, instrumental_mag(c.flux))
+                    sky(c.x, c.y, mag)
                 } else {
                     (f64::NAN, f64::NAN)
                 }

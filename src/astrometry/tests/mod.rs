@@ -122,7 +122,20 @@ fn the_magnitude_term_absorbs_a_brightness_dependent_bias() {
             p,
         )
         .expect("solve");
-        s.plates[0].solution.clone()
+        // Every star's position comes from the magnitude the plate was fitted on.
+        let pl = &s.plates[0];
+        for f in &pl.fitted {
+            let (ra, dec) = pl.sky_deg[f.star];
+            assert!(
+                ((ra - f.ra_deg) * 3.6e6).abs() < 1e-6 && ((dec - f.dec_deg) * 3.6e6).abs() < 1e-6,
+                "{:?}: star {} at ({ra}, {dec}), fitted at ({}, {})",
+                p.magnitude_source,
+                f.star,
+                f.ra_deg,
+                f.dec_deg
+            );
+        }
+        pl.solution.clone()
     };
     let plain = run(&plate::Params::default());
     for source in [MagnitudeSource::Instrumental, MagnitudeSource::GaiaG] {
