@@ -118,6 +118,50 @@ pub struct InstrumentSection {
     pub exptime_s: Option<f64>,
 }
 
+impl PipelineFile {
+    fn invalid(&self, message: String) -> PipelineError {
+        PipelineError::Invalid {
+            path: self.source.clone(),
+            message,
+        }
+    }
+
+    /// `[input] epoch`, parsed (the same parser reads a frame table's epochs).
+    pub fn input_epoch(&self) -> Result<Option<crate::image::time::EpochText>, PipelineError> {
+        self.input
+            .epoch
+            .as_deref()
+            .map(crate::image::time::parse_epoch)
+            .transpose()
+            .map_err(|e| self.invalid(format!("[input] epoch: {e}")))
+    }
+
+    /// `[instrument] ra_deg` and `dec_deg` in degrees.
+    pub fn instrument_pointing_deg(&self) -> Result<(Option<f64>, Option<f64>), PipelineError> {
+        let ins = &self.instrument;
+        Ok((
+            angle(&ins.ra_deg, true).map_err(|e| self.invalid(e))?,
+            angle(&ins.dec_deg, false).map_err(|e| self.invalid(e))?,
+        ))
+    }
+}
+
+/// An `[instrument]` angle in degrees: a number, or a sexagesimal string (hours for RA).
+fn angle(a: &Option<AngleKey>, hours: bool) -> Result<Option<f64>, String> {
+    match a {
+        None => Ok(None),
+        Some(AngleKey::Degrees(d)) => Ok(Some(*d)),
+        Some(AngleKey::Text(t)) => {
+            crate::image::parse_sexagesimal(t, hours)
+                .map(Some)
+                .map_err(|e| {
+                    let key = if hours { "ra_deg" } else { "dec_deg" };
+                    format!("[instrument] {key}: {e}")
+                })
+        }
+    }
+}
+
 /// `[output]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -145,7 +189,7 @@ pub enum Stage {
     Simulate(Box<crate::simulate::Params>),
     Detect(crate::detect::Params),
     Center(crate::center::Params),
-    LoadCenters(crate::crossmatch::LoadCentersParams),
+    LoadCenters(crate::load_centers::Params),
     Match(crate::crossmatch::Params),
     Plate(crate::plate::Params),
     Premium(crate::premium::Params),
