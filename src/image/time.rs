@@ -195,19 +195,12 @@ impl EpochText {
         }
     }
 
-    /// Julian year with UTC taken as TT, as the `load_centers` path has always done: the ~69 s
-    /// difference moves a star by < 1e-4 mas at Gaia proper motions. Frames read from FITS go
-    /// through [`utc_to_tt`] instead.
-    pub fn julian_year_utc_as_tt(self) -> f64 {
+    /// Julian year (TT) of the epoch: a UTC reading goes through [`utc_to_tt`] as a frame's
+    /// DATE-OBS does; None where UTC has no leap-second value (before 1972).
+    pub fn julian_year_tt(self) -> Option<f64> {
         match self {
-            EpochText::JulianYear(j) => j,
-            EpochText::Utc(t) => {
-                let j2000 = NaiveDate::from_ymd_opt(2000, 1, 1)
-                    .and_then(|d| d.and_hms_opt(12, 0, 0))
-                    .unwrap_or_default();
-                let days = (t - j2000).num_milliseconds() as f64 / 86_400_000.0;
-                2000.0 + days / 365.25
-            }
+            EpochText::JulianYear(j) => Some(j),
+            EpochText::Utc(t) => utc_to_tt(t).map(|tt| julian_epoch(julian_date(tt))),
         }
     }
 }
@@ -283,9 +276,14 @@ mod tests {
         // 2015-04-24T16:00 UTC = JD 2457137.1667 -> J2000 + 5592.1667 / 365.25 = J2015.31052
         let t = parse_epoch("2015-04-24T16:00:00Z").unwrap();
         assert!(matches!(t, EpochText::Utc(_)));
-        assert!((t.julian_year_utc_as_tt() - 2015.31052).abs() < 1e-5);
+        // TT = UTC + 67.184 s in 2015: J2015.3105179 + 2.13e-6 yr.
+        let tt = t.julian_year_tt().unwrap();
+        assert!((tt - 2015.310520039).abs() < 1e-9, "{tt}");
         assert_eq!(parse_epoch("2015.31"), Ok(EpochText::JulianYear(2015.31)));
-        let jd = parse_epoch("2457137.1667").unwrap().julian_year_utc_as_tt();
+        let jd = parse_epoch("2457137.1667")
+            .unwrap()
+            .julian_year_tt()
+            .unwrap();
         assert!((jd - 2015.31052).abs() < 1e-5);
         assert!(parse_epoch("1500").is_err());
         assert!(

@@ -348,8 +348,9 @@ fn read_frame_table(
         let epoch = match (i_epoch, &fc.epoch) {
             (Some(i), Some(n)) if !field(i).is_empty() => Some(
                 parse_epoch(field(i))
-                    .map(EpochText::julian_year_utc_as_tt)
-                    .map_err(|_| bad(i, n, "an epoch (ISO 8601 UTC, Julian year or JD)"))?,
+                    .ok()
+                    .and_then(EpochText::julian_year_tt)
+                    .ok_or_else(|| bad(i, n, "an epoch (ISO 8601 UTC, Julian year or JD)"))?,
             ),
             _ => None,
         };

@@ -148,7 +148,7 @@ pub fn process_loaded(
 ) -> Result<FrameResult, PipelineError> {
     let epoch = loaded
         .epoch_jyear
-        .or_else(|| plan.epoch.map(|e| e.julian_year_utc_as_tt()));
+        .or_else(|| plan.epoch.and_then(|e| e.julian_year_tt()));
     let pointing = match (loaded.ra_deg, loaded.dec_deg) {
         (Some(a), Some(d)) => Some((a, d)),
         _ => plan.instrument_pointing_deg().or(plan.default_pointing_deg),

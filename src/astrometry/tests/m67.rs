@@ -61,7 +61,8 @@ frame_columns = { frame = "frame", ra = "ra_center_deg", dec = "dec_center_deg" 
         // 10 mas/yr star by 0.03 mas.
         let epoch_jyear = parse_epoch("2015-04-24T16:00:00")
             .expect("epoch")
-            .julian_year_utc_as_tt();
+            .julian_year_tt()
+            .expect("after 1972");
         M67 {
             loaded,
             catalogue: cat.stars,
