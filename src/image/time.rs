@@ -3,6 +3,8 @@
 //! Times are `chrono::NaiveDateTime` values labelled by their scale in the name (`_utc`, `_tt`);
 //! chrono knows nothing of scales, so a TT time is a calendar reading of the TT clock.
 
+use std::sync::OnceLock;
+
 use chrono::{Duration, NaiveDate, NaiveDateTime, NaiveTime, Timelike};
 
 /// TT - TAI, exactly (IAU 1991 definition of TT).
@@ -11,47 +13,51 @@ pub const TT_MINUS_TAI_S: f64 = 32.184;
 /// JD of J2000.0 (2000-01-01T12:00:00 TT).
 pub const JD_J2000: f64 = 2_451_545.0;
 
-/// The UTC dates from which TAI - UTC took each value, in seconds.
-///
-/// Source: IERS Bulletin C (the leap-second announcements; the same table as USNO's
-/// `tai-utc.dat` and the IERS file `Leap_Second.dat`). The last step, 36 -> 37 s, was at
-/// 2017-01-01T00:00:00 UTC (Bulletin C 52); no leap second has been announced since. Before
-/// 1972 UTC had fractional "rubber" seconds and this table does not apply.
-const LEAP_SECONDS: &[(i32, u32, f64)] = &[
-    (1972, 1, 10.0),
-    (1972, 7, 11.0),
-    (1973, 1, 12.0),
-    (1974, 1, 13.0),
-    (1975, 1, 14.0),
-    (1976, 1, 15.0),
-    (1977, 1, 16.0),
-    (1978, 1, 17.0),
-    (1979, 1, 18.0),
-    (1980, 1, 19.0),
-    (1981, 7, 20.0),
-    (1982, 7, 21.0),
-    (1983, 7, 22.0),
-    (1985, 7, 23.0),
-    (1988, 1, 24.0),
-    (1990, 1, 25.0),
-    (1991, 1, 26.0),
-    (1992, 7, 27.0),
-    (1993, 7, 28.0),
-    (1994, 7, 29.0),
-    (1996, 1, 30.0),
-    (1997, 7, 31.0),
-    (1999, 1, 32.0),
-    (2006, 1, 33.0),
-    (2009, 1, 34.0),
-    (2012, 7, 35.0),
-    (2015, 7, 36.0),
-    (2017, 1, 37.0),
-];
+/// The leap-second table as compiled in: see `data/leap-seconds/README.md` for its source.
+const LEAP_SECONDS_TXT: &str = include_str!("../../data/leap-seconds/tai-utc.txt");
+
+/// The UTC dates (year, month; day 1, 00:00) from which TAI - UTC took each value, in seconds,
+/// in date order. Before 1972 UTC had fractional "rubber" seconds and the table does not apply.
+fn leap_seconds() -> &'static [(i32, u32, f64)] {
+    static TABLE: OnceLock<Vec<(i32, u32, f64)>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        parse_leap_seconds(LEAP_SECONDS_TXT)
+            // The file is compiled in; a malformed line is a build defect, not a user error.
+            .unwrap_or_else(|e| panic!("data/leap-seconds/tai-utc.txt: {e}"))
+    })
+}
+
+/// Parses `year month seconds` lines; `#` starts a comment.
+fn parse_leap_seconds(text: &str) -> Result<Vec<(i32, u32, f64)>, String> {
+    let mut table = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split_whitespace().collect();
+        let bad = || format!("line {}: expected `year month seconds`, got {line:?}", n + 1);
+        if f.len() != 3 {
+            return Err(bad());
+        }
+        let y = f[0].parse::<i32>().map_err(|_| bad())?;
+        let m = f[1].parse::<u32>().map_err(|_| bad())?;
+        let s = f[2].parse::<f64>().map_err(|_| bad())?;
+        if NaiveDate::from_ymd_opt(y, m, 1).is_none() {
+            return Err(bad());
+        }
+        table.push((y, m, s));
+    }
+    if !table.windows(2).all(|w| (w[0].0, w[0].1) < (w[1].0, w[1].1)) {
+        return Err("steps are not in date order".into());
+    }
+    Ok(table)
+}
 
 /// TAI - UTC in seconds at a UTC instant; `None` before 1972-01-01 (no integer-second UTC).
 pub fn tai_minus_utc_s(utc: NaiveDateTime) -> Option<f64> {
     let d = utc.date();
-    LEAP_SECONDS
+    leap_seconds()
         .iter()
         .rev()
         .find(|&&(y, m, _)| NaiveDate::from_ymd_opt(y, m, 1).is_some_and(|start| d >= start))
@@ -216,6 +222,46 @@ mod tests {
 
     fn dt(s: &str) -> NaiveDateTime {
         NaiveDateTime::parse_from_str(s, "%Y-%m-%dT%H:%M:%S%.f").unwrap()
+    }
+
+    #[test]
+    fn leap_table_parses_to_the_known_steps() {
+        // The table as it stood in the source before it moved to data/: a new Bulletin C step
+        // is appended here too, so that an edit of the file is a deliberate one.
+        const KNOWN: &[(i32, u32, f64)] = &[
+            (1972, 1, 10.0),
+            (1972, 7, 11.0),
+            (1973, 1, 12.0),
+            (1974, 1, 13.0),
+            (1975, 1, 14.0),
+            (1976, 1, 15.0),
+            (1977, 1, 16.0),
+            (1978, 1, 17.0),
+            (1979, 1, 18.0),
+            (1980, 1, 19.0),
+            (1981, 7, 20.0),
+            (1982, 7, 21.0),
+            (1983, 7, 22.0),
+            (1985, 7, 23.0),
+            (1988, 1, 24.0),
+            (1990, 1, 25.0),
+            (1991, 1, 26.0),
+            (1992, 7, 27.0),
+            (1993, 7, 28.0),
+            (1994, 7, 29.0),
+            (1996, 1, 30.0),
+            (1997, 7, 31.0),
+            (1999, 1, 32.0),
+            (2006, 1, 33.0),
+            (2009, 1, 34.0),
+            (2012, 7, 35.0),
+            (2015, 7, 36.0),
+            (2017, 1, 37.0),
+        ];
+        assert_eq!(leap_seconds(), KNOWN);
+        assert!(parse_leap_seconds("1972 13 10").is_err());
+        assert!(parse_leap_seconds("1972 1").is_err());
+        assert!(parse_leap_seconds("1973 1 12\n1972 1 10").is_err());
     }
 
     #[test]
