@@ -19,3 +19,4 @@ pub mod premium;
 pub mod psf;
 pub mod report;
 pub mod simulate;
+pub mod stats;

@@ -5,6 +5,7 @@
 //! pass is one scan of the cell.
 
 use crate::image::Image;
+use crate::stats::median;
 
 /// MAD of a normal distribution times this is its sigma.
 const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
@@ -431,20 +432,6 @@ fn centres(edges: &[usize]) -> Vec<f64> {
         .windows(2)
         .map(|e| (e[0] + e[1] - 1) as f64 / 2.0)
         .collect()
-}
-
-fn median(v: &[f64]) -> f64 {
-    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    s.sort_by(|a, b| a.total_cmp(b));
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
 }
 
 /// Cells without a value take the median of the valid cells within growing square rings.

@@ -1,6 +1,7 @@
 use std::collections::HashMap;
 
 use super::Params;
+use crate::stats::median;
 
 /// One matched, unflagged star's plate residual on one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,16 +122,6 @@ pub fn pair_statistics(
     out
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
-
 /// Bins of separation `bin_width_arcsec` wide from 0 to the largest separation; only bins with
 /// at least `min_pairs_per_bin` pairs are returned.
 pub fn bin_pairs(pairs: &[PairStat], params: &Params) -> Vec<Bin> {
@@ -146,18 +137,18 @@ pub fn bin_pairs(pairs: &[PairStat], params: &Params) -> Vec<Bin> {
         .into_iter()
         .filter(|(_, g)| g.len() >= params.min_pairs_per_bin)
         .map(|(k, g)| {
-            let mut s: Vec<f64> = g.iter().map(|p| p.sigma_mas).collect();
-            let mut sx: Vec<f64> = g.iter().map(|p| p.sigma_xi_mas).collect();
-            let mut se: Vec<f64> = g.iter().map(|p| p.sigma_eta_mas).collect();
+            let s: Vec<f64> = g.iter().map(|p| p.sigma_mas).collect();
+            let sx: Vec<f64> = g.iter().map(|p| p.sigma_xi_mas).collect();
+            let se: Vec<f64> = g.iter().map(|p| p.sigma_eta_mas).collect();
             let mean = s.iter().sum::<f64>() / s.len() as f64;
             Bin {
                 sep_lo_arcsec: k as f64 * w,
                 sep_hi_arcsec: (k + 1) as f64 * w,
                 n_pairs: g.len(),
-                median_mas: median(&mut s),
+                median_mas: median(&s),
                 mean_mas: mean,
-                median_xi_mas: median(&mut sx),
-                median_eta_mas: median(&mut se),
+                median_xi_mas: median(&sx),
+                median_eta_mas: median(&se),
             }
         })
         .collect()

@@ -8,6 +8,7 @@ use super::kernel::{Kernel, KernelError, KernelKind, auto_kernel_size};
 use super::stats::clipped_median_sorted;
 use crate::image::Image;
 use crate::psf::Epsf;
+use crate::stats::median;
 use std::sync::Arc;
 
 /// How the table is recentred after each update.
@@ -267,19 +268,6 @@ struct State {
     fit: Option<EpsfFit>,
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// Builds the ePSF with per-star sample weights (the fiducial builds of science.md 5.4: the
 /// node statistic becomes the weighted median; weight 0 excludes a star).
 pub fn build_weighted(
@@ -526,7 +514,7 @@ pub fn build_weighted(
                 }
             }
         }
-        let med_chi2 = median(&mut chi2s);
+        let med_chi2 = median(&chi2s);
         if med_chi2.is_finite() {
             for s in st
                 .iter_mut()
@@ -541,14 +529,14 @@ pub fn build_weighted(
         }
         let dropped = used_before - st.iter().filter(|s| s.status == StarStatus::Used).count();
         // Convergence looks at the survivors only.
-        let mut shifts: Vec<f64> = st
+        let shifts: Vec<f64> = st
             .iter()
             .zip(&moved)
             .filter(|(s, m)| s.status == StarStatus::Used && m.is_finite())
             .map(|(_, m)| *m)
             .collect();
         let max_shift = shifts.iter().copied().fold(0.0, f64::max);
-        let med_shift = median(&mut shifts);
+        let med_shift = median(&shifts);
         let used = st
             .iter()
             .filter(|s| s.status == StarStatus::Used && !s.skip)
