@@ -8,7 +8,11 @@
 mod fit;
 #[cfg(test)]
 mod m67_tests;
-pub mod plot;
+/// The check plots moved to `crate::report::plate_plots`; this path stays until every caller
+/// has moved.
+pub mod plot {
+    pub use crate::report::plate_plots::*;
+}
 mod reduce;
 mod terms;
 mod wcs;

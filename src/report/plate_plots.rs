@@ -2,22 +2,10 @@
 //! against magnitude for each axis. PNG through plotters' bitmap backend with an embedded font.
 
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 use plotters::prelude::*;
 
-const FAMILY: &str = "sans-serif";
-
-/// Registers the embedded DejaVu Sans once; plotters' bitmap text panics without a font.
-fn font_ready() -> Result<(), String> {
-    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
-    DONE.get_or_init(|| {
-        let bytes: &'static [u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-        plotters::style::register_font(FAMILY, FontStyle::Normal, bytes)
-            .map_err(|_| "the embedded font could not be read".to_string())
-    })
-    .clone()
-}
+use super::font::{self, FAMILY};
 
 /// One star of a check plot: 0-based pixel, magnitude, O-C in mas, and whether the fit kept it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,10 +43,7 @@ pub fn check_plots(
     };
     let vec_path = with_suffix("_vectors.png");
     let mag_path = with_suffix("_mag.png");
-    font_ready().map_err(|message| PlotError {
-        path: vec_path.clone(),
-        message,
-    })?;
+    font::ensure_registered();
     vectors(&vec_path, title, stars, width_px, height_px).map_err(|message| PlotError {
         path: vec_path.clone(),
         message,

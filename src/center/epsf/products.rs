@@ -5,7 +5,6 @@ use super::Error;
 use super::build::{BuiltEpsf, StarStatus};
 use super::field::FrameEpsf;
 use crate::image::{Card, Image, write_image};
-use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 fn cards(b: &BuiltEpsf, fiducial: Option<(usize, usize, usize)>) -> Vec<Card> {
@@ -116,7 +115,7 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
         out.push(p);
         let p = dir.join(format!("{stem}_epsf{suffix}.png"));
         let title = format!("{stem} ePSF{suffix} (contours every 0.5 dex below the peak)");
-        contour_png(&p, b, &title).map_err(|e| err(&p, e))?;
+        crate::report::epsf_plots::contour_png(&p, b, &title).map_err(|e| err(&p, e))?;
         out.push(p);
         if let Some((k, _, _)) = fid {
             log.push_str(&format!("# fiducial {k}\n"));
@@ -127,99 +126,6 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
     std::fs::write(&p, log).map_err(|e| Error::Products(e.to_string()))?;
     out.push(p);
     Ok(out)
-}
-
-/// Contours of log10(psi / peak) at -0.5, -1, ..., -4 over a grey-scale image of the table.
-pub fn contour_png(path: &Path, b: &BuiltEpsf, title: &str) -> Result<(), String> {
-    crate::report::font::ensure_registered();
-    let g = &b.grid;
-    let n = g.size();
-    let vals = g.values();
-    let peak = vals
-        .iter()
-        .copied()
-        .fold(f64::MIN, f64::max)
-        .max(f64::MIN_POSITIVE);
-    let r = g.half_size_px() as f64;
-    let e = |x: DrawingAreaErrorKind<_>| x.to_string();
-    let root = BitMapBackend::new(path, (640, 640)).into_drawing_area();
-    root.fill(&WHITE).map_err(e)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (crate::report::font::FAMILY, 18))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(44)
-        .build_cartesian_2d(-r..r, -r..r)
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("dx (px)")
-        .y_desc("dy (px)")
-        .label_style((crate::report::font::FAMILY, 13))
-        .draw()
-        .map_err(e)?;
-    let h = 0.5 / g.ovs() as f64;
-    let lg = |v: f64| (v / peak).max(1e-5).log10();
-    chart
-        .draw_series((0..n * n).map(|k| {
-            let (u, v) = (k % n, k / n);
-            let (x, y) = (g.node_offset(u), g.node_offset(v));
-            let t = ((lg(vals[k]) + 5.0) / 5.0).clamp(0.0, 1.0);
-            let c = (255.0 * (1.0 - t)) as u8;
-            Rectangle::new([(x - h, y - h), (x + h, y + h)], RGBColor(c, c, c).filled())
-        }))
-        .map_err(e)?;
-    let levels: Vec<f64> = (1..=8).map(|k| -0.5 * k as f64).collect();
-    let lv: Vec<f64> = vals.iter().map(|&v| lg(v)).collect();
-    let mut segs = Vec::new();
-    for &level in &levels {
-        marching_squares(&lv, n, level, |a, b| {
-            let p = |(u, v): (f64, f64)| {
-                (
-                    (u - (n / 2) as f64) / g.ovs() as f64,
-                    (v - (n / 2) as f64) / g.ovs() as f64,
-                )
-            };
-            segs.push((p(a), p(b)));
-        });
-    }
-    chart
-        .draw_series(
-            segs.iter()
-                .map(|&(a, b)| PathElement::new(vec![a, b], RED.stroke_width(1))),
-        )
-        .map_err(e)?;
-    root.present().map_err(e)?;
-    Ok(())
-}
-
-/// Calls `seg` with the end points (in node coordinates) of each contour segment at `level`.
-fn marching_squares(v: &[f64], n: usize, level: f64, mut seg: impl FnMut((f64, f64), (f64, f64))) {
-    for j in 0..n - 1 {
-        for i in 0..n - 1 {
-            let c = [
-                (i as f64, j as f64, v[j * n + i]),
-                (i as f64 + 1.0, j as f64, v[j * n + i + 1]),
-                (i as f64 + 1.0, j as f64 + 1.0, v[(j + 1) * n + i + 1]),
-                (i as f64, j as f64 + 1.0, v[(j + 1) * n + i]),
-            ];
-            let mut pts = Vec::with_capacity(4);
-            for k in 0..4 {
-                let (a, b) = (c[k], c[(k + 1) % 4]);
-                if (a.2 - level) * (b.2 - level) < 0.0 {
-                    let t = (level - a.2) / (b.2 - a.2);
-                    pts.push((a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1)));
-                }
-            }
-            if pts.len() >= 2 {
-                seg(pts[0], pts[1]);
-            }
-            if pts.len() == 4 {
-                seg(pts[2], pts[3]);
-            }
-        }
-    }
 }
 
 #[cfg(test)]
