@@ -36,7 +36,12 @@ fn parse_leap_seconds(text: &str) -> Result<Vec<(i32, u32, f64)>, String> {
             continue;
         }
         let f: Vec<&str> = line.split_whitespace().collect();
-        let bad = || format!("line {}: expected `year month seconds`, got {line:?}", n + 1);
+        let bad = || {
+            format!(
+                "line {}: expected `year month seconds`, got {line:?}",
+                n + 1
+            )
+        };
         if f.len() != 3 {
             return Err(bad());
         }
@@ -48,7 +53,10 @@ fn parse_leap_seconds(text: &str) -> Result<Vec<(i32, u32, f64)>, String> {
         }
         table.push((y, m, s));
     }
-    if !table.windows(2).all(|w| (w[0].0, w[0].1) < (w[1].0, w[1].1)) {
+    if !table
+        .windows(2)
+        .all(|w| (w[0].0, w[0].1) < (w[1].0, w[1].1))
+    {
         return Err("steps are not in date order".into());
     }
     Ok(table)
