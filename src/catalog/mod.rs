@@ -32,7 +32,7 @@ pub use error::Error;
 pub use kdtree::{KdTree, Neighbour};
 pub use params::{ColumnMap, DataRelease, Format, NoPmPolicy, Params};
 pub use table::ReadStats;
-pub use write::{GAIA_CSV_COLUMNS, write_gaia_csv};
+pub use write::{GAIA_CSV_COLUMNS, write_gaia_csv, write_gaia_lines};
 
 /// One reference star as the catalogue gives it, at its own reference epoch.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

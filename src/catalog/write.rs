@@ -25,15 +25,8 @@ pub const GAIA_CSV_COLUMNS: [&str; 12] = [
 /// Writes `stars` as Gaia archive CSV. Numbers use the shortest form that reads back to the same f64;
 /// nulls are empty fields. `n_params` is written as the Gaia bit mask (2 -> 3, 5 -> 31, 6 -> 95).
 pub fn write_gaia_csv(path: &Path, stars: &[CatalogStar]) -> Result<(), Error> {
-    let io = |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file = std::fs::File::create(path).map_err(io)?;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(w, "{}", GAIA_CSV_COLUMNS.join(",")).map_err(io)?;
     let opt = |v: Option<f64>| v.map(|x| format!("{x:?}")).unwrap_or_default();
-    for s in stars {
+    write_gaia_lines(path, &GAIA_CSV_COLUMNS, stars, |s| {
         let mask = s.n_params.map(|n| match n {
             2 => "3".to_string(),
             5 => "31".to_string(),
@@ -41,8 +34,7 @@ pub fn write_gaia_csv(path: &Path, stars: &[CatalogStar]) -> Result<(), Error> {
             // Any other count: the lowest n bits, which reads back as n.
             n => ((1u64 << n.min(63)) - 1).to_string(),
         });
-        writeln!(
-            w,
+        format!(
             "{},{:?},{:?},{},{:?},{},{},{},{},{},{},{}",
             s.source_id,
             s.ref_epoch_jyear,
@@ -57,7 +49,28 @@ pub fn write_gaia_csv(path: &Path, stars: &[CatalogStar]) -> Result<(), Error> {
             mask.unwrap_or_default(),
             opt(s.ruwe),
         )
-        .map_err(io)?;
+    })
+}
+
+/// Writes a CSV in the Gaia archive's form: a header of archive column names, then one line per
+/// row as `line` formats it (fields joined by commas, no newline). For tables whose columns are
+/// not those of [`CatalogStar`], such as a simulated sky that also carries motion errors; rows
+/// are formatted in order, so `line` may draw from a random stream.
+pub fn write_gaia_lines<T>(
+    path: &Path,
+    columns: &[&str],
+    rows: &[T],
+    mut line: impl FnMut(&T) -> String,
+) -> Result<(), Error> {
+    let io = |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::create(path).map_err(io)?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "{}", columns.join(",")).map_err(io)?;
+    for r in rows {
+        writeln!(w, "{}", line(r)).map_err(io)?;
     }
     w.flush().map_err(io)
 }

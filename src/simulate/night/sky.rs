@@ -1,7 +1,6 @@
 //! The simulated sky: a generated cluster field or stars read from a Gaia-format catalogue, and
 //! the Gaia archive CSV written from it with catalogue errors added.
 
-use std::io::Write as _;
 use std::path::Path;
 
 use rand_pcg::Pcg64;
@@ -213,20 +212,8 @@ pub fn write_gaia_csv(
     ref_epoch: f64,
     rng: &mut Pcg64,
 ) -> Result<(), Error> {
-    let io = |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file = std::fs::File::create(path).map_err(io)?;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(
-        w,
-        "source_id,ref_epoch,ra,dec,ra_error,dec_error,pmra,pmra_error,pmdec,pmdec_error,\
-         parallax,parallax_error,phot_g_mean_mag,astrometric_params_solved,ruwe"
-    )
-    .map_err(io)?;
     let mas_deg = 1.0 / 3.6e6;
-    for s in stars {
+    catalog::write_gaia_lines(path, &SKY_CSV_COLUMNS, stars, |s| {
         let e = position_error_mas(s.g);
         let (epm, eplx) = (1.6 * e, 1.2 * e);
         let cosd = s.dec_deg.to_radians().cos().max(1e-9);
@@ -241,15 +228,39 @@ pub fn write_gaia_csv(
         } else {
             1.0 + 0.05 * normal(rng).abs()
         };
-        writeln!(
-            w,
+        format!(
             "{},{},{:.12},{:.12},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.5},31,{:.3}",
             s.source_id, ref_epoch, ra, dec, e, e, pmra, epm, pmdec, epm, plx, eplx, g, ruwe
         )
-        .map_err(io)?;
-    }
-    w.flush().map_err(io)
+    })
+    .map_err(|e| match e {
+        catalog::Error::Io { path, source } => Error::Io { path, source },
+        other => Error::Write {
+            path: path.to_path_buf(),
+            msg: other.to_string(),
+        },
+    })
 }
+
+/// The simulated catalogue's columns: the archive names, with the motion and parallax errors
+/// that a [`catalog::CatalogStar`] does not keep but a reader of the file may want.
+const SKY_CSV_COLUMNS: [&str; 15] = [
+    "source_id",
+    "ref_epoch",
+    "ra",
+    "dec",
+    "ra_error",
+    "dec_error",
+    "pmra",
+    "pmra_error",
+    "pmdec",
+    "pmdec_error",
+    "parallax",
+    "parallax_error",
+    "phot_g_mean_mag",
+    "astrometric_params_solved",
+    "ruwe",
+];
 
 #[cfg(test)]
 mod tests {
