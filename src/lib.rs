@@ -20,3 +20,5 @@ pub mod psf;
 pub mod report;
 pub mod simulate;
 pub mod stats;
+#[cfg(test)]
+mod testkit;

@@ -1,22 +1,7 @@
 //! Reader tests on the real archive files in shared/data/real and on small files made here.
 
-use std::path::{Path, PathBuf};
-
 use super::*;
-
-/// shared/data/real, found by walking up from the crate root (worktree or main checkout).
-pub(crate) fn real_data() -> PathBuf {
-    let mut dir = Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf();
-    loop {
-        let cand = dir.join("shared/data/real");
-        if cand.is_dir() {
-            return cand;
-        }
-        if !dir.pop() {
-            panic!("no shared/data/real above {}", env!("CARGO_MANIFEST_DIR"));
-        }
-    }
-}
+use crate::testkit::real;
 
 fn find(cat: &Catalog, id: i64) -> &CatalogStar {
     cat.stars
@@ -34,7 +19,7 @@ fn all_rows() -> Params {
 
 #[test]
 fn m67_dr3_archive_csv() {
-    let path = real_data().join("m67_gaia_dr3_djk272/NGC2682_M67-result.csv");
+    let path = real("m67_gaia_dr3_djk272/NGC2682_M67-result.csv");
     let cat = read(&path, &all_rows()).unwrap();
     assert_eq!(cat.stats.rows, 10_718);
     assert_eq!(cat.stars.len(), 10_718);
@@ -87,7 +72,7 @@ fn m67_dr3_archive_csv() {
 
 #[test]
 fn dr3_ecsv_from_the_archive() {
-    let path = real_data().join("gaia_format_samples_astroquery/1712337806100O-result.ecsv");
+    let path = real("gaia_format_samples_astroquery/1712337806100O-result.ecsv");
     let cat = read(&path, &all_rows()).unwrap();
     assert_eq!(cat.stars.len(), 5);
     assert_eq!(cat.ref_epoch_jyear, Some(2016.0));
@@ -143,7 +128,7 @@ fn dr3_ecsv_from_the_archive() {
 
 #[test]
 fn dr2_fits_chunks_from_legacypipe() {
-    let dir = real_data().join("legacysurvey_decam_cutout_gaia_dr2");
+    let dir = real("legacysurvey_decam_cutout_gaia_dr2");
     let a = read(&dir.join("chunk-05483.fits"), &all_rows()).unwrap();
     let b = read(&dir.join("chunk-05611.fits"), &all_rows()).unwrap();
     // README: 894 rows in the two chunks, DR2 at ref_epoch 2015.5, RA 120.83-121.09, Dec 4.87-5.13.
@@ -213,7 +198,7 @@ fn dr2_fits_chunks_from_legacypipe() {
 
 #[test]
 fn dr3_votable_tabledata_from_the_archive() {
-    let path = real_data().join("gaia_format_samples_astroquery/1710099405832VAL-result.vot");
+    let path = real("gaia_format_samples_astroquery/1710099405832VAL-result.vot");
     let cat = read(&path, &Params::default()).unwrap();
     assert_eq!(cat.stars.len(), 2);
     assert_eq!(cat.ref_epoch_jyear, Some(2016.0));
@@ -356,7 +341,7 @@ fn votable_binary2_with_nulls() {
 #[test]
 fn filters_on_m67() {
     // Expected counts from an independent pass over the file (Python csv module).
-    let path = real_data().join("m67_gaia_dr3_djk272/NGC2682_M67-result.csv");
+    let path = real("m67_gaia_dr3_djk272/NGC2682_M67-result.csv");
     let g = Params {
         g_min: Some(12.0),
         g_max: Some(16.0),
@@ -599,22 +584,22 @@ fn malformed_files_name_the_file_row_and_column() {
 #[test]
 fn format_detection_by_extension_and_content() {
     let dir = tempfile::tempdir().unwrap();
-    let ecsv = std::fs::read_to_string(
-        real_data().join("gaia_format_samples_astroquery/1712337806100O-result.ecsv"),
-    )
+    let ecsv = std::fs::read_to_string(real(
+        "gaia_format_samples_astroquery/1712337806100O-result.ecsv",
+    ))
     .unwrap();
     // ECSV saved as .csv, and with no extension at all.
     for name in ["saved_as.csv", "noext"] {
         let p = write(dir.path(), name, &ecsv);
         assert_eq!(read(&p, &all_rows()).unwrap().stars.len(), 5, "{name}");
     }
-    let vot = std::fs::read_to_string(
-        real_data().join("gaia_format_samples_astroquery/1710099405832VAL-result.vot"),
-    )
+    let vot = std::fs::read_to_string(real(
+        "gaia_format_samples_astroquery/1710099405832VAL-result.vot",
+    ))
     .unwrap();
     let p = write(dir.path(), "votable_no_ext", &vot);
     assert_eq!(read(&p, &all_rows()).unwrap().stars.len(), 2);
-    let fits = real_data().join("legacysurvey_decam_cutout_gaia_dr2/chunk-05611.fits");
+    let fits = real("legacysurvey_decam_cutout_gaia_dr2/chunk-05611.fits");
     let p = dir.path().join("chunk.dat");
     std::fs::copy(&fits, &p).unwrap();
     assert_eq!(read(&p, &all_rows()).unwrap().stars.len(), 10);

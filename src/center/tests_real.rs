@@ -4,21 +4,8 @@
 use super::*;
 use crate::detect;
 use crate::image::{Wcs, read_image};
+use crate::testkit::shared_real;
 use std::path::PathBuf;
-
-/// The folder holding `shared/data/real`, found by walking up from the crate root.
-fn real_data() -> Option<PathBuf> {
-    let mut d = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    loop {
-        let p = d.join("shared/data/real");
-        if p.is_dir() {
-            return Some(p);
-        }
-        if !d.pop() {
-            return None;
-        }
-    }
-}
 
 /// (RA, Dec) in degrees and formal per-axis error in arcsec of the bright, unflagged gauss
 /// centres of one tile.
@@ -59,12 +46,7 @@ fn tile_stars(path: &std::path::Path) -> Vec<(f64, f64, f64)> {
 
 #[test]
 fn twomass_tiles_agree_through_their_wcs() {
-    let Some(root) = real_data() else {
-        panic!(
-            "shared/data/real not found above {}",
-            env!("CARGO_MANIFEST_DIR")
-        );
-    };
+    let root = shared_real();
     let dir = root.join("2mass_m17_ks_tiles_astropy_data");
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .expect("tile folder")

@@ -1,28 +1,9 @@
 //! FITS I/O acceptance tests: round trips of every BITPIX, compression, bad inputs.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use super::*;
-
-/// The shared data folder, found by walking up from the crate root (see the common brief).
-pub(crate) fn shared_real() -> Option<PathBuf> {
-    let mut dir = Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf();
-    loop {
-        let cand = dir.join("shared/data/real");
-        if cand.is_dir() {
-            return Some(cand);
-        }
-        if !dir.pop() {
-            return None;
-        }
-    }
-}
-
-pub(crate) fn real(rel: &str) -> PathBuf {
-    shared_real()
-        .expect("shared/data/real not found above the crate root")
-        .join(rel)
-}
+pub(crate) use crate::testkit::real;
 
 /// A 7x5 ramp with distinct values, some of them masked.
 fn ramp(values: impl Fn(usize, usize) -> f64, masked: &[(usize, usize)]) -> Image {

@@ -6,22 +6,8 @@ use crate::center::{self, Method, NoiseModel};
 use crate::image::read_image;
 use crate::psf::Epsf;
 use crate::simulate::profile::sigma_p;
+use crate::testkit::shared_real;
 use crate::{detect, flags};
-use std::path::PathBuf;
-
-/// The shared data folder: the first ancestor of the crate root holding `shared/data/real`.
-fn shared_real() -> Option<PathBuf> {
-    let mut d = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    loop {
-        let c = d.join("shared/data/real");
-        if c.is_dir() {
-            return Some(c);
-        }
-        if !d.pop() {
-            return None;
-        }
-    }
-}
 
 /// The in-flight PSF (81 x 81 samples at `secpix` arcsec) as an ePSF on pixels of `pix` arcsec:
 /// bilinear interpolation of the samples, integrated over each pixel by 8 x 8 midpoints.
@@ -100,12 +86,7 @@ fn encircled(psf: &dyn Epsf, r: f64) -> f64 {
 
 #[test]
 fn irac_ch2_epsf_against_the_flight_psf() {
-    let Some(real) = shared_real() else {
-        panic!(
-            "shared/data/real not found above {}",
-            env!("CARGO_MANIFEST_DIR")
-        );
-    };
+    let real = shared_real();
     let dir = real.join("spitzer_irac_glimpse_photutils_datasets");
     let (img, hdr) =
         read_image(&dir.join("spitzer_example_image.fits"), None).expect("IRAC mosaic");
@@ -211,9 +192,7 @@ fn irac_ch2_epsf_against_the_flight_psf() {
 #[test]
 #[ignore]
 fn diag_irac_convergence() {
-    let dir = shared_real()
-        .unwrap()
-        .join("spitzer_irac_glimpse_photutils_datasets");
+    let dir = shared_real().join("spitzer_irac_glimpse_photutils_datasets");
     let (img, _) = read_image(&dir.join("spitzer_example_image.fits"), None).unwrap();
     let det = detect::run(
         &img,
