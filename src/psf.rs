@@ -39,7 +39,7 @@ impl PsfField for Constant {
     }
 }
 
-/// Bilinear weights of the fiducial grid (science.md 5.4) for a star at (x, y) on a frame of
+/// Bilinear weights of the fiducial grid (docs/method/epsf.md#spatially-variable-epsf) for a star at (x, y) on a frame of
 /// `width` x `height` px split into `nx` x `ny` equal zones whose centres are the fiducial points.
 /// Returns up to four (fiducial index k = row * nx + column, weight) pairs with positive weight,
 /// summing to 1; positions beyond the outermost fiducial centres are clamped to them.

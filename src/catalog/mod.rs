@@ -1,5 +1,5 @@
 //! The reference catalogue: readers for Gaia archive CSV, ECSV, FITS tables and VOTable, proper-motion
-//! propagation to the observation epoch, the gnomonic projection and a 2-D k-d tree (science.md 7, 8.1).
+//! propagation to the observation epoch, the gnomonic projection and a 2-D k-d tree (docs/method/catalogue.md, docs/method/matching.md#k-d-tree-matching).
 //!
 //! ```no_run
 //! use astroplate::catalog;
@@ -63,7 +63,7 @@ impl CatalogStar {
         self.pmra_mas_yr.is_none() || self.pmdec_mas_yr.is_none()
     }
 
-    /// (ra_deg, dec_deg) at the Julian epoch `jyear`, by the rigorous propagation of science.md 7.
+    /// (ra_deg, dec_deg) at the Julian epoch `jyear`, by the rigorous propagation of docs/method/catalogue.md.
     pub fn at_epoch(&self, jyear: f64) -> (f64, f64) {
         match (self.pmra_mas_yr, self.pmdec_mas_yr) {
             (Some(pmra), Some(pmdec)) => propagate::propagate(

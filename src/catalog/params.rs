@@ -69,7 +69,7 @@ pub struct ColumnMap {
     pub ruwe: Option<String>,
 }
 
-/// Parameters of [`super::read`]. Defaults follow science.md section 7.
+/// Parameters of [`super::read`]. Defaults follow docs/method/catalogue.md.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
@@ -89,7 +89,7 @@ pub struct Params {
     /// Keep only 5- or 6-parameter solutions: `astrometric_params_solved` 31 or 95 where the column exists,
     /// otherwise a non-null proper motion. When true, sources without proper motion never reach `no_pm`.
     pub five_or_six_param_only: bool,
-    /// Keep only sources with RUWE below this (science.md suggests 1.4); null RUWE passes.
+    /// Keep only sources with RUWE below this (docs/method/catalogue.md#gaia-selection suggests 1.4); null RUWE passes.
     pub ruwe_max: Option<f64>,
     pub no_pm: NoPmPolicy,
 }

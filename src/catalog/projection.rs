@@ -1,4 +1,4 @@
-//! Gnomonic (tangent-plane) projection about (a0, d0), science.md section 7. Radians throughout.
+//! Gnomonic (tangent-plane) projection about (a0, d0), docs/method/catalogue.md#tangent-projection. Radians throughout.
 
 use std::f64::consts::TAU;
 

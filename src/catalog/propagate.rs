@@ -1,4 +1,4 @@
-//! Proper-motion propagation from the catalogue epoch to the observation epoch (science.md section 7).
+//! Proper-motion propagation from the catalogue epoch to the observation epoch (docs/method/catalogue.md).
 //!
 //! Only proper motion is applied. Parallax, aberration and refraction are common-mode or low order over a
 //! < 10' field and are absorbed by the plate model; a parallax term would enter [`propagate_rad`] as an
@@ -9,7 +9,7 @@ use std::f64::consts::TAU;
 /// Milliarcseconds to radians.
 pub const MAS_TO_RAD: f64 = std::f64::consts::PI / (180.0 * 3600.0 * 1000.0);
 
-/// Julian epoch of a TT Julian date: J = 2000.0 + (JD_TT - 2451545.0) / 365.25 (science.md 7).
+/// Julian epoch of a TT Julian date: J = 2000.0 + (JD_TT - 2451545.0) / 365.25 (docs/method/catalogue.md#observation-epoch).
 pub fn julian_epoch(jd_tt: f64) -> f64 {
     2000.0 + (jd_tt - 2_451_545.0) / 365.25
 }
@@ -158,7 +158,7 @@ mod tests {
         assert_eq!(julian_epoch(2_451_545.0), 2000.0);
         // J2016.0 is JD 2457389.0 (TCB in Gaia; the TT/TCB offset is negligible here).
         assert!((julian_epoch(2_457_389.0) - 2016.0).abs() < 1e-12);
-        // 2011-02-24 00:00 TT is JD 2455616.5: about -4.35 yr from DR2's J2015.5 (science.md: "about -4.4").
+        // 2011-02-24 00:00 TT is JD 2455616.5: about -4.35 yr from DR2's J2015.5 (docs/method/catalogue.md#observation-epoch: "about -4.4").
         let dt = julian_epoch(2_455_616.5) - 2015.5;
         assert!((dt + 4.3532).abs() < 1e-3, "{dt}");
     }

@@ -1,5 +1,5 @@
 //! Writes stars in the Gaia archive's CSV layout, the format `astroplate simulate` uses for the catalogue of a
-//! simulated sky (interface.md), so that [`super::read`] reads it back unchanged.
+//! simulated sky (docs/products.md), so that [`super::read`] reads it back unchanged.
 
 use std::io::Write;
 use std::path::Path;

@@ -1,5 +1,5 @@
-//! Predicted S/N (Merline & Howell 1995, science.md 2) and the Cramer-Rao bound on the centre
-//! (science.md 6.1), so that every method's error can be read against the best possible one.
+//! Predicted S/N (Merline & Howell 1995, docs/method/simulation.md#noise-model) and the Cramer-Rao bound on the centre
+//! (docs/method/bounds.md#cramer-rao-bound), so that every method's error can be read against the best possible one.
 
 use super::lsq::spd_inverse;
 use crate::psf::Epsf;
@@ -34,7 +34,7 @@ impl Default for NoiseModel {
 }
 
 impl NoiseModel {
-    /// The synthetic frames of science.md 3.1: gain 1, noiseless pedestal, Gaussian noise sigma_B
+    /// The synthetic frames of docs/method/simulation.md#frame-layout: gain 1, noiseless pedestal, Gaussian noise sigma_B
     /// in the role of read noise, no quantisation.
     pub fn synthetic(sigma_b_adu: f64) -> Self {
         NoiseModel {
@@ -76,7 +76,7 @@ pub fn merline_howell_snr(
     if var > 0.0 { star_e / var.sqrt() } else { 0.0 }
 }
 
-/// Predicted S/N of a star of `flux_in_aperture_adu` over `n_pix` pixels (science.md 2, n_B -> inf).
+/// Predicted S/N of a star of `flux_in_aperture_adu` over `n_pix` pixels (docs/method/simulation.md#noise-model, n_B -> inf).
 pub fn predicted_snr(
     noise: &NoiseModel,
     flux_in_aperture_adu: f64,
@@ -240,7 +240,7 @@ mod tests {
 
     #[test]
     fn bound_matches_science_table_6_1() {
-        // Full bound, sigma_B = 1, R_f = 2.5 sigma (science.md 6.1, ref. calc.).
+        // Full bound, sigma_B = 1, R_f = 2.5 sigma (docs/method/bounds.md#cramer-rao-bound, ref. calc.).
         for (f, want) in [
             (1e4, 0.0339),
             (1e5, 0.01057),

@@ -1,4 +1,4 @@
-//! science.md 11 items 4, 6 and 7: the Moffat beta = 1.2 pixel-phase bias, set 2 at sigma_P = 3,
+//! docs/method/centering.md#moffat-and-asymmetric-profiles: the Moffat beta = 1.2 pixel-phase bias, set 2 at sigma_P = 3,
 //! and the flux-dependent offset of wG for the asymmetric set-4 stand-in.
 
 use super::testsim::{PEDESTAL, grid_frame, nearest, std_mean};
@@ -57,7 +57,7 @@ fn fit_x(img: &Image, det: &Detection, method: Method, sigma: f64, scratch: &mut
 
 #[test]
 fn item4_moffat_pixel_phase_bias_of_g() {
-    // (FWHM, max |bias| range, rms over phase) from science.md 11 item 4, the one-digit entries
+    // (FWHM, max |bias| range, rms over phase) from docs/method/centering.md#pixel-phase-bias, the one-digit entries
     // widened by their rounding interval.
     let cases = [
         (2.0, (0.0070, 0.0072), Some(0.0048)),
@@ -164,7 +164,7 @@ fn item7_set4_wg_offset_drifts_with_flux_g_does_not() {
         .map(|(w, ox, oy, s)| (w, ox, oy, Arc::new(prof::Moffat::new(s)) as Arc<dyn Epsf>))
         .collect();
     let psf = Mixture::new(parts);
-    let sp = 1.944; // sigma_P of the stand-in (science.md 3.2)
+    let sp = 1.944; // sigma_P of the stand-in (docs/method/simulation.md#profiles)
     let pmax = prof::psi_max(&psf);
     let mut scratch = Scratch::default();
     // Peaks 60000 * 10^(-0.2 k) and the faint end of the claim, 30.

@@ -1,4 +1,4 @@
-//! science.md 11 item 3: set 1 (pixel-integrated Gaussian, sigma = 3) against the reference table
+//! docs/method/bounds.md#set-1-reference-figures: set 1 (pixel-integrated Gaussian, sigma = 3) against the reference table
 //! of section 6.2, G and wG fitted to the same detected stars of seeded frames.
 
 use super::testsim::{grid_frame, nearest, std_mean};
@@ -62,20 +62,20 @@ pub(super) fn run_level(flux: f64, sigma_b: f64, rf_sigma: f64, frames: usize, s
     Level { g, wg, crlb_mean }
 }
 
-/// 3 x the Monte-Carlo error of a std from n residuals (science.md 11 item 3).
+/// 3 x the Monte-Carlo error of a std from n residuals (docs/method/bounds.md#set-1-reference-figures).
 fn tolerance(n: usize) -> f64 {
     3.0 / (2.0 * (n as f64 - 1.0)).sqrt()
 }
 
 fn top_flux() -> f64 {
-    // F_top = 60000 / psi_max (science.md 3.1).
+    // F_top = 60000 / psi_max (docs/method/simulation.md#stopping-rule).
     60000.0 / PixelGaussian::new(SIGMA_P).value(0.0, 0.0)
 }
 
 #[test]
 fn set1_reference_table_g_and_wg() {
     let f_top = top_flux();
-    // (sigma_B, F, R_f / sigma, G, wG) from science.md 6.2.
+    // (sigma_B, F, R_f / sigma, G, wG) from docs/method/bounds.md#set-1-reference-figures.
     let table = [
         (1.0, 1e4, 2.5, 0.0410, 0.0403),
         (1.0, 1e5, 2.5, 0.01289, 0.01170),
@@ -122,7 +122,7 @@ fn set1_reference_table_g_and_wg() {
 #[test]
 fn set1_brightest_level_ratio_and_bound() {
     let f_top = top_flux();
-    // (R_f / sigma, std(G)/std(wG) target, tolerance, full bound of science.md 6.1)
+    // (R_f / sigma, std(G)/std(wG) target, tolerance, full bound of docs/method/bounds.md#cramer-rao-bound)
     for (rf, want, tol, bound) in [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)] {
         let lv = run_level(f_top, 1.0, rf, 8, 5000 + (rf * 10.0) as u64);
         let ratio = std_mean(&lv.g).0 / std_mean(&lv.wg).0;
@@ -149,7 +149,7 @@ fn set1_brightest_level_ratio_and_bound() {
 
 #[test]
 fn set1_model_weights_reach_the_variance_weighted_column() {
-    // science.md 6.2, column "E (w = 1/V)": for a Gaussian profile the sampled-Gaussian fit with
+    // docs/method/bounds.md#set-1-reference-figures, column "E (w = 1/V)": for a Gaussian profile the sampled-Gaussian fit with
     // model-variance weights is the same estimator as E with 1/V weights and a free baseline.
     for (row, (f, want)) in [(1e4, 0.0339), (1e6, 0.00334)].into_iter().enumerate() {
         let psf = PixelGaussian::new(SIGMA_P);

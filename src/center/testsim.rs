@@ -1,4 +1,4 @@
-//! Test-only frames of isolated stars on a grid (science.md 3.1 on a reduced grid spacing), so that
+//! Test-only frames of isolated stars on a grid (docs/method/simulation.md#frame-layout on a reduced grid spacing), so that
 //! the centering claims can be checked on small seeded frames with known truth.
 
 use crate::image::Image;

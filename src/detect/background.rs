@@ -1,4 +1,4 @@
-//! Background and noise maps (SExtractor's mesh estimate; Bertin & Arnouts 1996, science.md 4):
+//! Background and noise maps (SExtractor's mesh estimate; Bertin & Arnouts 1996, docs/method/detection.md):
 //! per mesh cell 3-sigma-clipped statistics, mode = 2.5 median - 1.5 mean unless the clipped
 //! distribution is skewed, a median filter of the mesh, bilinear interpolation between cell
 //! centres. The median and MAD come from a fine histogram of the clipped range, so each clipping

@@ -1,4 +1,4 @@
-//! Detection (science.md 4): background mesh, matched filter, threshold, 8-connected segments,
+//! Detection (docs/method/detection.md): background mesh, matched filter, threshold, 8-connected segments,
 //! local maxima, first moments, flags and the frame's FWHM.
 
 pub mod background;
@@ -44,7 +44,7 @@ pub enum Error {
     NoBackground,
 }
 
-/// Parameters of the `detect` stage; defaults from science.md 4.
+/// Parameters of the `detect` stage; defaults from docs/method/detection.md.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {

@@ -122,7 +122,7 @@ fn ynao_1m_m35_completeness_false_rate_and_gauss_against_bound() {
             }
             if let Some(i) = near(d.x, d.y, 1.5).filter(|&i| isolated[i]) {
                 dx.push(c.x - truth[i].0);
-                // The bound of the generating profile for this star (science.md 6.1), and the
+                // The bound of the generating profile for this star (docs/method/bounds.md#cramer-rao-bound), and the
                 // per-star bound of the fitted Gaussian that the Center reports.
                 let (bx, _) = center::cramer_rao(
                     psf.as_ref(),

@@ -97,7 +97,7 @@ pub fn julian_date(t: NaiveDateTime) -> f64 {
     (JD_J2000 - 0.5 + days as f64) + secs / 86_400.0
 }
 
-/// Julian epoch J = 2000 + (JD_TT - 2451545) / 365.25 (science.md section 7).
+/// Julian epoch J = 2000 + (JD_TT - 2451545) / 365.25 (docs/method/catalogue.md#observation-epoch).
 pub fn julian_epoch(jd_tt: f64) -> f64 {
     2000.0 + (jd_tt - JD_J2000) / 365.25
 }

@@ -171,7 +171,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("catalog", "g_min", "mag", "keep only sources with G >= g_min"),
     ("catalog", "g_max", "mag", "keep only sources with G <= g_max"),
     ("catalog", "five_or_six_param_only", "", "Keep only 5- or 6-parameter solutions: astrometric_params_solved 31 or 95 where the column exists, otherwise a non-null proper motion. When true, sources without proper motion never reach no_pm"),
-    ("catalog", "ruwe_max", "", "Keep only sources with RUWE below this (science.md suggests 1.4); null RUWE passes"),
+    ("catalog", "ruwe_max", "", "Keep only sources with RUWE below this (docs/method/catalogue.md#gaia-selection suggests 1.4); null RUWE passes"),
     ("catalog", "no_pm", "", "stars without proper motion: keep (at the catalogue position) or drop"),
     ("catalog", "columns.source_id", "", "column of the source id"),
     ("catalog", "columns.ra", "deg", "RA column"),

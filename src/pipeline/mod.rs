@@ -1,7 +1,7 @@
 //! The pipeline description file (TOML), its validation, and the stage runner.
 //!
 //! The file's stages are one closed enum; each variant holds its module's `Params` with the
-//! defaults of science.md, so `pipeline.resolved.toml` is simply the parsed file written back.
+//! defaults of docs/method/, so `pipeline.resolved.toml` is simply the parsed file written back.
 
 pub mod cli;
 pub mod compare;

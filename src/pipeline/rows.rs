@@ -1,4 +1,4 @@
-//! Row types of the CSV products (interface.md names the required columns; the others are
+//! Row types of the CSV products (docs/products.md names the required columns; the others are
 //! extras). Pixel coordinates are FITS 1-based here and only here.
 
 use serde::{Deserialize, Serialize};

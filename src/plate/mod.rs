@@ -1,4 +1,4 @@
-//! Polynomial plate models (science.md 8.2): pixel (x, y) -> standard coordinates (xi, eta),
+//! Polynomial plate models (docs/method/plate.md#polynomial-orders): pixel (x, y) -> standard coordinates (xi, eta),
 //! orders 1-4 (6, 12, 20, 30 constants) with an optional magnitude term, solved by Householder
 //! QR on the matched stars with iterative sigma clipping and an order fall-back when stars are few.
 //!
@@ -35,7 +35,7 @@ pub const MAS_PER_RAD: f64 = 180.0 / std::f64::consts::PI * 3600.0 * 1000.0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum MagnitudeSource {
-    /// -2.5 log10(flux) of the centering fit (the default of science.md 8.2).
+    /// -2.5 log10(flux) of the centering fit (the default of docs/method/plate.md#magnitude-term).
     #[default]
     Instrumental,
     /// The catalogue's G magnitude.

@@ -9,7 +9,7 @@ pub fn n_terms(order: u8) -> usize {
     n * (n + 1) / 2
 }
 
-/// Exponents (p, q) of X^p Y^q in the order of science.md 8.2: by total degree, then by
+/// Exponents (p, q) of X^p Y^q in the order of docs/method/plate.md#polynomial-orders: by total degree, then by
 /// decreasing power of X (1, X, Y, X^2, XY, Y^2, X^3, ...).
 pub fn exponents(order: u8) -> Vec<(u8, u8)> {
     let mut out = Vec::with_capacity(n_terms(order));

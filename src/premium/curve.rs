@@ -1,4 +1,4 @@
-//! The logistic precision-premium curve of science.md 9.6:
+//! The logistic precision-premium curve of docs/method/premium.md#curve:
 //! sigma(s) = S_inf + (S_0 - S_inf) / (1 + exp((s - s_0) / w)), fitted by weighted least squares
 //! to the binned medians, each bin weighted by its number of pairs over its value squared
 //! (the relative error of a median of n values falls as 1/sqrt(n)).

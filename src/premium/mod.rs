@@ -1,4 +1,4 @@
-//! The precision-premium statistic (science.md section 9; Lin et al. 2019): the standard deviation
+//! The precision-premium statistic (docs/method/premium.md; Lin et al. 2019): the standard deviation
 //! of star-pair separation residuals over the frames of a run, as a function of pair separation.
 //!
 //! Differences over small separations cancel most of the turbulence, differential refraction

@@ -83,7 +83,7 @@ fn curve_rises_from_the_smallest_bin() {
     let c = p.curve.expect("curve fitted");
     assert!(c.s_0_mas < c.s_inf_mas, "{c:?}");
     assert!(c.eval(0.0) < c.eval(300.0));
-    // science.md 11 item 9: non-decreasing on average from the smallest bin.
+    // docs/method/premium.md#expected-shape: non-decreasing on average from the smallest bin.
     let v: Vec<f64> = p.bins.iter().map(|b| b.median_mas).collect();
     let half = v.len() / 2;
     let (a, b) = (&v[..half], &v[half..]);

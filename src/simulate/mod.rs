@@ -1,6 +1,6 @@
-//! Synthetic frames and nights with known truth (science.md section 3).
+//! Synthetic frames and nights with known truth (docs/method/simulation.md).
 //!
-//! * `profile`, `spec`: the generating profiles (science.md 3.2) and their serialisable form;
+//! * `profile`, `spec`: the generating profiles (docs/method/simulation.md#profiles) and their serialisable form;
 //! * `paper`, `paper_run`: the paper's synthetic sets (3.1);
 //! * `night`: a synthetic observing night of a cluster field;
 //! * `params`: the `simulate` stage's keys (a preset plus overrides); `run` writes everything.

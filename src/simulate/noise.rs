@@ -1,4 +1,4 @@
-//! The noise model (science.md 2): Merline & Howell S/N, and the pixel draw
+//! The noise model (docs/method/simulation.md#noise-model): Merline & Howell S/N, and the pixel draw
 //! M = pedestal + Poisson(gain * (lambda + sky)) / gain + Normal(0, read^2), optionally clipped
 //! and quantised.
 
@@ -54,7 +54,7 @@ pub struct PixelNoise {
 
 impl PixelNoise {
     /// Expected variance of a pixel with expected source counts `lambda` (ADU^2):
-    /// V = (lambda + sky)/G + sigma_R^2 (science.md 2), unclipped and unquantised.
+    /// V = (lambda + sky)/G + sigma_R^2 (docs/method/simulation.md#noise-model), unclipped and unquantised.
     pub fn variance(&self, lambda: f64) -> f64 {
         let p = if self.poisson {
             (lambda + self.sky_adu) / self.gain

@@ -1,4 +1,4 @@
-//! The paper's synthetic sets (science.md 3.1): star grids with random pixel phase on a
+//! The paper's synthetic sets (docs/method/simulation.md#frame-layout): star grids with random pixel phase on a
 //! pedestal, the flux ladder with its S/N < 5 stopping rule, and the sampling frame.
 
 use std::sync::Arc;
@@ -238,7 +238,7 @@ pub struct Level {
 
 /// The flux ladder P_k = 60000 * 10^(-0.2 k) with F = P_k / psi_max, kept while the S/N in the
 /// aperture of radius R_f (pixels within R_f of a phase-0 star) is >= 5. S/N reading of
-/// science.md 3.1: N_star = F * (sum of psi inside R_f), n_B infinite, sigma_B as the read
+/// docs/method/simulation.md#stopping-rule: N_star = F * (sum of psi inside R_f), n_B infinite, sigma_B as the read
 /// noise, no sky. Returns the kept levels and the first k that fails.
 pub fn ladder(psf: &dyn Epsf, r_f_px: f64, sigma_b: f64) -> (Vec<Level>, usize) {
     let pmax = psi_max(psf);
@@ -282,7 +282,7 @@ mod tests {
 
     #[test]
     fn set1_ladder_stops_at_24_19_14() {
-        // science.md 3.1 (ref. calc.): R_f = 2.5 sigma = 7.5 px, 177 pixels.
+        // docs/method/simulation.md#stopping-rule (ref. calc.): R_f = 2.5 sigma = 7.5 px, 177 pixels.
         let g = PixelGaussian::new(3.0);
         for (sb, stop) in [(1.0, 24), (10.0, 19), (100.0, 14)] {
             let (levels, k) = ladder(&g, 7.5, sb);

@@ -19,7 +19,7 @@ use crate::image::Card;
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PaperConfig {
-    /// 1..5 (science.md 3.2).
+    /// 1..5 (docs/method/simulation.md#profiles).
     pub set: u8,
     pub seed: u64,
     pub width: usize,
@@ -34,7 +34,7 @@ pub struct PaperConfig {
     pub noise_free: bool,
     pub quantise: bool,
     pub clip_65535: bool,
-    /// Frames per flux level (science.md 11.3 pools >= 4).
+    /// Frames per flux level (docs/method/bounds.md#set-1-reference-figures pools >= 4).
     pub frames_per_level: usize,
     /// R_f of the stopping rule, in sigma_P.
     pub r_f_sigma: f64,
@@ -97,7 +97,7 @@ impl PaperConfig {
         })
     }
 
-    /// sigma_P of profile `pid`: exactly 3 for set 1 (science.md 3.2), else by definition.
+    /// sigma_P of profile `pid`: exactly 3 for set 1 (docs/method/simulation.md#profiles), else by definition.
     pub fn sigma_p(&self, pid: usize) -> Result<f64, Error> {
         match &self.profiles[pid] {
             ProfileSpec::Gaussian { sigma } if self.set == 1 => Ok(*sigma),

@@ -10,7 +10,7 @@ use super::paper_run::PaperConfig;
 use super::profile::paper_set2;
 use super::spec::ProfileSpec;
 
-/// Preset names (interface.md).
+/// Preset names (docs/pipeline-format.md#stage-simulate).
 pub const PRESETS: [&str; 7] = [
     "ynao-1m-m35",
     "ynao-2.4m-ngc1664",

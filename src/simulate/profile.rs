@@ -1,4 +1,4 @@
-//! Generating profiles of the synthetic sets, each as a pixel-integrated ePSF (science.md 3.2).
+//! Generating profiles of the synthetic sets, each as a pixel-integrated ePSF (docs/method/simulation.md#profiles).
 //!
 //! Offsets (dx, dy) are those of the pixel centre from the star centre, so a pixel covers
 //! [dx - 1/2, dx + 1/2] x [dy - 1/2, dy + 1/2] in the profile's own coordinates.
@@ -383,7 +383,7 @@ pub fn disc_sum(psf: &dyn Epsf, r: f64) -> f64 {
     sum
 }
 
-/// The largest pixel value of the profile at phase 0 (science.md 3.1: peak = F * psi_max).
+/// The largest pixel value of the profile at phase 0 (docs/method/simulation.md#stopping-rule: peak = F * psi_max).
 /// Searches the pixels within 5 px of the centre, which holds the maximum of every profile here.
 pub fn psi_max(psf: &dyn Epsf) -> f64 {
     let mut best = 0.0f64;
@@ -396,7 +396,7 @@ pub fn psi_max(psf: &dyn Epsf) -> f64 {
 }
 
 /// A spatially variable ePSF: `nx` x `ny` fiducial ePSFs at the zone centres of a
-/// `width` x `height` frame, bilinearly interpolated (science.md 5.4) and renormalised to a
+/// `width` x `height` frame, bilinearly interpolated (docs/method/epsf.md#spatially-variable-epsf) and renormalised to a
 /// unit phase-0 pixel sum over the disc of the largest table support (the same disc for every
 /// table, so the blend of any four sums to exactly 1 there).
 pub struct FiducialField {
@@ -451,7 +451,7 @@ impl PsfField for FiducialField {
 
 /// A Moffat whose shape varies across the frame: r0, beta and the ellipticity components
 /// (e cos 2 pa, e sin 2 pa) are interpolated bilinearly between nx x ny fiducial shapes at the
-/// zone centres (weights of science.md 5.4), and each star gets one Moffat of the interpolated
+/// zone centres (weights of docs/method/epsf.md#spatially-variable-epsf), and each star gets one Moffat of the interpolated
 /// shape. Cheaper than blending four tables per pixel, and a real PSF at every position.
 pub struct MoffatShapeField {
     pub width: usize,
@@ -513,7 +513,7 @@ impl PsfField for MoffatShapeField {
     }
 }
 
-/// sigma_P of science.md 3.2: the sigma of the circular Gaussian A exp(-r^2 / 2 s^2) (no
+/// sigma_P of docs/method/simulation.md#sigma-p: the sigma of the circular Gaussian A exp(-r^2 / 2 s^2) (no
 /// baseline) that best fits, unweighted, the pixel-integrated profile at phase 0 with the centre
 /// fixed, over the pixels with r <= 2.5 s; iterated from s = FWHM / 2.35482 until s is stable.
 pub fn sigma_p(psf: &dyn Epsf, fwhm_px: f64) -> f64 {
@@ -629,7 +629,7 @@ mod tests {
             }
         }
         assert!((sum - 1.0).abs() < 1e-12, "sum {sum}");
-        // science.md 3.1: the largest pixel value at phase 0 for sigma = 3.
+        // docs/method/simulation.md#stopping-rule: the largest pixel value at phase 0 for sigma = 3.
         assert!((g.value(0.0, 0.0) - 0.0175212).abs() < 5e-8);
     }
 
@@ -645,7 +645,7 @@ mod tests {
 
     #[test]
     fn moffat_r0_of_table() {
-        // science.md 3.2 table: r0 1.131, 1.414, 2.828 for FWHM 2.0, 2.5, 5.0 at beta 1.2.
+        // docs/method/simulation.md#moffat-width: r0 1.131, 1.414, 2.828 for FWHM 2.0, 2.5, 5.0 at beta 1.2.
         for (fwhm, r0) in [(2.0, 1.131), (2.5, 1.414), (5.0, 2.828)] {
             assert!((moffat_r0(fwhm, 1.2) - r0).abs() < 6e-4, "{fwhm}");
             assert!((MoffatShape::from_fwhm(fwhm, 1.2).fwhm() - fwhm).abs() < 1e-12);
@@ -654,7 +654,7 @@ mod tests {
 
     #[test]
     fn sigma_p_table() {
-        // science.md 3.2: sigma_P of the set-2 Moffats, set 3 and set 4.
+        // docs/method/simulation.md#sigma-p: sigma_P of the set-2 Moffats, set 3 and set 4.
         for (fwhm, want) in [(2.0, 1.1989), (2.5, 1.5114), (5.0, 2.9415)] {
             let m = Moffat::new(paper_set2(fwhm));
             let s = sigma_p(&m, fwhm);
@@ -666,7 +666,7 @@ mod tests {
         let m4 = set4();
         let s4 = sigma_p(&m4, paper_set4()[0].3.fwhm());
         assert!((s4 - 1.944).abs() < 1.5e-3, "set 4 sigma_P {s4}");
-        // Set 1 by the definition itself (science.md 3.2: 3.0139).
+        // Set 1 by the definition itself (docs/method/simulation.md#sigma-p: 3.0139).
         let s1 = sigma_p(&PixelGaussian::new(3.0), 3.0 * 2.354_820_045);
         assert!((s1 - 3.0139).abs() < 1.5e-4, "set 1 {s1}");
     }

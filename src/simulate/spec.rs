@@ -171,7 +171,7 @@ impl ProfileSpec {
         }
     }
 
-    /// sigma_P (science.md 3.2) of the profile; of the central fiducial for a field.
+    /// sigma_P (docs/method/simulation.md#profiles) of the profile; of the central fiducial for a field.
     pub fn sigma_p(&self) -> Result<f64, Error> {
         let psf = match self {
             ProfileSpec::Fiducial { width, height, .. }

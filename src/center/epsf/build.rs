@@ -1,4 +1,4 @@
-//! The ePSF builder of science.md 5.2 (after Anderson & King 2000 and photutils' EPSFBuilder):
+//! The ePSF builder of docs/method/epsf.md#builder (after Anderson & King 2000 and photutils' EPSFBuilder):
 //! residual sampling to the nearest node, per-node clipped median, hole filling, smoothing,
 //! recentring, normalisation and refits of the sampling stars, iterated to convergence.
 
@@ -35,7 +35,7 @@ impl Recentre {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Smoothing {
-    /// psi <- K * (psi + R), as science.md 5.2 and photutils.
+    /// psi <- K * (psi + R), as docs/method/epsf.md#builder and photutils.
     #[default]
     Table,
     /// psi <- psi + K * R.
@@ -48,7 +48,7 @@ pub enum Smoothing {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NodeWeights {
-    /// Every sample counts once (times its star's fiducial weight): science.md 5.2.
+    /// Every sample counts once (times its star's fiducial weight): docs/method/epsf.md#builder.
     #[default]
     Equal,
     /// Samples weighted by f_s^2 / V, the inverse variance of the normalised residual.
@@ -93,7 +93,7 @@ pub struct BuildParams {
 }
 
 impl BuildParams {
-    /// science.md defaults for a frame of FWHM `fwhm_px` fitted within `fit_radius_px`.
+    /// docs/method/epsf.md#builder defaults for a frame of FWHM `fwhm_px` fitted within `fit_radius_px`.
     pub fn new(fwhm_px: f64, fit_radius_px: f64) -> Self {
         let ovs = super::grid::auto_ovs(fwhm_px);
         BuildParams {
@@ -268,7 +268,7 @@ struct State {
     fit: Option<EpsfFit>,
 }
 
-/// Builds the ePSF with per-star sample weights (the fiducial builds of science.md 5.4: the
+/// Builds the ePSF with per-star sample weights (the fiducial builds of docs/method/epsf.md#spatially-variable-epsf: the
 /// node statistic becomes the weighted median; weight 0 excludes a star).
 pub fn build_weighted(
     image: &Image,

@@ -1,4 +1,4 @@
-//! Spatially variable ePSF (science.md 5.4): nx x ny fiducial ePSFs at the zone centres, each
+//! Spatially variable ePSF (docs/method/epsf.md#spatially-variable-epsf): nx x ny fiducial ePSFs at the zone centres, each
 //! built from the stars with positive bilinear weight (samples weighted, weighted median per
 //! node), evaluated at a star as the bilinear blend of the surrounding tables.
 

@@ -1,4 +1,4 @@
-//! The E and T fits of science.md 4.3: model f psi(x - x_c, y - y_c) + B over the window S of
+//! The E and T fits of docs/method/centering.md#epsf-model: model f psi(x - x_c, y - y_c) + B over the window S of
 //! 4.1, B fixed at the local background (or free), weights 1/M by default. One routine serves
 //! the built ePSF (`epsf`) and the exact generating profile (`true_epsf`).
 
@@ -19,7 +19,7 @@ pub struct FitParams {
     pub noise: NoiseModel,
     /// Fit B as a fourth parameter instead of holding the local background.
     pub background_free: bool,
-    /// Rebuilds of S around the new centre (science.md 4.1: at most 3).
+    /// Rebuilds of S around the new centre (docs/method/centering.md#fitting-window: at most 3).
     pub max_window_rebuilds: usize,
     /// A centre that moved further than this from the start is flagged `FIT_MOVED`.
     pub max_shift_px: f64,
@@ -80,7 +80,7 @@ pub enum FitError {
 }
 
 /// Local background: the 3-sigma-clipped median (and std) of the unmasked pixels with
-/// r_in <= r <= r_out of (x, y) (science.md 4.3: [R_f + 3, R_f + 8]).
+/// r_in <= r <= r_out of (x, y) (docs/method/centering.md#local-background: [R_f + 3, R_f + 8]).
 pub fn local_background(
     image: &Image,
     x: f64,
@@ -111,7 +111,7 @@ pub fn local_background(
     clipped_median_std(&mut v, 3.0, 10)
 }
 
-/// V = max(model - B, 0)/G + the frame's variance floor at B (science.md 4.1 model weights).
+/// V = max(model - B, 0)/G + the frame's variance floor at B (docs/method/centering.md#objective-and-weights).
 #[inline]
 fn variance(noise: &NoiseModel, model: f64, b: f64) -> f64 {
     (model - b).max(0.0) / noise.gain_e_per_adu + noise.floor_adu2(noise.sky_at(b))

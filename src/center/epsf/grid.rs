@@ -1,4 +1,4 @@
-//! The gridded ePSF table (science.md 5.1) and its interpolation.
+//! The gridded ePSF table (docs/method/epsf.md#representation) and its interpolation.
 //!
 //! Nodes sit at offsets (u - c)/ovs, u = 0..N-1, c = R_E ovs, on both axes. The interpolant is
 //! the tensor-product cubic spline through the node values with not-a-knot ends, held as
@@ -14,7 +14,7 @@ use crate::psf::Epsf;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Interpolation {
-    /// Tensor-product cubic spline, not-a-knot ends (the default of science.md 5.1).
+    /// Tensor-product cubic spline, not-a-knot ends (the default of docs/method/epsf.md#representation).
     #[default]
     Spline,
     /// Keys (1981) cubic convolution, a = -0.5: local, no solve, ~20x larger error.
@@ -52,7 +52,7 @@ pub struct EpsfGrid {
     coef: Vec<f64>,
 }
 
-/// Oversampling of science.md 5.1: 4, or 6 when FWHM < 2.5 px.
+/// Oversampling of docs/method/epsf.md#oversampling: 4, or 6 when FWHM < 2.5 px.
 pub fn auto_ovs(fwhm_px: f64) -> usize {
     if fwhm_px < 2.5 { 6 } else { 4 }
 }
@@ -477,7 +477,7 @@ mod tests {
         // Keys: ~2e-5 and ~1e-4 (acceptable fallback); check it is worse but bounded.
         let k1 = max_interp_error(&PixelGaussian::new(3.0), 4, 11, Interpolation::Keys);
         let k2 = max_interp_error(&PixelGaussian::new(1.2), 6, 6, Interpolation::Keys);
-        // The FWHM 2.0 Moffat (beta 1.2, sigma_P 1.2) at ovs 6: science.md quotes 2.9e-5.
+        // The FWHM 2.0 Moffat (beta 1.2, sigma_P 1.2) at ovs 6: docs/method/epsf.md#representation quotes 2.9e-5.
         let m = crate::center::epsf::testutil::PixelMoffat::from_fwhm(2.0, 1.2, 25.0);
         let e3 = max_interp_error(&m, 6, 6, Interpolation::Spline);
         assert!(e3 < 5e-5, "Moffat FWHM 2 ovs 6 spline {e3:e}");

@@ -1,4 +1,4 @@
-//! Least-squares smoothing kernels (science.md 5.3; Kuo et al. 1991, Savitzky & Golay 1964).
+//! Least-squares smoothing kernels (docs/method/epsf.md#smoothing-kernels; Kuo et al. 1991, Savitzky & Golay 1964).
 //!
 //! A kernel of odd size n and degree d is the central row of the hat matrix
 //! H = A (A^T A)^-1 A^T of the polynomial basis over the n x n offsets: the values that a
@@ -400,7 +400,7 @@ mod tests {
 
     #[test]
     fn size_rule() {
-        // science.md 5.3 reference cases.
+        // docs/method/epsf.md#acceptance reference cases.
         assert_eq!(auto_kernel_size(2.35482 * 3.0, 4), 31);
         assert_eq!(auto_kernel_size(2.5, 4), 13);
         assert_eq!(auto_kernel_size(2.0, 6), 15);

@@ -1,4 +1,4 @@
-//! The effective PSF (science.md 5) and the E / T fits (4.3).
+//! The effective PSF (docs/method/epsf.md) and the E / T fits (docs/method/centering.md#epsf-model).
 //!
 //! * `grid`: the N x N table with ovs nodes per pixel, tensor-product not-a-knot cubic spline
 //!   (Keys cubic convolution as a fallback); implements `crate::psf::Epsf`.
@@ -87,7 +87,7 @@ impl From<FiducialGrid> for String {
     }
 }
 
-/// Parameters of the `epsf` method (science.md 5 defaults; see docs/epsf.md).
+/// Parameters of the `epsf` method (docs/method/epsf.md defaults; see docs/epsf.md).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
@@ -243,7 +243,7 @@ pub struct Candidate {
     pub background: Option<f64>,
 }
 
-/// Chooses the sampling stars of science.md 5.2 among `candidates`: unflagged (no
+/// Chooses the sampling stars of docs/method/epsf.md#builder among `candidates`: unflagged (no
 /// `flags::UNUSABLE` bit), peak above `min_peak_sigma` sigma_bg, R_E + margin from every edge,
 /// and no other candidate with a peak above 1 % of theirs within R_E. Returns the stars and
 /// the candidates' local backgrounds (index-aligned, None where the annulus is empty).

@@ -1,4 +1,4 @@
-//! Acceptance on seeded frames: science.md 11 items 3 (set 1 E and T against the table of 6.2,
+//! Acceptance on seeded frames: docs/method/bounds.md#set-1-reference-figures (set 1 E and T against the table there,
 //! G/T ratio and the bound), 7 (no T drift for the asymmetric set-4 stand-in) and 8 (set 5,
 //! spatially variable PSF, before and after a 30-constant mapping).
 
@@ -130,7 +130,7 @@ fn tolerance(n: usize) -> f64 {
 #[test]
 fn item3_set1_table_e_and_t() {
     let f_top = 60000.0 / PixelGaussian::new(3.0).value(0.0, 0.0);
-    // (sigma_B, F, R_f / sigma, E 1/M, E 1/V) from science.md 6.2.
+    // (sigma_B, F, R_f / sigma, E 1/M, E 1/V) from docs/method/bounds.md#set-1-reference-figures.
     let table = [
         (1.0, 1e4, 2.5, 0.0403, 0.0339),
         (1.0, 1e5, 2.5, 0.01170, 0.01057),
@@ -269,7 +269,7 @@ fn item7_set4_t_and_e_do_not_drift() {
 }
 
 /// Least-squares mapping of measured onto true x with the 15 terms of order <= 4 in normalised
-/// coordinates (the x half of the 30-constant model of science.md 8.2); returns the residuals.
+/// coordinates (the x half of the 30-constant model of docs/method/plate.md#polynomial-orders); returns the residuals.
 fn poly_residuals(meas: &[(f64, f64)], true_x: &[f64], half: f64, centre: (f64, f64)) -> Vec<f64> {
     let terms: Vec<(i32, i32)> = (0..=4)
         .flat_map(|d| (0..=d).map(move |q| (d - q, q)))

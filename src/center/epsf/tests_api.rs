@@ -47,7 +47,7 @@ fn params_from_toml_with_defaults_and_clear_errors() {
 
 /// The peer baseline on stamps: 225 Gaussian stars (sigma 3 px, F = 1e5) on a Poisson sky of
 /// 1000 with read noise 10; the ePSF is built from those same stars by `run_frame`.
-/// std(x - x_true) must be within 5 % of the Cramer-Rao bound (science.md 6.1, V = F psi + sky
+/// std(x - x_true) must be within 5 % of the Cramer-Rao bound (docs/method/bounds.md#cramer-rao-bound, V = F psi + sky
 /// + read^2, B fixed).
 #[test]
 fn peer_baseline_run_frame_reaches_the_bound() {

@@ -1,4 +1,4 @@
-//! Builder acceptance on seeded stamps: science.md 11 item 5 (std(E)/std(T) <= 1.05 with the
+//! Builder acceptance on seeded stamps: docs/method/epsf.md#acceptance (std(E)/std(T) <= 1.05 with the
 //! default kernel rule and 15 ovs sampling stars; a 5 x 5 kernel must fail the bound).
 
 use super::build::{BuildParams, SamplingStar, build};
@@ -10,7 +10,7 @@ use crate::simulate::profile::PixelGaussian;
 use rand::RngExt;
 use std::sync::Arc;
 
-/// A sampling frame of `count` stars with peaks log-uniform in [2000, 50000] (science.md 3.1),
+/// A sampling frame of `count` stars with peaks log-uniform in [2000, 50000] (docs/method/simulation.md#frame-layout),
 /// and the sampling-star list with centroid starts and annulus backgrounds.
 #[allow(clippy::too_many_arguments)]
 pub fn sampling_frame(

@@ -1,5 +1,5 @@
 //! Seeded synthetic stamps for the ePSF tests: B0 + Poisson(F psi) + Normal(0, sigma_B^2),
-//! Moffat profiles integrated over pixels, and the Cramer-Rao bound of science.md 6.1.
+//! Moffat profiles integrated over pixels, and the Cramer-Rao bound of docs/method/bounds.md#cramer-rao-bound.
 #![allow(dead_code)]
 
 use crate::image::Image;

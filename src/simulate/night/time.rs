@@ -1,4 +1,4 @@
-//! Observation times: ISO dates to the Julian epoch in TT (science.md 7).
+//! Observation times: ISO dates to the Julian epoch in TT (docs/method/catalogue.md).
 
 use chrono::{NaiveDateTime, TimeDelta};
 
