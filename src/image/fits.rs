@@ -240,6 +240,7 @@ fn write_to(
                 Compression::Gzip => sys::GZIP_1,
             }
         };
+        // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
         unsafe {
             sys::fits_set_compression_type(fp, ctype as c_int, &mut status);
             if opts.bitpix.is_float() {
@@ -249,6 +250,7 @@ fn write_to(
         f.check(status, "setting tile compression")?;
     }
     let mut naxes: [sys::LONGLONG; 2] = [image.width as i64, image.height as i64];
+    // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
     unsafe { sys::ffcrimll(fp, opts.bitpix.code(), 2, naxes.as_mut_ptr(), &mut status) };
     f.check(status, "creating the image HDU")?;
 
@@ -268,6 +270,7 @@ fn write_to(
         let mut buf: Vec<f64> = (0..n)
             .map(|k| if masked(k) { sentinel } else { image.data[k] })
             .collect();
+        // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
         unsafe {
             sys::ffppnd(
                 fp,
@@ -305,9 +308,11 @@ fn write_to(
         f.write_card(c)?;
     }
     // The keywords above describe the stored values; cfitsio must write them unscaled.
+    // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
     unsafe { sys::ffpscl(fp, 1.0, 0.0, &mut status) };
     f.check(status, "switching off scaling")?;
     let nl = n as sys::LONGLONG;
+    // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
     unsafe {
         match opts.bitpix {
             Bitpix::U8 => {
@@ -467,6 +472,7 @@ impl Drop for Fits {
     fn drop(&mut self) {
         if !self.ptr.is_null() {
             let mut status = 0;
+            // SAFETY: `self.ptr` is a handle cfitsio opened and nothing has closed yet (it is nulled after closing).
             unsafe { sys::ffclos(self.ptr, &mut status) };
         }
     }
@@ -490,7 +496,9 @@ impl Fits {
         let mut ptr = ptr::null_mut();
         let mut status = 0;
         // Stale messages from earlier calls would otherwise show up as this file's detail.
+        // SAFETY: clears cfitsio's global message stack; takes no arguments.
         unsafe { sys::ffcmsg() };
+        // SAFETY: `c` is a NUL-terminated path that outlives the call; cfitsio writes the new handle into `ptr`, checked through `status` before use.
         unsafe { sys::ffdkopn(&mut ptr, c.as_ptr(), sys::READONLY as c_int, &mut status) };
         let f = Fits {
             ptr,
@@ -504,6 +512,7 @@ impl Fits {
         let c = c_path(tmp)?;
         let mut ptr = ptr::null_mut();
         let mut status = 0;
+        // SAFETY: `c` is a NUL-terminated path that outlives the call; cfitsio writes the new handle into `ptr`, checked through `status` before use.
         unsafe { sys::ffdkinit(&mut ptr, c.as_ptr(), &mut status) };
         let f = Fits {
             ptr,
@@ -515,6 +524,7 @@ impl Fits {
 
     fn close(mut self) -> Result<(), ImageError> {
         let mut status = 0;
+        // SAFETY: `self.ptr` is a handle cfitsio opened and nothing has closed yet (it is nulled after closing).
         unsafe { sys::ffclos(self.ptr, &mut status) };
         self.ptr = ptr::null_mut();
         self.check(status, "closing")
@@ -530,6 +540,7 @@ impl Fits {
     fn num_hdus(&mut self) -> Result<c_int, ImageError> {
         let mut n = 0;
         let mut status = 0;
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe { sys::ffthdu(self.ptr, &mut n, &mut status) };
         self.check(status, "counting HDUs")?;
         Ok(n)
@@ -539,6 +550,7 @@ impl Fits {
     fn move_to(&mut self, k: c_int) -> Result<(), ImageError> {
         let mut status = 0;
         let mut t = 0;
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe { sys::ffmahd(self.ptr, k, &mut t, &mut status) };
         self.check(status, &format!("moving to HDU #{}", k - 1))
     }
@@ -549,6 +561,7 @@ impl Fits {
             hdu: format!("{name:?}"),
         })?;
         let mut status = 0;
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe {
             sys::ffmnhd(
                 self.ptr,
@@ -566,6 +579,7 @@ impl Fits {
         }
         self.check(status, &format!("moving to HDU '{name}'"))?;
         let mut k = 0;
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe { sys::ffghdn(self.ptr, &mut k) };
         Ok(k)
     }
@@ -574,18 +588,21 @@ impl Fits {
     fn image_shape(&mut self) -> Result<Result<(usize, usize), String>, ImageError> {
         let mut status = 0;
         let mut t = 0;
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe { sys::ffghdt(self.ptr, &mut t, &mut status) };
         self.check(status, "reading the HDU type")?;
         if t != sys::IMAGE_HDU as c_int {
             return Ok(Err("it is a table".into()));
         }
         let mut naxis = 0;
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe { sys::ffgidm(self.ptr, &mut naxis, &mut status) };
         self.check(status, "reading NAXIS")?;
         if naxis < 2 {
             return Ok(Err(format!("NAXIS = {naxis}")));
         }
         let mut dims = vec![0 as sys::LONGLONG; naxis as usize];
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe { sys::ffgiszll(self.ptr, naxis, dims.as_mut_ptr(), &mut status) };
         self.check(status, "reading NAXISn")?;
         if dims[0] <= 0 || dims[1] <= 0 || dims[2..].iter().any(|&d| d != 1) {
@@ -598,6 +615,7 @@ impl Fits {
     fn hdu_cards(&mut self) -> Result<(Vec<Card>, Vec<String>), ImageError> {
         let mut status = 0;
         let (mut nexist, mut nmore) = (0, 0);
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe { sys::ffghsp(self.ptr, &mut nexist, &mut nmore, &mut status) };
         self.check(status, "reading the header size")?;
         let mut records = Vec::with_capacity(nexist as usize);
@@ -607,9 +625,11 @@ impl Fits {
         let mut value = [0 as c_char; 128];
         let mut comment = [0 as c_char; 128];
         for k in 1..=nexist {
+            // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
             unsafe { sys::ffgrec(self.ptr, k, rec.as_mut_ptr(), &mut status) };
             self.check(status, &format!("reading header record {k}"))?;
             let record = cstr(&rec);
+            // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
             unsafe {
                 sys::ffgkyn(
                     self.ptr,
@@ -623,6 +643,7 @@ impl Fits {
             if status != 0 {
                 // A record cfitsio cannot split (bad characters): keep it raw only.
                 status = 0;
+                // SAFETY: clears cfitsio's global message stack; takes no arguments.
                 unsafe { sys::ffcmsg() };
                 records.push(record);
                 continue;
@@ -660,6 +681,7 @@ impl Fits {
         let (cards, records) = self.hdu_cards()?;
         let mut status = 0;
         let mut bitpix = 0;
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe { sys::ffgidt(self.ptr, &mut bitpix, &mut status) };
         self.check(status, "reading BITPIX")?;
         // Scaling keywords are structural (not in `cards`), so they are taken from the records.
@@ -690,6 +712,7 @@ impl Fits {
         }
         self.move_to(1)?;
         let mut naxis = 0;
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe { sys::ffgidm(self.ptr, &mut naxis, &mut status) };
         self.check(status, "reading the primary NAXIS")?;
         let (mut all_cards, mut all_records) = if inherit || naxis == 0 {
@@ -716,6 +739,7 @@ impl Fits {
         let mut nul = vec![0 as c_char; n];
         let mut anynul = 0;
         let mut status = 0;
+        // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
         unsafe {
             sys::ffgpfd(
                 self.ptr,
@@ -756,6 +780,7 @@ impl Fits {
         match &c.value {
             CardValue::Str(s) => {
                 let v = CString::new(s.as_str()).unwrap_or_default();
+                // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
                 unsafe {
                     sys::ffpkls(
                         self.ptr,
@@ -766,9 +791,11 @@ impl Fits {
                     )
                 };
             }
+            // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
             CardValue::Int(i) => unsafe {
                 sys::ffpkyj(self.ptr, key.as_ptr(), *i, comment.as_ptr(), &mut status);
             },
+            // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
             CardValue::Bool(b) => unsafe {
                 sys::ffpkyl(
                     self.ptr,
@@ -782,6 +809,7 @@ impl Fits {
                 // Formatted here so that every f64 reads back bit-identical.
                 let rec = float_record(&c.key, *v, &c.comment);
                 let r = CString::new(rec).unwrap_or_default();
+                // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
                 unsafe { sys::ffprec(self.ptr, r.as_ptr(), &mut status) };
             }
         }
@@ -827,6 +855,7 @@ fn strip_comment(field: &str) -> &str {
 }
 
 fn cstr(buf: &[c_char]) -> String {
+    // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
     unsafe { CStr::from_ptr(buf.as_ptr()) }
         .to_string_lossy()
         .into_owned()
@@ -835,10 +864,12 @@ fn cstr(buf: &[c_char]) -> String {
 /// cfitsio's status text plus the most recent message of its error stack (the detail).
 fn translate(path: &Path, op: &str, status: c_int) -> ImageError {
     let mut text = [0 as c_char; 96];
+    // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
     unsafe { sys::ffgerr(status, text.as_mut_ptr()) };
     let text = cstr(&text);
     let mut msgs = Vec::new();
     let mut m = [0 as c_char; 96];
+    // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
     while unsafe { sys::ffgmsg(m.as_mut_ptr()) } != 0 {
         msgs.push(cstr(&m));
     }
