@@ -98,6 +98,18 @@ pub enum Resolved {
     Paper(Box<PaperConfig>),
 }
 
+/// Copies every override that is given onto the field of the same name.
+macro_rules! set {
+    ($from:expr => $to:expr; $($f:ident),* $(,)?) => {
+        $( if let Some(v) = &$from.$f { $to.$f = v.clone(); } )*
+    };
+}
+
+/// `(key, given)` for each named override, for `Params::reject`.
+macro_rules! given {
+    ($from:expr; $($f:ident),* $(,)?) => { [$((stringify!($f), $from.$f.is_some())),*] };
+}
+
 fn range(key: &str, v: &[f64]) -> Result<[f64; 2], Error> {
     match v {
         [a] => Ok([*a, *a]),
@@ -257,59 +269,17 @@ impl Params {
     }
 
     fn resolve_night(&self, mut c: NightConfig) -> Result<NightConfig, Error> {
-        self.reject(&[
-            ("sigma_b", self.sigma_b.is_some()),
-            ("grid", self.grid.is_some()),
-            ("pedestal_adu", self.pedestal_adu.is_some()),
-            ("sky_noise", self.sky_noise.is_some()),
-            ("noise_free", self.noise_free.is_some()),
-            ("clip_65535", self.clip_65535.is_some()),
-            ("frames_per_level", self.frames_per_level.is_some()),
-            ("r_f_sigma", self.r_f_sigma.is_some()),
-            ("levels", self.levels.is_some()),
-            ("sampling_frames", self.sampling_frames.is_some()),
-            ("ovs", self.ovs.is_some()),
-            ("profile", self.profile.is_some()),
-        ])?;
-        macro_rules! set {
-            ($($f:ident),*) => { $( if let Some(v) = &self.$f { c.$f = v.clone(); } )* };
-        }
-        set!(
-            seed,
-            width,
-            height,
-            quantise,
-            frames,
-            object,
-            telescop,
-            observatory,
-            scale_arcsec_per_px,
-            rotation_deg,
-            parity,
-            distortion_px,
-            ra_deg,
-            dec_deg,
-            dither_arcsec,
-            pointing_error_arcsec,
-            date,
-            exptime_s,
-            cadence_s,
-            ellipticity_max,
-            psf_variation,
-            sky_adu,
-            bias_adu,
-            gain,
-            read_noise_e,
-            saturation_adu,
-            zeropoint_g,
-            transparency_rms,
-            image_motion_mas,
-            image_motion_corr_arcsec,
-            image_motion_modes,
-            cosmic_rays,
-            hot_pixels,
-            catalog_ref_epoch,
-            render_floor_adu
+        self.reject(&given!(self;
+            sigma_b, grid, pedestal_adu, sky_noise, noise_free, clip_65535, frames_per_level,
+            r_f_sigma, levels, sampling_frames, ovs, profile
+        ))?;
+        set!(self => c;
+            seed, width, height, quantise, frames, object, telescop, observatory,
+            scale_arcsec_per_px, rotation_deg, parity, distortion_px, ra_deg, dec_deg,
+            dither_arcsec, pointing_error_arcsec, date, exptime_s, cadence_s, ellipticity_max,
+            psf_variation, sky_adu, bias_adu, gain, read_noise_e, saturation_adu, zeropoint_g,
+            transparency_rms, image_motion_mas, image_motion_corr_arcsec, image_motion_modes,
+            cosmic_rays, hot_pixels, catalog_ref_epoch, render_floor_adu
         );
         if let Some(v) = &self.fwhm_px {
             c.fwhm_px = range("fwhm_px", v)?;
@@ -320,21 +290,9 @@ impl Params {
         if self.catalog.is_some() {
             c.catalog = self.catalog.clone();
         }
-        if let Some(v) = self.n_stars {
-            c.cluster.n_stars = v;
-        }
-        if let Some(v) = self.member_fraction {
-            c.cluster.member_fraction = v;
-        }
-        if let Some(v) = self.cluster_radius_arcmin {
-            c.cluster.cluster_radius_arcmin = v;
-        }
-        if let Some(v) = self.cluster_pm_mas_yr {
-            c.cluster.cluster_pm_mas_yr = v;
-        }
-        if let Some(v) = self.g_range {
-            c.cluster.g_range = v;
-        }
+        set!(self => c.cluster;
+            n_stars, member_fraction, cluster_radius_arcmin, cluster_pm_mas_yr, g_range
+        );
         if let Some(std) = self.background_std_adu {
             if self.sky_adu.is_some() {
                 return Err(Error::Param {
@@ -380,74 +338,21 @@ impl Params {
     }
 
     fn resolve_paper(&self, set: u8) -> Result<PaperConfig, Error> {
-        self.reject(&[
-            ("frames", self.frames.is_some()),
-            ("object", self.object.is_some()),
-            ("telescop", self.telescop.is_some()),
-            ("observatory", self.observatory.is_some()),
-            ("scale_arcsec_per_px", self.scale_arcsec_per_px.is_some()),
-            ("rotation_deg", self.rotation_deg.is_some()),
-            ("parity", self.parity.is_some()),
-            ("distortion_px", self.distortion_px.is_some()),
-            ("ra_deg", self.ra_deg.is_some()),
-            ("dec_deg", self.dec_deg.is_some()),
-            ("dither_arcsec", self.dither_arcsec.is_some()),
-            (
-                "pointing_error_arcsec",
-                self.pointing_error_arcsec.is_some(),
-            ),
-            ("date", self.date.is_some()),
-            ("exptime_s", self.exptime_s.is_some()),
-            ("cadence_s", self.cadence_s.is_some()),
-            ("beta", self.beta.is_some()),
-            ("ellipticity_max", self.ellipticity_max.is_some()),
-            ("psf_variation", self.psf_variation.is_some()),
-            ("sky_adu", self.sky_adu.is_some()),
-            ("background_std_adu", self.background_std_adu.is_some()),
-            ("bias_adu", self.bias_adu.is_some()),
-            ("gain", self.gain.is_some()),
-            ("read_noise_e", self.read_noise_e.is_some()),
-            ("saturation_adu", self.saturation_adu.is_some()),
-            ("zeropoint_g", self.zeropoint_g.is_some()),
-            ("transparency_rms", self.transparency_rms.is_some()),
-            ("image_motion_mas", self.image_motion_mas.is_some()),
-            (
-                "image_motion_corr_arcsec",
-                self.image_motion_corr_arcsec.is_some(),
-            ),
-            ("image_motion_modes", self.image_motion_modes.is_some()),
-            ("cosmic_rays", self.cosmic_rays.is_some()),
-            ("hot_pixels", self.hot_pixels.is_some()),
-            ("catalog", self.catalog.is_some()),
-            ("n_stars", self.n_stars.is_some()),
-            ("member_fraction", self.member_fraction.is_some()),
-            (
-                "cluster_radius_arcmin",
-                self.cluster_radius_arcmin.is_some(),
-            ),
-            ("cluster_pm_mas_yr", self.cluster_pm_mas_yr.is_some()),
-            ("g_range", self.g_range.is_some()),
-            ("catalog_ref_epoch", self.catalog_ref_epoch.is_some()),
-            ("render_floor_adu", self.render_floor_adu.is_some()),
-        ])?;
+        self.reject(&given!(self;
+            frames, object, telescop, observatory, scale_arcsec_per_px, rotation_deg, parity,
+            distortion_px, ra_deg, dec_deg, dither_arcsec, pointing_error_arcsec, date,
+            exptime_s, cadence_s, beta, ellipticity_max, psf_variation, sky_adu,
+            background_std_adu, bias_adu, gain, read_noise_e, saturation_adu, zeropoint_g,
+            transparency_rms, image_motion_mas, image_motion_corr_arcsec, image_motion_modes,
+            cosmic_rays, hot_pixels, catalog, n_stars, member_fraction, cluster_radius_arcmin,
+            cluster_pm_mas_yr, g_range, catalog_ref_epoch, render_floor_adu
+        ))?;
         let width = self.width.unwrap_or(2048);
         let height = self.height.unwrap_or(2048);
         let mut c = PaperConfig::preset(set, width, height)?;
-        macro_rules! set {
-            ($($f:ident),*) => { $( if let Some(v) = &self.$f { c.$f = v.clone(); } )* };
-        }
-        set!(
-            seed,
-            quantise,
-            sigma_b,
-            grid,
-            pedestal_adu,
-            sky_noise,
-            noise_free,
-            clip_65535,
-            frames_per_level,
-            r_f_sigma,
-            sampling_frames
+        set!(self => c;
+            seed, quantise, sigma_b, grid, pedestal_adu, sky_noise, noise_free, clip_65535,
+            frames_per_level, r_f_sigma, sampling_frames
         );
         if self.levels.is_some() {
             c.levels = self.levels.clone();
