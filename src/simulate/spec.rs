@@ -68,40 +68,16 @@ impl ProfileSpec {
     /// The profile as a field over the frame (constant unless `Fiducial`).
     pub fn build(&self) -> Result<Arc<dyn PsfField>, Error> {
         match self {
-            ProfileSpec::Fiducial {
-                width,
-                height,
-                nx,
-                ny,
-                tables,
-            } => {
-                if *nx == 0 || *ny == 0 || tables.len() != nx * ny || *width == 0 || *height == 0 {
-                    return Err(self.err(format!(
-                        "fiducial field needs nx*ny = {} tables on a non-empty frame, got {}",
-                        nx * ny,
-                        tables.len()
-                    )));
-                }
+            ProfileSpec::Fiducial { tables, .. } => {
+                let [w, h, nx, ny] = self.checked_grid()?;
                 let t = tables
                     .iter()
                     .map(|s| s.build_epsf())
                     .collect::<Result<Vec<_>, _>>()?;
-                Ok(Arc::new(FiducialField::new(*width, *height, *nx, *ny, t)))
+                Ok(Arc::new(FiducialField::new(w, h, nx, ny, t)))
             }
-            ProfileSpec::ShapeField {
-                width,
-                height,
-                nx,
-                ny,
-                shapes,
-            } => {
-                if *nx == 0 || *ny == 0 || shapes.len() != nx * ny || *width == 0 || *height == 0 {
-                    return Err(self.err(format!(
-                        "shape field needs nx*ny = {} shapes on a non-empty frame, got {}",
-                        nx * ny,
-                        shapes.len()
-                    )));
-                }
+            ProfileSpec::ShapeField { shapes, .. } => {
+                let [w, h, nx, ny] = self.checked_grid()?;
                 for sh in shapes {
                     if sh.trunc_px.is_some() {
                         return Err(self.err("shape-field Moffats are untruncated".into()));
@@ -109,15 +85,59 @@ impl ProfileSpec {
                     sh.check().map_err(|m| self.err(m))?;
                 }
                 Ok(Arc::new(MoffatShapeField::new(
-                    *width,
-                    *height,
-                    *nx,
-                    *ny,
+                    w,
+                    h,
+                    nx,
+                    ny,
                     shapes.clone(),
                 )))
             }
             _ => Ok(Arc::new(Constant(self.build_epsf()?))),
         }
+    }
+
+    /// A field's frame size and grid, [width, height, nx, ny]; `None` for a single profile.
+    fn grid(&self) -> Option<[usize; 4]> {
+        match *self {
+            ProfileSpec::Fiducial {
+                width,
+                height,
+                nx,
+                ny,
+                ..
+            }
+            | ProfileSpec::ShapeField {
+                width,
+                height,
+                nx,
+                ny,
+                ..
+            } => Some([width, height, nx, ny]),
+            _ => None,
+        }
+    }
+
+    /// A field's grid, provided it holds nx * ny profiles on a non-empty frame.
+    fn checked_grid(&self) -> Result<[usize; 4], Error> {
+        let (what, items, n) = match self {
+            ProfileSpec::Fiducial { tables, .. } => ("fiducial field", "tables", tables.len()),
+            ProfileSpec::ShapeField { shapes, .. } => ("shape field", "shapes", shapes.len()),
+            _ => ("field", "profiles", 0),
+        };
+        let [w, h, nx, ny] = self.grid().unwrap_or_default();
+        if nx == 0 || ny == 0 || n != nx * ny || w == 0 || h == 0 {
+            return Err(self.err(format!(
+                "{what} needs nx*ny = {} {items} on a non-empty frame, got {n}",
+                nx * ny
+            )));
+        }
+        Ok([w, h, nx, ny])
+    }
+
+    /// Writes a field's opening `name(w=..,h=..,nx=..,ny=..`; its profiles follow.
+    fn write_grid(&self, f: &mut fmt::Formatter<'_>, name: &str) -> fmt::Result {
+        let [w, h, nx, ny] = self.grid().unwrap_or_default();
+        write!(f, "{name}(w={w},h={h},nx={nx},ny={ny}")
     }
 
     /// The profile as one ePSF; an error for a spatially variable field.
@@ -173,12 +193,11 @@ impl ProfileSpec {
 
     /// sigma_P (docs/method/simulation.md#profiles) of the profile; of the central fiducial for a field.
     pub fn sigma_p(&self) -> Result<f64, Error> {
-        let psf = match self {
-            ProfileSpec::Fiducial { width, height, .. }
-            | ProfileSpec::ShapeField { width, height, .. } => self
+        let psf = match self.grid() {
+            Some([w, h, ..]) => self
                 .build()?
-                .at((*width as f64 - 1.0) / 2.0, (*height as f64 - 1.0) / 2.0),
-            _ => self.build_epsf()?,
+                .at((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0),
+            None => self.build_epsf()?,
         };
         Ok(super::profile::sigma_p(psf.as_ref(), self.fwhm_px()))
     }
@@ -254,27 +273,15 @@ impl fmt::Display for ProfileSpec {
                 }
                 f.write_str(")")
             }
-            ProfileSpec::Fiducial {
-                width,
-                height,
-                nx,
-                ny,
-                tables,
-            } => {
-                write!(f, "fid(w={width},h={height},nx={nx},ny={ny}")?;
+            ProfileSpec::Fiducial { tables, .. } => {
+                self.write_grid(f, "fid")?;
                 for t in tables {
                     write!(f, ",{t}")?;
                 }
                 f.write_str(")")
             }
-            ProfileSpec::ShapeField {
-                width,
-                height,
-                nx,
-                ny,
-                shapes,
-            } => {
-                write!(f, "sfid(w={width},h={height},nx={nx},ny={ny}")?;
+            ProfileSpec::ShapeField { shapes, .. } => {
+                self.write_grid(f, "sfid")?;
                 for s in shapes {
                     write!(f, ",{}", ProfileSpec::Moffat(*s))?;
                 }
@@ -380,6 +387,15 @@ impl Node {
         }
     }
 
+    /// A field's `w`, `h`, `nx` and `ny`, in that order.
+    fn grid_keys(&mut self) -> Result<[usize; 4], String> {
+        let mut g = [0; 4];
+        for (v, key) in g.iter_mut().zip(["w", "h", "nx", "ny"]) {
+            *v = Self::count(self.need(key)?, key)?;
+        }
+        Ok(g)
+    }
+
     fn count(v: f64, key: &str) -> Result<usize, String> {
         if v >= 0.0 && v.fract() == 0.0 && v < 1e9 {
             Ok(v as usize)
@@ -423,29 +439,35 @@ impl Node {
                 }
                 ProfileSpec::Mixture { parts }
             }
-            "fid" => ProfileSpec::Fiducial {
-                width: Self::count(self.need("w")?, "w")?,
-                height: Self::count(self.need("h")?, "h")?,
-                nx: Self::count(self.need("nx")?, "nx")?,
-                ny: Self::count(self.need("ny")?, "ny")?,
-                tables: std::mem::take(&mut self.children)
-                    .into_iter()
-                    .map(Node::into_spec)
-                    .collect::<Result<_, _>>()?,
-            },
-            "sfid" => ProfileSpec::ShapeField {
-                width: Self::count(self.need("w")?, "w")?,
-                height: Self::count(self.need("h")?, "h")?,
-                nx: Self::count(self.need("nx")?, "nx")?,
-                ny: Self::count(self.need("ny")?, "ny")?,
-                shapes: std::mem::take(&mut self.children)
-                    .into_iter()
-                    .map(|c| match c.into_spec()? {
-                        ProfileSpec::Moffat(s) => Ok(s),
-                        other => Err(format!("sfid() holds moffat() shapes, not {other}")),
-                    })
-                    .collect::<Result<_, String>>()?,
-            },
+            "fid" => {
+                let [width, height, nx, ny] = self.grid_keys()?;
+                ProfileSpec::Fiducial {
+                    width,
+                    height,
+                    nx,
+                    ny,
+                    tables: std::mem::take(&mut self.children)
+                        .into_iter()
+                        .map(Node::into_spec)
+                        .collect::<Result<_, _>>()?,
+                }
+            }
+            "sfid" => {
+                let [width, height, nx, ny] = self.grid_keys()?;
+                ProfileSpec::ShapeField {
+                    width,
+                    height,
+                    nx,
+                    ny,
+                    shapes: std::mem::take(&mut self.children)
+                        .into_iter()
+                        .map(|c| match c.into_spec()? {
+                            ProfileSpec::Moffat(s) => Ok(s),
+                            other => Err(format!("sfid() holds moffat() shapes, not {other}")),
+                        })
+                        .collect::<Result<_, String>>()?,
+                }
+            }
             other => return Err(format!("unknown profile {other}()")),
         };
         self.finish()?;
