@@ -471,111 +471,97 @@ fn malformed_files_name_the_file_row_and_column() {
     let dir = tempfile::tempdir().unwrap();
     let head = "source_id,ref_epoch,ra,dec,pmra,pmdec,phot_g_mean_mag\n";
     let good = "1,2016.0,10.0,20.0,1.0,2.0,15.0\n";
-    // Row 3 has a field too few.
-    let p = write(
-        dir.path(),
-        "short_row.csv",
-        &format!("{head}{good}{good}2,2016.0,10.0,20.0,1.0,2.0\n"),
-    );
-    let msg = read(&p, &Params::default()).unwrap_err().to_string();
-    assert!(
-        msg.contains("short_row.csv") && msg.contains("line 4") && msg.contains("data row 3"),
-        "{msg}"
-    );
-    // A non-number in pmdec on data row 2.
-    let p = write(
-        dir.path(),
-        "bad_value.csv",
-        &format!("{head}{good}3,2016.0,10.0,20.0,1.0,abc,15.0\n"),
-    );
-    let msg = read(&p, &Params::default()).unwrap_err().to_string();
-    assert!(
-        msg.contains("bad_value.csv")
-            && msg.contains("data row 2")
-            && msg.contains("'pmdec'")
-            && msg.contains("abc"),
-        "{msg}"
-    );
-    // A null position.
-    let p = write(
-        dir.path(),
-        "null_ra.csv",
-        &format!("{head}4,2016.0,,20.0,1.0,2.0,15.0\n"),
-    );
-    let msg = read(&p, &Params::default()).unwrap_err().to_string();
-    assert!(
-        msg.contains("null_ra.csv") && msg.contains("data row 1") && msg.contains("'ra'"),
-        "{msg}"
-    );
-    // A missing required column.
-    let p = write(dir.path(), "no_dec.csv", "source_id,ra\n1,2\n");
-    let msg = read(&p, &Params::default()).unwrap_err().to_string();
-    assert!(msg.contains("no_dec.csv") && msg.contains("dec"), "{msg}");
-    // ECSV: a header row that does not repeat the declared columns, and a float source_id.
     let ecsv = "# %ECSV 1.0\n# ---\n# delimiter: ','\n# datatype:\n# - {name: source_id, datatype: int64}\n\
                 # - {name: ra, unit: deg, datatype: float64}\n# - {name: dec, unit: deg, datatype: float64}\n\
                 # - {name: ref_epoch, unit: yr, datatype: float64}\n";
-    let p = write(
-        dir.path(),
-        "h.ecsv",
-        &format!("{ecsv}source_id,ra,decl,ref_epoch\n1,2,3,2016\n"),
-    );
-    let msg = read(&p, &all_rows()).unwrap_err().to_string();
-    assert!(msg.contains("h.ecsv") && msg.contains("line 9"), "{msg}");
-    let p = write(
-        dir.path(),
-        "r.ecsv",
-        &format!("{ecsv}source_id,ra,dec,ref_epoch\n1,2,3,2016\n1,2,x,2016\n"),
-    );
-    let msg = read(&p, &all_rows()).unwrap_err().to_string();
-    assert!(
-        msg.contains("r.ecsv") && msg.contains("line 11 (data row 2)") && msg.contains("'dec'"),
-        "{msg}"
-    );
-    let p = write(
-        dir.path(),
-        "f.ecsv",
-        &format!(
-            "{}source_id,ra,dec,ref_epoch\n",
-            ecsv.replace("source_id, datatype: int64", "source_id, datatype: float64")
-        ),
-    );
-    let msg = read(&p, &all_rows()).unwrap_err().to_string();
-    assert!(
-        msg.contains("f.ecsv") && msg.contains("floating point"),
-        "{msg}"
-    );
-    // A unit that is not what the column should hold.
-    let p = write(
-        dir.path(),
-        "u.ecsv",
-        &format!(
-            "{}source_id,ra,dec,ref_epoch\n",
-            ecsv.replace("name: ra, unit: deg", "name: ra, unit: h")
-        ),
-    );
-    let msg = read(&p, &all_rows()).unwrap_err().to_string();
-    assert!(msg.contains("u.ecsv") && msg.contains("unit 'h'"), "{msg}");
-    // VOTable TABLEDATA with a missing TD in row 2.
     let vot = "<VOTABLE><RESOURCE><TABLE><FIELD name=\"source_id\" datatype=\"long\"/>\
                <FIELD name=\"ra\" datatype=\"double\"/><FIELD name=\"dec\" datatype=\"double\"/>\
                <FIELD name=\"ref_epoch\" datatype=\"double\"/><DATA><TABLEDATA>\n\
                <TR><TD>1</TD><TD>2</TD><TD>3</TD><TD>2016</TD></TR>\n\
                <TR><TD>1</TD><TD>2</TD><TD>2016</TD></TR>\n</TABLEDATA></DATA></TABLE></RESOURCE></VOTABLE>";
-    let p = write(dir.path(), "t.vot", vot);
-    let msg = read(&p, &all_rows()).unwrap_err().to_string();
-    assert!(
-        msg.contains("t.vot")
-            && msg.contains("TABLEDATA row 2 (line 3)")
-            && msg.contains("3 TD cells"),
-        "{msg}"
-    );
-    // Not a FITS file, but named like one.
-    let p = write(dir.path(), "x.fits", "hello");
-    let msg = read(&p, &all_rows()).unwrap_err().to_string();
-    assert!(msg.contains("x.fits"), "{msg}");
+    let (strict, all) = (Params::default(), all_rows());
+    // (file, content, params, what the message must name besides the file)
+    let cases: [(&str, String, &Params, &[&str]); 10] = [
+        // Row 3 has a field too few.
+        (
+            "short_row.csv",
+            format!("{head}{good}{good}2,2016.0,10.0,20.0,1.0,2.0\n"),
+            &strict,
+            &["line 4", "data row 3"],
+        ),
+        // A non-number in pmdec on data row 2.
+        (
+            "bad_value.csv",
+            format!("{head}{good}3,2016.0,10.0,20.0,1.0,abc,15.0\n"),
+            &strict,
+            &["data row 2", "'pmdec'", "abc"],
+        ),
+        // A null position.
+        (
+            "null_ra.csv",
+            format!("{head}4,2016.0,,20.0,1.0,2.0,15.0\n"),
+            &strict,
+            &["data row 1", "'ra'"],
+        ),
+        // A missing required column.
+        (
+            "no_dec.csv",
+            "source_id,ra\n1,2\n".into(),
+            &strict,
+            &["dec"],
+        ),
+        // ECSV: a header row that does not repeat the declared columns.
+        (
+            "h.ecsv",
+            format!("{ecsv}source_id,ra,decl,ref_epoch\n1,2,3,2016\n"),
+            &all,
+            &["line 9"],
+        ),
+        (
+            "r.ecsv",
+            format!("{ecsv}source_id,ra,dec,ref_epoch\n1,2,3,2016\n1,2,x,2016\n"),
+            &all,
+            &["line 11 (data row 2)", "'dec'"],
+        ),
+        // A float source_id.
+        (
+            "f.ecsv",
+            format!(
+                "{}source_id,ra,dec,ref_epoch\n",
+                ecsv.replace("source_id, datatype: int64", "source_id, datatype: float64")
+            ),
+            &all,
+            &["floating point"],
+        ),
+        // A unit that is not what the column should hold.
+        (
+            "u.ecsv",
+            format!(
+                "{}source_id,ra,dec,ref_epoch\n",
+                ecsv.replace("name: ra, unit: deg", "name: ra, unit: h")
+            ),
+            &all,
+            &["unit 'h'"],
+        ),
+        // VOTable TABLEDATA with a missing TD in row 2.
+        (
+            "t.vot",
+            vot.into(),
+            &all,
+            &["TABLEDATA row 2 (line 3)", "3 TD cells"],
+        ),
+        // Not a FITS file, but named like one.
+        ("x.fits", "hello".into(), &all, &[]),
+    ];
+    for (name, text, params, parts) in cases {
+        let p = write(dir.path(), name, &text);
+        let msg = read(&p, params).unwrap_err().to_string();
+        for part in [name].iter().chain(parts) {
+            assert!(msg.contains(part), "{name}: no '{part}' in {msg}");
+        }
+    }
     // A missing file.
-    let msg = read(&dir.path().join("absent.csv"), &all_rows())
+    let msg = read(&dir.path().join("absent.csv"), &all)
         .unwrap_err()
         .to_string();
     assert!(msg.contains("absent.csv"), "{msg}");
