@@ -1,11 +1,11 @@
 //! docs/method/centering.md#moffat-and-asymmetric-profiles: the Moffat beta = 1.2 pixel-phase bias, set 2 at sigma_P = 3,
 //! and the flux-dependent offset of wG for the asymmetric set-4 stand-in.
 
-use super::testsim::{PEDESTAL, grid_frame, nearest, std_mean};
 use super::*;
 use crate::detect::{self, Detection};
 use crate::psf::Epsf;
 use crate::simulate::profile::{self as prof, Mixture};
+use crate::testkit::{PEDESTAL, grid_frame, nearest, std_mean};
 use std::sync::Arc;
 
 /// A noise-free frame of one star at (x, y): pedestal + F psi.

@@ -1,10 +1,10 @@
 //! docs/method/bounds.md#set-1-reference-figures: set 1 (pixel-integrated Gaussian, sigma = 3) against the reference table
 //! of section 6.2, G and wG fitted to the same detected stars of seeded frames.
 
-use super::testsim::{grid_frame, nearest, std_mean};
 use super::*;
 use crate::detect;
 use crate::simulate::profile::PixelGaussian;
+use crate::testkit::{grid_frame, nearest, std_mean};
 
 const SIGMA_P: f64 = 3.0;
 

@@ -5,9 +5,7 @@
 use super::build::{BuildParams, BuiltEpsf, build};
 use super::fit::{FitParams, FitStar, fit_all};
 use super::tests_build::sampling_frame;
-use super::testutil::{Truth, render, render_exact, rng};
 use super::{Candidate, FiducialGrid, Params, run_frame};
-use crate::center::testsim::{grid_frame, nearest, std_mean};
 use crate::center::window::Weighting;
 use crate::center::{self, Method, NoiseModel};
 use crate::detect;
@@ -15,6 +13,9 @@ use crate::flags;
 use crate::psf::{Constant, Epsf, PsfField};
 use crate::simulate::profile::{
     FiducialField, Mixture, Moffat, PixelGaussian, paper_set4, paper_set5,
+};
+use crate::testkit::{
+    Truth, grid_frame, grid_positions, nearest, render, render_exact, rng, std_mean,
 };
 use rand::RngExt;
 use std::sync::Arc;
@@ -233,7 +234,7 @@ fn item7_set4_t_and_e_do_not_drift() {
     let field = Constant(psf.clone());
     for peak in [30.0, 300.0, 3000.0, 60000.0] {
         let mut r = rng(405);
-        let truth: Vec<Truth> = super::testutil::grid_positions(6, 6, 48.0, &mut r)
+        let truth: Vec<Truth> = grid_positions(6, 6, 48.0, &mut r)
             .into_iter()
             .map(|(x, y)| Truth {
                 x,

@@ -1,116 +1,12 @@
-//! Seeded synthetic stamps for the ePSF tests: B0 + Poisson(F psi) + Normal(0, sigma_B^2),
-//! Moffat profiles integrated over pixels, and the Cramer-Rao bound of docs/method/bounds.md#cramer-rao-bound.
+//! What the ePSF tests add to `crate::testkit`'s seeded frames: Moffat profiles integrated over
+//! pixels, mixtures, a crude centroid and the Cramer-Rao bound of docs/method/bounds.md#cramer-rao-bound.
 #![allow(dead_code)]
 
 use crate::image::Image;
-use crate::psf::{Epsf, PsfField};
-use rand::{RngExt, SeedableRng};
-use rand_distr::{Distribution, Normal, Poisson};
-use rand_pcg::Pcg64;
+use crate::psf::Epsf;
+use rand::RngExt;
 
-pub fn rng(seed: u64) -> Pcg64 {
-    Pcg64::seed_from_u64(seed)
-}
-
-/// A star of a synthetic frame.
-#[derive(Clone, Copy, Debug)]
-pub struct Truth {
-    pub x: f64,
-    pub y: f64,
-    pub flux: f64,
-}
-
-/// Positions on an nx x ny grid of `cell` px cells with a uniform phase in [-1/2, 1/2).
-pub fn grid_positions(nx: usize, ny: usize, cell: f64, rng: &mut Pcg64) -> Vec<(f64, f64)> {
-    let mut v = Vec::with_capacity(nx * ny);
-    for b in 0..ny {
-        for a in 0..nx {
-            let x = ((a as f64 + 0.5) * cell).round() + rng.random_range(-0.5..0.5);
-            let y = ((b as f64 + 0.5) * cell).round() + rng.random_range(-0.5..0.5);
-            v.push((x, y));
-        }
-    }
-    v
-}
-
-/// Renders the stars within `radius_px` of each centre: B0 + Poisson(F psi) + N(0, sigma_B^2)
-/// (or, with `poisson_sky`, Poisson(B0 + F psi) + N(0, sigma_B^2)).
-#[allow(clippy::too_many_arguments)]
-pub fn render(
-    width: usize,
-    height: usize,
-    stars: &[Truth],
-    field: &dyn PsfField,
-    radius_px: f64,
-    b0: f64,
-    sigma_b: f64,
-    poisson_sky: bool,
-    seed: u64,
-) -> Image {
-    let mut r = rng(seed);
-    let mut lam = vec![0.0; width * height];
-    for s in stars {
-        let psf = field.at(s.x, s.y);
-        let (i0, i1) = (
-            (s.x - radius_px).ceil().max(0.0) as usize,
-            ((s.x + radius_px).floor() as usize).min(width - 1),
-        );
-        let (j0, j1) = (
-            (s.y - radius_px).ceil().max(0.0) as usize,
-            ((s.y + radius_px).floor() as usize).min(height - 1),
-        );
-        for j in j0..=j1 {
-            for i in i0..=i1 {
-                let (dx, dy) = (i as f64 - s.x, j as f64 - s.y);
-                if dx * dx + dy * dy <= radius_px * radius_px {
-                    lam[j * width + i] += s.flux * psf.value(dx, dy);
-                }
-            }
-        }
-    }
-    let normal = Normal::new(0.0, sigma_b.max(1e-300)).unwrap();
-    let mut img = Image::filled(width, height, b0);
-    for k in 0..width * height {
-        let mean = if poisson_sky { lam[k] + b0 } else { lam[k] };
-        let p = if mean > 0.0 {
-            Poisson::new(mean).unwrap().sample(&mut r)
-        } else {
-            0.0
-        };
-        let base = if poisson_sky { 0.0 } else { b0 };
-        let noise = if sigma_b > 0.0 {
-            normal.sample(&mut r)
-        } else {
-            0.0
-        };
-        img.data[k] = base + p + noise;
-    }
-    img
-}
-
-/// Noise-free rendering (B0 + F psi).
-pub fn render_exact(
-    width: usize,
-    height: usize,
-    stars: &[Truth],
-    field: &dyn PsfField,
-    radius_px: f64,
-    b0: f64,
-) -> Image {
-    let mut img = Image::filled(width, height, b0);
-    for s in stars {
-        let psf = field.at(s.x, s.y);
-        for j in 0..height {
-            for i in 0..width {
-                let (dx, dy) = (i as f64 - s.x, j as f64 - s.y);
-                if dx * dx + dy * dy <= radius_px * radius_px {
-                    img.data[j * width + i] += s.flux * psf.value(dx, dy);
-                }
-            }
-        }
-    }
-    img
-}
+pub use crate::testkit::{Truth, grid_positions, render, render_exact, rng, std};
 
 const GL8: [(f64, f64); 8] = [
     (-0.960_289_856_497_536_3, 0.101_228_536_290_376_26),
@@ -254,17 +150,6 @@ pub fn cramer_rao_x(
         var += inv[0][0];
     }
     (var / phases as f64).sqrt()
-}
-
-/// Sample std (N - 1).
-pub fn std(v: &[f64]) -> f64 {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-}
-
-pub fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len() as f64
 }
 
 /// Intensity-weighted centroid in a (2 h + 1) box about the brightest pixel near (x, y): a crude
