@@ -75,78 +75,97 @@ impl Epsf for Reach<'_> {
     }
 }
 
-/// Adds F psi of every star to the pixels whose centres lie within `radius_px` of it.
-fn add_stars(
-    buf: &mut [f64],
+/// Stars of a field on a frame, each lit out to `radius_px` from its centre, on a pedestal B0.
+pub struct Scene<'a> {
     width: usize,
     height: usize,
-    stars: &[Truth],
-    field: &dyn PsfField,
-    radius_px: f64,
-) {
-    for s in stars {
-        let psf = field.at(s.x, s.y);
-        let star = Placed {
-            x: s.x,
-            y: s.y,
-            flux: s.flux,
-            psf: &Reach(psf.as_ref(), radius_px),
-        };
-        add_star(buf, width, height, &star, 0.0);
-    }
-}
-
-/// Renders the stars within `radius_px` of each centre: B0 + Poisson(F psi) + N(0, sigma_B^2)
-/// (or, with `poisson_sky`, Poisson(B0 + F psi) + N(0, sigma_B^2)). The noise is drawn pixel by
-/// pixel, Poisson then normal, with `Poisson::new` even for sky-only pixels: the seeded numbers
-/// the ePSF tests assert rest on that order, which `simulate::noise::PixelNoise` does not keep.
-#[allow(clippy::too_many_arguments)]
-pub fn render(
-    width: usize,
-    height: usize,
-    stars: &[Truth],
-    field: &dyn PsfField,
+    stars: &'a [Truth],
+    field: &'a dyn PsfField,
     radius_px: f64,
     b0: f64,
-    sigma_b: f64,
-    poisson_sky: bool,
-    seed: u64,
-) -> Image {
-    let mut r = rng(seed);
-    let mut lam = vec![0.0; width * height];
-    add_stars(&mut lam, width, height, stars, field, radius_px);
-    let normal = Normal::new(0.0, sigma_b.max(1e-300)).unwrap();
-    let mut img = Image::filled(width, height, b0);
-    for k in 0..width * height {
-        let mean = if poisson_sky { lam[k] + b0 } else { lam[k] };
-        let p = if mean > 0.0 {
-            Poisson::new(mean).unwrap().sample(&mut r)
-        } else {
-            0.0
-        };
-        let base = if poisson_sky { 0.0 } else { b0 };
-        let noise = if sigma_b > 0.0 {
-            normal.sample(&mut r)
-        } else {
-            0.0
-        };
-        img.data[k] = base + p + noise;
-    }
-    img
 }
 
-/// Noise-free rendering (B0 + F psi).
-pub fn render_exact(
-    width: usize,
-    height: usize,
-    stars: &[Truth],
-    field: &dyn PsfField,
-    radius_px: f64,
-    b0: f64,
-) -> Image {
-    let mut img = Image::filled(width, height, b0);
-    add_stars(&mut img.data, width, height, stars, field, radius_px);
-    img
+impl<'a> Scene<'a> {
+    /// The scene on the pedestal `PEDESTAL`.
+    pub fn new(
+        width: usize,
+        height: usize,
+        stars: &'a [Truth],
+        field: &'a dyn PsfField,
+        radius_px: f64,
+    ) -> Self {
+        Scene {
+            width,
+            height,
+            stars,
+            field,
+            radius_px,
+            b0: PEDESTAL,
+        }
+    }
+
+    pub fn pedestal(self, b0: f64) -> Self {
+        Scene { b0, ..self }
+    }
+
+    /// Noise-free: B0 + F psi.
+    pub fn exact(&self) -> Image {
+        let mut img = Image::filled(self.width, self.height, self.b0);
+        self.add_stars(&mut img.data);
+        img
+    }
+
+    /// B0 + Poisson(F psi) + N(0, sigma_B^2).
+    pub fn noisy(&self, sigma_b: f64, seed: u64) -> Image {
+        self.draw(sigma_b, false, seed)
+    }
+
+    /// Poisson(B0 + F psi) + N(0, sigma_B^2): the pedestal is a Poisson sky.
+    pub fn poisson_sky(&self, sigma_b: f64, seed: u64) -> Image {
+        self.draw(sigma_b, true, seed)
+    }
+
+    /// Adds F psi of every star to the pixels whose centres lie within `radius_px` of it.
+    fn add_stars(&self, buf: &mut [f64]) {
+        for s in self.stars {
+            let psf = self.field.at(s.x, s.y);
+            let star = Placed {
+                x: s.x,
+                y: s.y,
+                flux: s.flux,
+                psf: &Reach(psf.as_ref(), self.radius_px),
+            };
+            add_star(buf, self.width, self.height, &star, 0.0);
+        }
+    }
+
+    /// The noise is drawn pixel by pixel, Poisson then normal, with `Poisson::new` even for
+    /// sky-only pixels: the seeded numbers the ePSF tests assert rest on that order, which
+    /// `simulate::noise::PixelNoise` does not keep.
+    fn draw(&self, sigma_b: f64, poisson_sky: bool, seed: u64) -> Image {
+        let mut r = rng(seed);
+        let mut lam = vec![0.0; self.width * self.height];
+        self.add_stars(&mut lam);
+        let b0 = self.b0;
+        let normal = Normal::new(0.0, sigma_b.max(1e-300)).unwrap();
+        let mut img = Image::filled(self.width, self.height, b0);
+        for (v, &lam) in img.data.iter_mut().zip(&lam) {
+            let mean = if poisson_sky { lam + b0 } else { lam };
+            let p = if mean > 0.0 {
+                Poisson::new(mean).unwrap().sample(&mut r)
+            } else {
+                0.0
+            };
+            let base = if poisson_sky { 0.0 } else { b0 };
+            let noise = if sigma_b > 0.0 {
+                normal.sample(&mut r)
+            } else {
+                0.0
+            };
+            *v = base + p + noise;
+        }
+        img
+    }
 }
 
 /// A frame of `n` x `n` isolated stars of flux `flux` spaced `spacing` px apart, each at a

@@ -146,17 +146,7 @@ mod tests {
             .iter()
             .map(|&(x, y)| Truth { x, y, flux: 2e5 })
             .collect();
-        let img = render(
-            180,
-            180,
-            &truth,
-            &Constant(psf),
-            15.0,
-            1000.0,
-            5.0,
-            false,
-            6,
-        );
+        let img = Scene::new(180, 180, &truth, &Constant(psf), 15.0).noisy(5.0, 6);
         let stars: Vec<SamplingStar> = truth
             .iter()
             .map(|t| SamplingStar {

@@ -14,9 +14,7 @@ use crate::psf::{Constant, Epsf, PsfField};
 use crate::simulate::profile::{
     FiducialField, Mixture, Moffat, PixelGaussian, paper_set4, paper_set5,
 };
-use crate::testkit::{
-    Truth, grid_frame, grid_positions, nearest, render, render_exact, rng, std_mean,
-};
+use crate::testkit::{Scene, Truth, grid_frame, grid_positions, nearest, rng, std_mean};
 use rand::RngExt;
 use std::sync::Arc;
 
@@ -242,7 +240,7 @@ fn item7_set4_t_and_e_do_not_drift() {
                 flux: peak / peak0,
             })
             .collect();
-        let img = render_exact(288, 288, &truth, &field, 24.0, 1000.0);
+        let img = Scene::new(288, 288, &truth, &field, 24.0).exact();
         let starts: Vec<FitStar> = truth
             .iter()
             .map(|t| FitStar {
@@ -319,7 +317,7 @@ fn item8_set5_variable_psf() {
             truth.push(Truth { x, y, flux });
         }
     }
-    let img = render(w, h, &truth, &truth_field, 21.0, 1000.0, 1.0, false, 809);
+    let img = Scene::new(w, h, &truth, &truth_field, 21.0).noisy(1.0, 809);
     let dparams = detect::Params {
         fwhm_px: fwhm,
         ..Default::default()

@@ -58,17 +58,7 @@ fn peer_baseline_run_frame_reaches_the_bound() {
         .iter()
         .map(|&(x, y)| Truth { x, y, flux: 1e5 })
         .collect();
-    let mut img = render(
-        660,
-        660,
-        &truth,
-        &Constant(psf.clone()),
-        22.0,
-        1000.0,
-        0.0,
-        true,
-        2025,
-    );
+    let mut img = Scene::new(660, 660, &truth, &Constant(psf.clone()), 22.0).poisson_sky(0.0, 2025);
     let nd = rand_distr::Normal::new(0.0, 10.0).unwrap();
     for v in img.data.iter_mut() {
         *v += rand_distr::Distribution::sample(&nd, &mut r);
@@ -138,17 +128,7 @@ fn small_set1(
         .map(|&(x, y)| Truth { x, y, flux: 3e5 })
         .collect();
     let size = side * 30;
-    let img = render(
-        size,
-        size,
-        &truth,
-        &Constant(psf.clone()),
-        15.0,
-        1000.0,
-        1.0,
-        false,
-        seed + 1,
-    );
+    let img = Scene::new(size, size, &truth, &Constant(psf.clone()), 15.0).noisy(1.0, seed + 1);
     let stars: Vec<SamplingStar> = truth
         .iter()
         .map(|t| SamplingStar {
@@ -219,7 +199,9 @@ fn free_background_is_recovered() {
         y: 29.6,
         flux: 5e5,
     }];
-    let img = render_exact(60, 60, &t, &Constant(Arc::new(psf)), 20.0, 1234.5);
+    let img = Scene::new(60, 60, &t, &Constant(Arc::new(psf)), 20.0)
+        .pedestal(1234.5)
+        .exact();
     let mut fp = FitParams::new(10.0);
     fp.background_free = true;
     let f = fit_star(&img, &psf, 30.0, 30.0, 1200.0, &fp).unwrap();
@@ -250,17 +232,7 @@ fn sampling_star_selection_rules() {
         .iter()
         .map(|&(x, y, flux)| Truth { x, y, flux })
         .collect();
-    let img = render(
-        160,
-        140,
-        &truth,
-        &Constant(psf),
-        12.0,
-        1000.0,
-        2.0,
-        false,
-        3,
-    );
+    let img = Scene::new(160, 140, &truth, &Constant(psf), 12.0).noisy(2.0, 3);
     let cands: Vec<Candidate> = stars
         .iter()
         .enumerate()

@@ -43,19 +43,9 @@ pub fn sampling_frame(
     let field = Constant(psf);
     // sigma_b < 0: noise-free (diagnostics).
     let img = if sigma_b < 0.0 {
-        render_exact(size, size, &truth, &field, render_radius, 1000.0)
+        Scene::new(size, size, &truth, &field, render_radius).exact()
     } else {
-        render(
-            size,
-            size,
-            &truth,
-            &field,
-            render_radius,
-            1000.0,
-            sigma_b,
-            false,
-            seed + 1,
-        )
+        Scene::new(size, size, &truth, &field, render_radius).noisy(sigma_b, seed + 1)
     };
     let h = fwhm.ceil() as i64;
     let stars = truth
@@ -94,17 +84,7 @@ pub fn residuals(
     let truth: Vec<Truth> = pos.iter().map(|&(x, y)| Truth { x, y, flux }).collect();
     let size = (15.0 * cell) as usize;
     let field = Constant(truth_psf);
-    let img = render(
-        size,
-        size,
-        &truth,
-        &field,
-        render_radius,
-        1000.0,
-        sigma_b,
-        false,
-        seed + 7,
-    );
+    let img = Scene::new(size, size, &truth, &field, render_radius).noisy(sigma_b, seed + 7);
     // Both methods start from the same perturbed centres and fit the same stars.
     let starts: Vec<FitStar> = truth
         .iter()
@@ -249,28 +229,42 @@ fn item5_set1_5x5_kernel_fails() {
     assert!(ratio > 1.05, "the 5 x 5 kernel should fail: ratio {ratio}");
 }
 
-#[test]
-fn item5_moffat_fwhm_2_5() {
-    let case = moffat(2.5, 1.5114);
-    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, &keep, false, 21);
-    eprintln!("moffat 2.5: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.4} {rep:?}");
+/// The default builder reaches the true profile of a narrow Moffat with the kernel size and
+/// oversampling it chooses, and the 5 x 5 quartic kernel does not.
+fn item5_moffat(fwhm: f64, beta: f64, seed: u64, kernel_size: usize, ovs: usize) {
+    let case = moffat(fwhm, beta);
+    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, &keep, false, seed);
+    eprintln!("moffat {fwhm:.1}: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.4} {rep:?}");
     assert!(ratio <= 1.05, "std(E)/std(T) = {ratio}");
-    assert!(rep.kernel_size == 13 && rep.ovs == 4);
-    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), &keep, false, 21);
-    eprintln!("moffat 2.5 5x5: ratio {bad:.3}");
+    assert!(rep.kernel_size == kernel_size && rep.ovs == ovs, "{rep:?}");
+    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), &keep, false, seed);
+    eprintln!("moffat {fwhm:.1} 5x5: ratio {bad:.3}");
     assert!(bad > 1.05);
 }
 
 #[test]
+fn item5_moffat_fwhm_2_5() {
+    item5_moffat(2.5, 1.5114, 21, 13, 4);
+}
+
+#[test]
 fn item5_moffat_fwhm_2_0() {
-    let case = moffat(2.0, 1.1989);
-    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, &keep, false, 31);
-    eprintln!("moffat 2.0: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.4} {rep:?}");
-    assert!(ratio <= 1.05, "std(E)/std(T) = {ratio}");
-    assert!(rep.kernel_size == 15 && rep.ovs == 6);
-    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), &keep, false, 31);
-    eprintln!("moffat 2.0 5x5: ratio {bad:.3}");
-    assert!(bad > 1.05);
+    item5_moffat(2.0, 1.1989, 31, 15, 6);
+}
+
+/// One row of the diagnostic tables: std(E)/std(T) for seeds 101, 202 and 303, T first holding
+/// the annulus background (as E does), then the true pedestal.
+fn three_realisations(
+    case: &Case,
+    kernel: Option<(KernelKind, usize)>,
+    tweak: &dyn Fn(&mut BuildParams),
+) -> String {
+    let ratios = |true_b| {
+        [101u64, 202, 303]
+            .map(|seed| format!("{:.3}", ratio_e_over_t(case, kernel, tweak, true_b, seed).0))
+            .join(" ")
+    };
+    format!("{} | {}", ratios(false), ratios(true))
 }
 
 /// Figures for docs/epsf.md: std(E)/std(T) per case and builder variant over three
@@ -312,16 +306,7 @@ fn diag_item5_table() {
                 };
                 (k, n)
             });
-            let mut a = Vec::new();
-            let mut t = Vec::new();
-            for seed in [101u64, 202, 303] {
-                a.push(ratio_e_over_t(case, k, tweak, false, seed).0);
-                t.push(ratio_e_over_t(case, k, tweak, true, seed).0);
-            }
-            eprintln!(
-                "{name} | {label} | {:.3} {:.3} {:.3} | {:.3} {:.3} {:.3}",
-                a[0], a[1], a[2], t[0], t[1], t[2]
-            );
+            eprintln!("{name} | {label} | {}", three_realisations(case, k, tweak));
         }
     }
 }
@@ -388,34 +373,8 @@ fn diag_quadratic_variants() {
     for (name, case) in cases.iter() {
         let n = super::kernel::auto_kernel_size(case.fwhm, super::grid::auto_ovs(case.fwhm));
         for (label, tweak) in variants.iter() {
-            let mut a = Vec::new();
-            let mut t = Vec::new();
-            for seed in [101u64, 202, 303] {
-                a.push(
-                    ratio_e_over_t(
-                        case,
-                        Some((KernelKind::SeparableQuadratic, n)),
-                        tweak,
-                        false,
-                        seed,
-                    )
-                    .0,
-                );
-                t.push(
-                    ratio_e_over_t(
-                        case,
-                        Some((KernelKind::SeparableQuadratic, n)),
-                        tweak,
-                        true,
-                        seed,
-                    )
-                    .0,
-                );
-            }
-            eprintln!(
-                "{name} | {label} | {:.3} {:.3} {:.3} | {:.3} {:.3} {:.3}",
-                a[0], a[1], a[2], t[0], t[1], t[2]
-            );
+            let k = Some((KernelKind::SeparableQuadratic, n));
+            eprintln!("{name} | {label} | {}", three_realisations(case, k, tweak));
         }
     }
 }

@@ -6,7 +6,7 @@ use crate::image::Image;
 use crate::psf::Epsf;
 use rand::RngExt;
 
-pub use crate::testkit::{Truth, grid_positions, render, render_exact, rng, std};
+pub use crate::testkit::{Scene, Truth, grid_positions, rng, std};
 
 const GL8: [(f64, f64); 8] = [
     (-0.960_289_856_497_536_3, 0.101_228_536_290_376_26),
