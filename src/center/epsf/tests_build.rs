@@ -66,25 +66,22 @@ pub fn sampling_frame(
     (img, stars)
 }
 
-/// A science frame of 225 stars of flux `flux`; returns residuals x_meas - x_true of E and T.
-#[allow(clippy::too_many_arguments)]
-pub fn residuals(
-    truth_psf: Arc<dyn Epsf>,
+/// A science frame of 225 stars of the case (sigma_B = 1); returns residuals x_meas - x_true of
+/// E (fitted with `built`) and T (with the true profile).
+fn residuals(
+    case: &Case,
     built: &dyn PsfField,
-    flux: f64,
-    cell: f64,
-    render_radius: f64,
     fit: &FitParams,
-    sigma_b: f64,
     true_b: bool,
     seed: u64,
 ) -> (Vec<f64>, Vec<f64>) {
     let mut r = rng(seed);
-    let pos = grid_positions(15, 15, cell, &mut r);
+    let pos = grid_positions(15, 15, case.cell, &mut r);
+    let flux = case.flux;
     let truth: Vec<Truth> = pos.iter().map(|&(x, y)| Truth { x, y, flux }).collect();
-    let size = (15.0 * cell) as usize;
-    let field = Constant(truth_psf);
-    let img = Scene::new(size, size, &truth, &field, render_radius).noisy(sigma_b, seed + 7);
+    let size = (15.0 * case.cell) as usize;
+    let field = Constant(case.psf.clone());
+    let img = Scene::new(size, size, &truth, &field, case.render_radius).noisy(1.0, seed + 7);
     // Both methods start from the same perturbed centres and fit the same stars.
     let starts: Vec<FitStar> = truth
         .iter()
@@ -163,17 +160,7 @@ fn ratio_e_over_t(
     };
     let field = Constant(built.grid.clone());
     let fit = FitParams::new(rf);
-    let (de, dt) = residuals(
-        case.psf.clone(),
-        &field,
-        case.flux,
-        case.cell,
-        case.render_radius,
-        &fit,
-        1.0,
-        true_b,
-        seed + 100,
-    );
+    let (de, dt) = residuals(case, &field, &fit, true_b, seed + 100);
     (std(&de) / std(&dt), std(&de), std(&dt), report)
 }
 
@@ -267,17 +254,22 @@ fn three_realisations(
     format!("{} | {}", ratios(false), ratios(true))
 }
 
+/// The cases of the diagnostic tables.
+fn diag_cases() -> [(&'static str, Case); 3] {
+    [
+        ("set 1", set1()),
+        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
+        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
+    ]
+}
+
 /// Figures for docs/epsf.md: std(E)/std(T) per case and builder variant over three
 /// realisations, T holding the annulus background (as E does) or the true pedestal.
 #[test]
 #[ignore]
 fn diag_item5_table() {
     use super::build::{NodeWeights, Smoothing};
-    let cases = [
-        ("set 1", set1()),
-        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
-        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
-    ];
+    let cases = diag_cases();
     type Variant = (&'static str, Option<KernelKind>, fn(&mut BuildParams));
     let variants: [Variant; 6] = [
         ("default (separable quartic)", None, |_| {}),
@@ -333,17 +325,7 @@ fn diag_smoothed_truth() {
         let peak_err = (v[c] - g.values()[c]) / g.values()[c];
         let sm = EpsfGrid::new(v, 4, 11, Interpolation::Spline).unwrap();
         let field = Constant(Arc::new(sm));
-        let (de, dt) = residuals(
-            case.psf.clone(),
-            &field,
-            case.flux,
-            case.cell,
-            case.render_radius,
-            &fit,
-            1.0,
-            false,
-            111,
-        );
+        let (de, dt) = residuals(&case, &field, &fit, false, 111);
         let d: Vec<f64> = de.iter().zip(&dt).map(|(a, b)| a - b).collect();
         eprintln!(
             "{kind:?} {n}: peak err {peak_err:.3e} ratio {:.4} std(E-T) {:.5}",
@@ -358,11 +340,7 @@ fn diag_smoothed_truth() {
 #[ignore]
 fn diag_quadratic_variants() {
     use super::build::{NodeWeights, Smoothing};
-    let cases = [
-        ("set 1", set1()),
-        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
-        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
-    ];
+    let cases = diag_cases();
     type Variant = (&'static str, fn(&mut BuildParams));
     let variants: [Variant; 2] = [
         ("quadratic + twicing", |b| b.smoothing = Smoothing::Twicing),
@@ -384,11 +362,7 @@ fn diag_quadratic_variants() {
 fn diag_quadratic_peak_bias() {
     use super::grid::{EpsfGrid, Interpolation, auto_ovs, half_size_px};
     use super::kernel::{Kernel, auto_kernel_size};
-    for (name, case) in [
-        ("set 1", set1()),
-        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
-        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
-    ] {
+    for (name, case) in diag_cases() {
         let ovs = auto_ovs(case.fwhm);
         let re = half_size_px(case.fwhm, 2.5 * case.sigma);
         let n = auto_kernel_size(case.fwhm, ovs);
