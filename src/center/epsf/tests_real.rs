@@ -84,10 +84,20 @@ fn encircled(psf: &dyn Epsf, r: f64) -> f64 {
     s
 }
 
-#[test]
-fn irac_ch2_epsf_against_the_flight_psf() {
-    let real = shared_real();
-    let dir = real.join("spitzer_irac_glimpse_photutils_datasets");
+/// The IRAC mosaic, its detections, the noise model for its MJy/sr values and the G centres
+/// that did not fail as ePSF candidates.
+struct Irac {
+    dir: std::path::PathBuf,
+    img: crate::image::Image,
+    det: detect::DetectOutput,
+    fwhm: f64,
+    sigma: f64,
+    noise: NoiseModel,
+    cands: Vec<Candidate>,
+}
+
+fn irac() -> Irac {
+    let dir = shared_real().join("spitzer_irac_glimpse_photutils_datasets");
     let (img, hdr) =
         read_image(&dir.join("spitzer_example_image.fits"), None).expect("IRAC mosaic");
     assert_eq!(hdr.get_i64("CHNLNUM"), Some(2));
@@ -125,13 +135,28 @@ fn irac_ch2_epsf_against_the_flight_psf() {
             background: None,
         })
         .collect();
-    let (fits, field) = run_frame(
-        &img,
-        &cands,
+    Irac {
+        dir,
+        img,
+        det,
         fwhm,
         sigma,
-        det.background.sigma_bg,
-        &noise,
+        noise,
+        cands,
+    }
+}
+
+#[test]
+fn irac_ch2_epsf_against_the_flight_psf() {
+    let r = irac();
+    let fwhm = r.fwhm;
+    let (fits, field) = run_frame(
+        &r.img,
+        &r.cands,
+        fwhm,
+        r.sigma,
+        r.det.background.sigma_bg,
+        &r.noise,
         &Params::default(),
     )
     .expect("IRAC ePSF");
@@ -146,7 +171,7 @@ fn irac_ch2_epsf_against_the_flight_psf() {
     let ok = fits.iter().filter(|f| f.ok()).count();
     eprintln!("{}", b.log_text());
 
-    let (fl, fh) = read_image(&dir.join("irac_ch2_flight.fits"), None).expect("flight PSF");
+    let (fl, fh) = read_image(&r.dir.join("irac_ch2_flight.fits"), None).expect("flight PSF");
     let secpix = fh.get_f64("SECPIX").expect("SECPIX");
     let mut flight = FlightEpsf::new(fl.width, fl.data.clone(), secpix, 1.2);
     // The built table is normalised over its own square of half-size R_E: compare like with like.
@@ -165,7 +190,7 @@ fn irac_ch2_epsf_against_the_flight_psf() {
         "IRAC ch2: frame FWHM {fwhm:.3} px, {} candidates, {used} sampling stars, ovs {}, R_E {}, kernel {} ({:?}), {} iterations, converged {}, {ok} fits ok\n\
          sigma_P built {sb:.4} px vs flight ePSF {sf:.4} px ({:+.1} %); peak {pb:.4} vs {pf:.4} ({:+.1} %); \
          encircled r=1,2,3 px built {eb:.3?} flight {ef:.3?}",
-        cands.len(),
+        r.cands.len(),
         b.ovs(),
         b.half_size_px(),
         b.kernel_size,
@@ -177,7 +202,7 @@ fn irac_ch2_epsf_against_the_flight_psf() {
     );
     assert_eq!(b.ovs(), 6, "FWHM {fwhm} < 2.5 px gives ovs 6");
     assert!(used >= 30, "{used} sampling stars");
-    assert!(ok > cands.len() / 2, "{ok} of {} fits", cands.len());
+    assert!(ok > r.cands.len() / 2, "{ok} of {} fits", r.cands.len());
     // The mosaic is resampled (Montage), which broadens the PSF a little: the built core is no
     // narrower than the flight ePSF and within 20 % of it.
     assert!(sb > 0.97 * sf && sb < 1.2 * sf, "sigma_P {sb} vs {sf}");
@@ -192,49 +217,15 @@ fn irac_ch2_epsf_against_the_flight_psf() {
 #[test]
 #[ignore]
 fn diag_irac_convergence() {
-    let dir = shared_real().join("spitzer_irac_glimpse_photutils_datasets");
-    let (img, _) = read_image(&dir.join("spitzer_example_image.fits"), None).unwrap();
-    let det = detect::run(
-        &img,
-        None,
-        &detect::Params {
-            fwhm_px: 1.9,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let fwhm = det.fwhm_px;
-    let sigma = fwhm / 2.354_820_045_030_949;
-    let noise = NoiseModel {
-        gain_e_per_adu: 1.0,
-        read_noise_e: det.background.sigma_bg,
-        sky_adu: Some(0.0),
-        quantisation_adu: 0.0,
-    };
-    let cp = center::Params {
-        methods: vec![Method::Gauss],
-        ..Default::default()
-    };
-    let g = center::run(&img, &det.detections, sigma, &noise, &cp).unwrap();
-    let cands: Vec<Candidate> = g
-        .iter()
-        .zip(&det.detections)
-        .filter(|(c, _)| c.flags & flags::FIT_FAILED == 0)
-        .map(|(c, d)| Candidate {
-            x: c.x,
-            y: c.y,
-            flags: d.flags,
-            background: None,
-        })
-        .collect();
+    let r = irac();
     let p = Params::default();
-    let bp = p.build_params(fwhm, sigma, &noise);
+    let bp = p.build_params(r.fwhm, r.sigma, &r.noise);
     let (stars, _) = super::select_sampling_stars(
-        &img,
-        &cands,
+        &r.img,
+        &r.cands,
         bp.half_size_px,
         bp.fit.fit_radius_px,
-        det.background.sigma_bg,
+        r.det.background.sigma_bg,
         &p,
     );
     let mut b9 = bp.clone();
@@ -243,8 +234,8 @@ fn diag_irac_convergence() {
     let mut b10 = bp.clone();
     b10.max_iter = 10;
     b10.tol_px = 0.0;
-    let r9 = super::build(&img, &stars, &b9).unwrap();
-    let r10 = super::build(&img, &stars, &b10).unwrap();
+    let r9 = super::build(&r.img, &stars, &b9).unwrap();
+    let r10 = super::build(&r.img, &stars, &b10).unwrap();
     let mut v: Vec<(f64, usize)> = r9
         .stars
         .iter()
