@@ -63,33 +63,37 @@ pub(super) fn run_level(flux: f64, sigma_b: f64, rf_sigma: f64, frames: usize, s
 }
 
 /// 3 x the Monte-Carlo error of a std from n residuals (docs/method/bounds.md#set-1-reference-figures).
-fn tolerance(n: usize) -> f64 {
+pub(super) fn tolerance(n: usize) -> f64 {
     3.0 / (2.0 * (n as f64 - 1.0)).sqrt()
 }
 
-fn top_flux() -> f64 {
+pub(super) fn top_flux() -> f64 {
     // F_top = 60000 / psi_max (docs/method/simulation.md#stopping-rule).
     60000.0 / PixelGaussian::new(SIGMA_P).value(0.0, 0.0)
 }
 
+/// docs/method/bounds.md#set-1-reference-figures, one row a level: (sigma_B, F, R_f / sigma,
+/// G, wG = E (w = 1/M), E (w = 1/V)).
+pub(super) fn reference_table() -> [(f64, f64, f64, f64, f64, f64); 9] {
+    let f_top = top_flux();
+    [
+        (1.0, 1e4, 2.5, 0.0410, 0.0403, 0.0339),
+        (1.0, 1e5, 2.5, 0.01289, 0.01170, 0.01057),
+        (1.0, 1e6, 2.5, 0.00407, 0.00338, 0.00334),
+        (1.0, f_top, 2.5, 0.00220, 0.00181, 0.00180),
+        (1.0, 1e6, 3.5, 0.00402, 0.00321, 0.00304),
+        (1.0, f_top, 3.5, 0.00217, 0.00168, 0.00164),
+        (10.0, 1e6, 2.5, 0.00410, 0.00343, 0.00339),
+        (100.0, 1e5, 2.5, 0.04764, 0.04847, 0.04761),
+        (100.0, 1e6, 2.5, 0.00613, 0.00637, 0.00598),
+    ]
+}
+
 #[test]
 fn set1_reference_table_g_and_wg() {
-    let f_top = top_flux();
-    // (sigma_B, F, R_f / sigma, G, wG) from docs/method/bounds.md#set-1-reference-figures.
-    let table = [
-        (1.0, 1e4, 2.5, 0.0410, 0.0403),
-        (1.0, 1e5, 2.5, 0.01289, 0.01170),
-        (1.0, 1e6, 2.5, 0.00407, 0.00338),
-        (1.0, f_top, 2.5, 0.00220, 0.00181),
-        (1.0, 1e6, 3.5, 0.00402, 0.00321),
-        (1.0, f_top, 3.5, 0.00217, 0.00168),
-        (10.0, 1e6, 2.5, 0.00410, 0.00343),
-        (100.0, 1e5, 2.5, 0.04764, 0.04847),
-        (100.0, 1e6, 2.5, 0.00613, 0.00637),
-    ];
     let mut report = String::new();
     let mut bad = Vec::new();
-    for (row, &(sb, f, rf, want_g, want_wg)) in table.iter().enumerate() {
+    for (row, (sb, f, rf, want_g, want_wg, _)) in reference_table().into_iter().enumerate() {
         let lv = run_level(f, sb, rf, 4, 1000 + 100 * row as u64);
         assert!(
             lv.g.len() >= 4 * 220,

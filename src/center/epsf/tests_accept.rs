@@ -6,6 +6,7 @@ use super::build::{BuildParams, BuiltEpsf, build};
 use super::fit::{FitParams, FitStar, fit_all};
 use super::tests_build::sampling_frame;
 use super::{Candidate, FiducialGrid, Params, run_frame};
+use crate::center::tests_set1::{reference_table, tolerance, top_flux};
 use crate::center::window::Weighting;
 use crate::center::{self, Method, NoiseModel};
 use crate::detect;
@@ -121,30 +122,13 @@ fn set1_epsf(sigma_b: f64, rf_sigma: f64, seed: u64) -> BuiltEpsf {
     build(&img, &stars, &bp).expect("set-1 ePSF builds")
 }
 
-fn tolerance(n: usize) -> f64 {
-    3.0 / (2.0 * (n as f64 - 1.0)).sqrt()
-}
-
 /// Item 3: T (1/M), T (1/V) and the built E against the "wG = E" and "E (w = 1/V)" columns.
 #[test]
 fn item3_set1_table_e_and_t() {
-    let f_top = 60000.0 / PixelGaussian::new(3.0).value(0.0, 0.0);
-    // (sigma_B, F, R_f / sigma, E 1/M, E 1/V) from docs/method/bounds.md#set-1-reference-figures.
-    let table = [
-        (1.0, 1e4, 2.5, 0.0403, 0.0339),
-        (1.0, 1e5, 2.5, 0.01170, 0.01057),
-        (1.0, 1e6, 2.5, 0.00338, 0.00334),
-        (1.0, f_top, 2.5, 0.00181, 0.00180),
-        (1.0, 1e6, 3.5, 0.00321, 0.00304),
-        (1.0, f_top, 3.5, 0.00168, 0.00164),
-        (10.0, 1e6, 2.5, 0.00343, 0.00339),
-        (100.0, 1e5, 2.5, 0.04847, 0.04761),
-        (100.0, 1e6, 2.5, 0.00637, 0.00598),
-    ];
     let mut cache: Vec<((u64, u64), BuiltEpsf)> = Vec::new();
     let mut report = String::new();
     let mut bad = Vec::new();
-    for (row, &(sb, f, rf, want_m, want_v)) in table.iter().enumerate() {
+    for (row, (sb, f, rf, _, want_m, want_v)) in reference_table().into_iter().enumerate() {
         let key = (sb as u64, (rf * 10.0) as u64);
         if !cache.iter().any(|(k, _)| *k == key) {
             cache.push((key, set1_epsf(sb, rf, 70 + key.0 + key.1)));
@@ -182,7 +166,7 @@ fn item3_set1_table_e_and_t() {
 /// Item 3, brightest level: std(G)/std(T) and E, T against the full bound of 6.1.
 #[test]
 fn item3_set1_brightest_ratio_and_bound() {
-    let f_top = 60000.0 / PixelGaussian::new(3.0).value(0.0, 0.0);
+    let f_top = top_flux();
     for (rf, want, tol, bound) in [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)] {
         let built = set1_epsf(1.0, rf, 90 + (rf * 10.0) as u64);
         let lv = set1_level(f_top, 1.0, rf, 8, 7000 + (rf * 10.0) as u64, &built);
