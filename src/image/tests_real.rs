@@ -9,114 +9,50 @@ fn dt(s: &str) -> NaiveDateTime {
     NaiveDateTime::parse_from_str(s, "%Y-%m-%dT%H:%M:%S%.f").unwrap()
 }
 
-/// Sky positions of 0-based pixels, (x0, y0, ra_deg, dec_deg), made with astropy 8.0.3
-/// (numpy 2.4.6) by tests/reference/wcs_reference.py: for each file,
-/// `WCS(fits.open(path)[hdu].header).all_pix2world(x, y, 0)` with hdu 0 for the 2MASS tiles and
-/// 'N6' for the DECam cutout, at the four corner pixels, the centre and (0.3 nx, 0.7 ny).
 /// (x0, y0, ra_deg, dec_deg)
 type SkyPoint = (f64, f64, f64, f64);
 
-const ASTROPY: &[(&str, &[SkyPoint])] = &[
-    (
-        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1350080.fits.gz",
-        &[
-            (0.0, 0.0, 275.07275434461735, -16.389037344582967),
-            (511.0, 0.0, 274.9247980900824, -16.389055779787498),
-            (0.0, 1023.0, 275.0726090855775, -16.104870414010904),
-            (511.0, 1023.0, 274.92486652139013, -16.104888822589842),
-            (255.5, 511.5, 274.998757, -16.246975899999995),
-            (153.6, 716.8, 275.02822372860595, -16.18994240247657),
-        ],
-    ),
-    (
-        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1350092.fits.gz",
-        &[
-            (0.0, 0.0, 275.0726165305852, -16.119593141502495),
-            (511.0, 0.0, 274.9248629994692, -16.119611551447896),
-            (0.0, 1023.0, 275.0724733863617, -15.835426210031676),
-            (511.0, 1023.0, 274.9249295244117, -15.835444593852513),
-            (255.5, 511.5, 274.9987206, -15.977531459999994),
-            (153.6, 716.8, 275.0281474862186, -15.920498003045939),
-        ],
-    ),
-    (
-        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1420186.fits.gz",
-        &[
-            (0.0, 0.0, 275.196848242272, -16.177104384775543),
-            (511.0, 0.0, 275.0490517622838, -16.17712167281574),
-            (0.0, 1023.0, 275.19670699431504, -15.89293745240906),
-            (511.0, 1023.0, 275.04912103962533, -15.892954715823716),
-            (255.5, 511.5, 275.122932, -16.03504219),
-            (153.6, 716.8, 275.1523677974031, -15.978008948910391),
-        ],
-    ),
-    (
-        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1420198.fits.gz",
-        &[
-            (0.0, 0.0, 275.1969841618863, -16.446548588450153),
-            (511.0, 0.0, 275.0489841413355, -16.446565900298868),
-            (0.0, 1023.0, 275.19684080231275, -16.162381656969448),
-            (511.0, 1023.0, 275.0490553337514, -16.16239894372162),
-            (255.5, 511.5, 275.1229661, -16.30448663),
-            (153.6, 716.8, 275.15244190316, -16.247453348605344),
-        ],
-    ),
-    (
-        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1430080.fits.gz",
-        &[
-            (0.0, 0.0, 275.3206398930046, -16.390544685879103),
-            (511.0, 0.0, 275.1726824928351, -16.390566455031347),
-            (0.0, 1023.0, 275.3204876752999, -16.106377758663644),
-            (511.0, 1023.0, 275.1727439880684, -16.10639949637206),
-            (255.5, 511.5, 275.2466385, -16.248484910000002),
-            (153.6, 716.8, 275.27610405998087, -16.191450748309265),
-        ],
-    ),
-    (
-        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1430092.fits.gz",
-        &[
-            (0.0, 0.0, 275.3204955587913, -16.121100485088824),
-            (511.0, 0.0, 275.1727409034651, -16.12112222441099),
-            (0.0, 1023.0, 275.3203454748369, -15.836933556926663),
-            (511.0, 1023.0, 275.172800511123, -15.836955265396659),
-            (255.5, 511.5, 275.2465956, -15.979040470000001),
-            (153.6, 716.8, 275.2760213171205, -15.922006349777481),
-        ],
-    ),
-    (
-        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1440186.fits.gz",
-        &[
-            (0.0, 0.0, 275.44452049098174, -16.176778580069787),
-            (511.0, 0.0, 275.29672425593793, -16.176791518993348),
-            (0.0, 1023.0, 275.44438829825987, -15.892611643679105),
-            (511.0, 1023.0, 275.2968025836315, -15.892624564172518),
-            (255.5, 511.5, 275.3706089, -16.034714210000004),
-            (153.6, 716.8, 275.40004646559873, -15.977681835169795),
-        ],
-    ),
-    (
-        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1440198.fits.gz",
-        &[
-            (0.0, 0.0, 275.44464789585396, -16.446222786741302),
-            (511.0, 0.0, 275.2966481249088, -16.446235743483545),
-            (0.0, 1023.0, 275.44451361625477, -16.162055851174618),
-            (511.0, 1023.0, 275.29672839238464, -16.1620687891342),
-            (255.5, 511.5, 275.3706345, -16.304158650000005),
-            (153.6, 716.8, 275.40011207538413, -16.24712623604221),
-        ],
-    ),
-    (
-        "legacysurvey_decam_cutout_gaia_dr2/c4d_171113_060340_ooi_r_ls9.N6.fits",
-        &[
-            (0.0, 0.0, 121.01255517940322, 5.123758727347513),
-            (279.0, 0.0, 121.0125242000604, 5.103347001447903),
-            (0.0, 374.0, 121.03994311174601, 5.123740923262061),
-            (279.0, 374.0, 121.03991129782497, 5.103331794538054),
-            (139.5, 187.0, 121.02623464985228, 5.113544763815988),
-            (84.0, 262.5, 121.03176949813142, 5.117601445846357),
-        ],
-    ),
-];
+/// Sky positions of 0-based pixels made with astropy by tests/reference/wcs_reference.py (whose
+/// docstring says how): for each file, `WCS(header).all_pix2world(x, y, 0)` at the four corner
+/// pixels, the centre and (0.3 nx, 0.7 ny); last, the synthetic TAN-SIP header of
+/// `sip_wcs_agrees_with_astropy_and_survives_a_file`.
+const ASTROPY_TSV: &str = include_str!("../../tests/reference/wcs_astropy.tsv");
+const SYNTHETIC_SIP: &str = "synthetic TAN-SIP";
+
+/// The rows of `ASTROPY_TSV` as (file, point).
+fn astropy_rows() -> Vec<(&'static str, SkyPoint)> {
+    ASTROPY_TSV
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| {
+            let f: Vec<&str> = l.split('\t').collect();
+            let num = |k: usize| f[k].parse::<f64>().unwrap();
+            (f[0], (num(1), num(2), num(3), num(4)))
+        })
+        .collect()
+}
+
+/// The points of `name`, checked: each within 1 mas of astropy, and the inverse recovering the
+/// pixel. Returns how many and the largest difference (mas).
+fn check_against_astropy(name: &str, wcs: &Wcs) -> (usize, f64) {
+    let (mut n, mut worst) = (0, 0.0f64);
+    for (_, (x, y, ra, dec)) in astropy_rows().into_iter().filter(|r| r.0 == name) {
+        let (r, d) = wcs.pixel_to_world(x, y);
+        let s = sep_mas(r, d, ra, dec);
+        assert!(
+            s < 1.0,
+            "{name} ({x}, {y}): ({r}, {d}) vs astropy ({ra}, {dec}): {s} mas"
+        );
+        let (xb, yb) = wcs.world_to_pixel(ra, dec);
+        assert!(
+            (xb - x).hypot(yb - y) < 1e-5,
+            "{name} inverse ({x}, {y}) -> ({xb}, {yb})"
+        );
+        n += 1;
+        worst = worst.max(s);
+    }
+    (n, worst)
+}
 
 /// Angular separation in mas (haversine form, well-conditioned at small angles).
 fn sep_mas(ra1: f64, de1: f64, ra2: f64, de2: f64) -> f64 {
@@ -132,29 +68,21 @@ fn sep_mas(ra1: f64, de1: f64, ra2: f64, de2: f64) -> f64 {
 
 #[test]
 fn wcs_agrees_with_astropy_to_1_mas() {
+    let mut files: Vec<&str> = astropy_rows().into_iter().map(|r| r.0).collect();
+    files.dedup();
+    files.retain(|f| *f != SYNTHETIC_SIP);
+    assert_eq!(files.len(), 9);
     let mut worst: f64 = 0.0;
-    for (name, points) in ASTROPY {
+    for name in files {
         let frame = read_frame(&real(name), None, &MetaOverrides::default()).unwrap();
         let wcs = frame
             .meta
             .wcs
             .as_ref()
             .unwrap_or_else(|| panic!("{name}: no WCS"));
-        for &(x, y, ra, dec) in points.iter() {
-            let (r, d) = wcs.pixel_to_world(x, y);
-            let s = sep_mas(r, d, ra, dec);
-            worst = worst.max(s);
-            assert!(
-                s < 1.0,
-                "{name} ({x}, {y}): ({r}, {d}) vs astropy ({ra}, {dec}): {s} mas"
-            );
-            // And back: the inverse recovers the pixel.
-            let (xb, yb) = wcs.world_to_pixel(ra, dec);
-            assert!(
-                (xb - x).hypot(yb - y) < 1e-5,
-                "{name} inverse ({x}, {y}) -> ({xb}, {yb})"
-            );
-        }
+        let (n, w) = check_against_astropy(name, wcs);
+        assert_eq!(n, 6, "{name}");
+        worst = worst.max(w);
     }
     eprintln!("largest WCS difference to astropy: {worst:.2e} mas");
 }
@@ -162,65 +90,21 @@ fn wcs_agrees_with_astropy_to_1_mas() {
 #[test]
 fn twomass_tiles_metadata() {
     // (file stem, UT of frame, CRVAL1, CRVAL2, CROTA2) from the headers.
-    let tiles: [(&str, &str, f64, f64, f64); 8] = [
-        (
-            "1350080",
-            "09:22:50.09",
-            274.998757,
-            -16.2469759,
-            0.007435957782,
-        ),
-        (
-            "1350092",
-            "09:23:07.91",
-            274.9987206,
-            -15.97753146,
-            0.007425863228,
-        ),
-        (
-            "1420186",
-            "09:42:49.54",
-            275.122932,
-            -16.03504219,
-            0.006973311062,
-        ),
-        (
-            "1420198",
-            "09:43:07.37",
-            275.1229661,
-            -16.30448663,
-            0.006982826149,
-        ),
-        (
-            "1430080",
-            "09:47:11.09",
-            275.2466385,
-            -16.24848491,
-            0.008780726327,
-        ),
-        (
-            "1430092",
-            "09:47:28.91",
-            275.2465956,
-            -15.97904047,
-            0.008768805029,
-        ),
-        (
-            "1440186",
-            "09:56:47.54",
-            275.3706089,
-            -16.03471421,
-            0.005219049647,
-        ),
-        (
-            "1440198",
-            "09:57:05.37",
-            275.3706345,
-            -16.30415865,
-            0.005226170891,
-        ),
-    ];
-    for (stem, ut, ra0, dec0, rot) in tiles {
+    let tiles = "\
+        1350080 09:22:50.09 274.998757 -16.2469759 0.007435957782\n\
+        1350092 09:23:07.91 274.9987206 -15.97753146 0.007425863228\n\
+        1420186 09:42:49.54 275.122932 -16.03504219 0.006973311062\n\
+        1420198 09:43:07.37 275.1229661 -16.30448663 0.006982826149\n\
+        1430080 09:47:11.09 275.2466385 -16.24848491 0.008780726327\n\
+        1430092 09:47:28.91 275.2465956 -15.97904047 0.008768805029\n\
+        1440186 09:56:47.54 275.3706089 -16.03471421 0.005219049647\n\
+        1440198 09:57:05.37 275.3706345 -16.30415865 0.005226170891\n\
+    ";
+    assert_eq!(tiles.lines().count(), 8);
+    for line in tiles.lines() {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        let (stem, ut) = (f[0], f[1]);
+        let [ra0, dec0, rot] = [2, 3, 4].map(|k| f[k].parse::<f64>().unwrap());
         let name = format!("2mass_m17_ks_tiles_astropy_data/aK_asky_990502s{stem}.fits.gz");
         let m = read_frame(&real(&name), None, &MetaOverrides::default())
             .unwrap()
@@ -307,17 +191,6 @@ fn m13_frames_metadata() {
     }
 }
 
-/// astropy 8.0.3 `WCS(header).all_pix2world(x, y, 0)` for the synthetic TAN-SIP header at the
-/// end of tests/reference/wcs_reference.py (its last printed block).
-const ASTROPY_SIP: &[SkyPoint] = &[
-    (0.0, 0.0, 92.29010734766506, 24.275073818590634),
-    (2047.0, 0.0, 92.15968085674594, 24.27551604163993),
-    (0.0, 2047.0, 92.28989036347163, 24.39335664186485),
-    (2047.0, 2047.0, 92.15960890982392, 24.393799037813803),
-    (1023.5, 999.25, 92.225, 24.333),
-    (300.7, 1800.2, 92.27091950824608, 24.379200389663),
-];
-
 #[test]
 fn sip_wcs_agrees_with_astropy_and_survives_a_file() {
     let cards = vec![
@@ -363,19 +236,7 @@ fn sip_wcs_agrees_with_astropy_and_survives_a_file() {
         .wcs
         .unwrap();
     assert_eq!(back, wcs);
-    for &(x, y, ra, dec) in ASTROPY_SIP {
-        let (r, d) = back.pixel_to_world(x, y);
-        let s = sep_mas(r, d, ra, dec);
-        assert!(
-            s < 1.0,
-            "({x}, {y}): ({r}, {d}) vs astropy ({ra}, {dec}): {s} mas"
-        );
-        let (xb, yb) = back.world_to_pixel(ra, dec);
-        assert!(
-            (xb - x).hypot(yb - y) < 1e-5,
-            "inverse ({x}, {y}) -> ({xb}, {yb})"
-        );
-    }
+    assert_eq!(check_against_astropy(SYNTHETIC_SIP, &back).0, 6);
 }
 
 #[test]

@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
-"""Regenerates the astropy reference sky positions hard-coded in src/image/tests_real.rs.
+"""Regenerates tests/reference/wcs_astropy.tsv, the astropy sky positions src/image/tests_real.rs checks.
 
 Usage (from the crate root, with the shared data folder beside the repository):
     python3 -m venv /tmp/venv-astropy && /tmp/venv-astropy/bin/pip install astropy
-    /tmp/venv-astropy/bin/python tests/reference/wcs_reference.py ../shared/data/real
+    /tmp/venv-astropy/bin/python tests/reference/wcs_reference.py ../shared/data/real \
+        > tests/reference/wcs_astropy.tsv
 
-For every file it prints, as Rust tuples (x0, y0, ra_deg, dec_deg), the result of
+For every file it prints, as tab-separated rows (file, x0, y0, ra_deg, dec_deg), the result of
 `WCS(header).all_pix2world(x, y, 0)` (0-based pixels) at the four corner pixels, the centre and
 one off-centre pixel.
 """
@@ -26,7 +27,16 @@ files = [
     for s in ["1350080", "1350092", "1420186", "1420198", "1430080", "1430092", "1440186", "1440198"]
 ] + [("legacysurvey_decam_cutout_gaia_dr2/c4d_171113_060340_ooi_r_ls9.N6.fits", "N6")]
 
-print(f"// astropy {astropy.__version__}, numpy {np.__version__}: WCS(header).all_pix2world(x, y, 0)")
+print(f"# astropy {astropy.__version__} (numpy {np.__version__}) WCS(header).all_pix2world(x, y, 0), "
+      "written by tests/reference/wcs_reference.py")
+print("# file\tx0\ty0\tra_deg\tdec_deg")
+
+
+def rows(name, x, y, ra, dec):
+    for xi, yi, r, d in zip(x, y, ra, dec):
+        print(f"{name}\t{float(xi)!r}\t{float(yi)!r}\t{float(r)!r}\t{float(d)!r}")
+
+
 for name, hdu in files:
     with fits.open(root / name) as hdul:
         h = hdul[hdu].header
@@ -36,13 +46,10 @@ for name, hdu in files:
     x = np.array([p[0] for p in pix], dtype=float)
     y = np.array([p[1] for p in pix], dtype=float)
     ra, dec = w.all_pix2world(x, y, 0)
-    print(f'    ("{name}", &[')
-    for xi, yi, r, d in zip(x, y, ra, dec):
-        print(f"        ({float(xi)!r}, {float(yi)!r}, {float(r)!r}, {float(d)!r}),")
-    print("    ]),")
+    rows(name, x, y, ra, dec)
 
 # A synthetic TAN-SIP WCS (order-3 A/B, order-3 AP/BP), the kind the plate stage writes; the same
-# numbers are in sip_wcs_agrees_with_astropy (src/image/tests_real.rs).
+# numbers are in sip_wcs_agrees_with_astropy_and_survives_a_file (src/image/tests_real.rs).
 sip = {
     "CTYPE1": "RA---TAN-SIP", "CTYPE2": "DEC--TAN-SIP",
     "CRVAL1": 92.225, "CRVAL2": 24.333, "CRPIX1": 1024.5, "CRPIX2": 1000.25,
@@ -60,7 +67,4 @@ pix = [(0.0, 0.0), (2047.0, 0.0), (0.0, 2047.0), (2047.0, 2047.0), (1023.5, 999.
 x = np.array([p[0] for p in pix])
 y = np.array([p[1] for p in pix])
 ra, dec = w.all_pix2world(x, y, 0)
-print('    ("synthetic TAN-SIP", &[')
-for xi, yi, r, d in zip(x, y, ra, dec):
-    print(f"        ({float(xi)!r}, {float(yi)!r}, {float(r)!r}, {float(d)!r}),")
-print("    ]),")
+rows("synthetic TAN-SIP", x, y, ra, dec)
