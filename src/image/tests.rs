@@ -317,33 +317,31 @@ fn garbage_is_not_fits() {
 
 #[test]
 fn real_files_open_gzip_fpack_and_bzero() {
-    let (img, h) = read_image(
-        &real("2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1350080.fits.gz"),
-        None,
-    )
-    .unwrap();
-    assert_eq!((img.width, img.height, h.bitpix()), (512, 1024, -32));
+    // The file opens, with this width, height and BITPIX.
+    let open = |rel: &str, want: (usize, usize, i32)| {
+        let (img, h) = read_image(&real(rel), None).unwrap();
+        assert_eq!((img.width, img.height, h.bitpix()), want, "{rel}");
+        (img, h)
+    };
+    let (_, h) = open(
+        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1350080.fits.gz",
+        (512, 1024, -32),
+    );
     assert_eq!(h.get_str("CTYPE1"), Some("RA---SIN"));
     assert_eq!(h.get_f64("CRVAL2"), Some(-16.2469759));
-    let (img, h) = read_image(
-        &real("legacysurvey_decam_cutout_gaia_dr2/c4d_171113_060340_ooi_r_ls9.N6.fits"),
-        None,
-    )
-    .unwrap();
-    assert_eq!((img.width, img.height, h.bitpix()), (280, 375, -32));
+    let (_, h) = open(
+        "legacysurvey_decam_cutout_gaia_dr2/c4d_171113_060340_ooi_r_ls9.N6.fits",
+        (280, 375, -32),
+    );
     // Inherited from the primary header, and the extension's own keys.
     assert_eq!(h.get_str("DATE-OBS"), Some("2017-11-13T06:03:40.037227"));
     assert_eq!(h.get_str("EXTNAME"), Some("N6"));
     assert_eq!(h.get_f64("PV2_10"), Some(-0.0004451106481842));
-    let (img, h) = read_image(
-        &real("m13_amateur_5frames_astropy_data/M13_blue_0001.fits"),
-        None,
-    )
-    .unwrap();
-    assert_eq!(
-        (img.width, img.height, h.bitpix(), h.bzero()),
-        (1392, 1040, 16, 32768.0)
+    let (img, h) = open(
+        "m13_amateur_5frames_astropy_data/M13_blue_0001.fits",
+        (1392, 1040, 16),
     );
+    assert_eq!(h.bzero(), 32768.0);
     // uint16 data: every value is an integer in [0, 65535]; the sky is about 510 ADU.
     assert!(
         img.data
