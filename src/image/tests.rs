@@ -5,6 +5,14 @@ use std::path::Path;
 use super::*;
 pub(crate) use crate::testkit::real;
 
+/// Reading `path` fails with a message that names every one of `parts`.
+fn read_fails(path: &Path, hdu: Option<HduSelector>, parts: &[&str]) {
+    let msg = read_image(path, hdu).unwrap_err().to_string();
+    for part in parts {
+        assert!(msg.contains(part), "no '{part}' in {msg}");
+    }
+}
+
 /// A 7x5 ramp with distinct values, some of them masked.
 fn ramp(values: impl Fn(usize, usize) -> f64, masked: &[(usize, usize)]) -> Image {
     let (w, h) = (7, 5);
@@ -223,10 +231,8 @@ fn writer_overwrites_and_selects_by_name() {
     let (img, h) = read_image(&path, Some(HduSelector::Name("SCI".into()))).unwrap();
     assert_eq!((img.width, img.height, img.get(3, 2)), (4, 3, 2.0));
     assert_eq!(h.get_str("EXTNAME"), Some("SCI"));
-    let e = read_image(&path, Some(HduSelector::Name("NOPE".into()))).unwrap_err();
-    assert!(e.to_string().contains("NOPE"), "{e}");
-    let e = read_image(&path, Some(HduSelector::Index(3))).unwrap_err();
-    assert!(e.to_string().contains("not found"), "{e}");
+    read_fails(&path, Some(HduSelector::Name("NOPE".into())), &["NOPE"]);
+    read_fails(&path, Some(HduSelector::Index(3)), &["not found"]);
 }
 
 #[test]
@@ -255,11 +261,10 @@ fn writer_refuses_what_it_cannot_store() {
 
 #[test]
 fn missing_file_is_named() {
-    let e = read_image(Path::new("/nonexistent/dir/frame_042.fits"), None).unwrap_err();
-    let s = e.to_string();
-    assert!(
-        s.contains("frame_042.fits") && s.contains("not found"),
-        "{s}"
+    read_fails(
+        Path::new("/nonexistent/dir/frame_042.fits"),
+        None,
+        &["frame_042.fits", "not found"],
     );
 }
 
@@ -296,14 +301,8 @@ fn table_only_file_has_no_image_hdu() {
         let hdu = f.create_table("CAT", &[col]).unwrap();
         hdu.write_col(&mut f, "X", &[1.0f64, 2.0]).unwrap();
     }
-    let e = read_image(&path, None).unwrap_err();
-    let s = e.to_string();
-    assert!(
-        s.contains("table.fits") && s.contains("no 2-D image HDU"),
-        "{s}"
-    );
-    let e = read_image(&path, Some(HduSelector::Index(1))).unwrap_err();
-    assert!(e.to_string().contains("is a table"), "{e}");
+    read_fails(&path, None, &["table.fits", "no 2-D image HDU"]);
+    read_fails(&path, Some(HduSelector::Index(1)), &["is a table"]);
 }
 
 #[test]
@@ -311,8 +310,7 @@ fn garbage_is_not_fits() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("notes.fits");
     std::fs::write(&path, "hello, this is not FITS\n".repeat(200)).unwrap();
-    let s = read_image(&path, None).unwrap_err().to_string();
-    assert!(s.contains("notes.fits") && s.contains("not a FITS"), "{s}");
+    read_fails(&path, None, &["notes.fits", "not a FITS"]);
 }
 
 #[test]
