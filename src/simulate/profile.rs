@@ -214,17 +214,7 @@ impl Moffat {
         match shape.trunc_px {
             Some(rs) => {
                 m.support = rs;
-                let n = rs.floor() as i64;
-                let mut z = 0.0;
-                for j in -n..=n {
-                    for i in -n..=n {
-                        let (x, y) = (i as f64, j as f64);
-                        if x * x + y * y <= rs * rs {
-                            z += m.raw(x, y);
-                        }
-                    }
-                }
-                m.norm = 1.0 / z;
+                m.norm = 1.0 / disc_sum_with(rs, |x, y| m.raw(x, y));
             }
             None => {
                 let beta = shape.beta;
@@ -370,13 +360,18 @@ pub fn phase0_sum(psf: &dyn Epsf) -> f64 {
 
 /// Sum of psi over the pixels whose centres lie within `r` px of a star at phase 0.
 pub fn disc_sum(psf: &dyn Epsf, r: f64) -> f64 {
+    disc_sum_with(r, |x, y| psf.value(x, y))
+}
+
+/// Sum of `f(x, y)` over the integer offsets within `r` px of the origin, row by row.
+pub fn disc_sum_with(r: f64, f: impl Fn(f64, f64) -> f64) -> f64 {
     let n = r.floor() as i64;
     let mut sum = 0.0;
     for j in -n..=n {
         for i in -n..=n {
             let (x, y) = (i as f64, j as f64);
             if x * x + y * y <= r * r {
-                sum += psf.value(x, y);
+                sum += f(x, y);
             }
         }
     }

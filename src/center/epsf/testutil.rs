@@ -4,6 +4,7 @@
 
 use crate::image::Image;
 use crate::psf::Epsf;
+use crate::simulate::profile::disc_sum_with;
 use rand::RngExt;
 
 pub use crate::testkit::{Scene, Truth, grid_positions, rng, std};
@@ -57,16 +58,7 @@ impl PixelMoffat {
             trunc_px,
             norm: 1.0,
         };
-        let r = trunc_px.floor() as i64;
-        let mut s = 0.0;
-        for j in -r..=r {
-            for i in -r..=r {
-                if (i * i + j * j) as f64 <= trunc_px * trunc_px {
-                    s += m.raw(i as f64, j as f64);
-                }
-            }
-        }
-        m.norm = 1.0 / s;
+        m.norm = 1.0 / disc_sum_with(trunc_px, |x, y| m.raw(x, y));
         m
     }
     pub fn shifted(mut self, cx: f64, cy: f64) -> Self {
