@@ -240,26 +240,21 @@ mod tests {
 
     #[test]
     fn bound_matches_science_table_6_1() {
-        // Full bound, sigma_B = 1, R_f = 2.5 sigma (docs/method/bounds.md#cramer-rao-bound, ref. calc.).
-        for (f, want) in [
-            (1e4, 0.0339),
-            (1e5, 0.01057),
-            (1e6, 0.00334),
-            (3.42e6, 0.00180),
+        // Full bound, sigma_B = 1, at (R_f / sigma, F) (docs/method/bounds.md#cramer-rao-bound, ref. calc.).
+        for (rf, f, want) in [
+            (2.5, 1e4, 0.0339),
+            (2.5, 1e5, 0.01057),
+            (2.5, 1e6, 0.00334),
+            (2.5, 3.42e6, 0.00180),
+            (3.5, 1e4, 0.0316),
+            (3.5, 1e5, 0.00965),
+            (3.5, 1e6, 0.00304),
+            (3.5, 3.42e6, 0.00164),
         ] {
-            let got = mean_bound(f, 1.0, 2.5, true);
-            assert!((got / want - 1.0).abs() < 0.01, "F {f}: {got} vs {want}");
-        }
-        for (f, want) in [
-            (1e4, 0.0316),
-            (1e5, 0.00965),
-            (1e6, 0.00304),
-            (3.42e6, 0.00164),
-        ] {
-            let got = mean_bound(f, 1.0, 3.5, true);
+            let got = mean_bound(f, 1.0, rf, true);
             assert!(
                 (got / want - 1.0).abs() < 0.01,
-                "R_f 3.5, F {f}: {got} vs {want}"
+                "R_f {rf}, F {f}: {got} vs {want}"
             );
         }
     }
