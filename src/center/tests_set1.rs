@@ -1,5 +1,5 @@
-//! docs/method/bounds.md#set-1-reference-figures: set 1 (pixel-integrated Gaussian, sigma = 3) against the reference table
-//! of section 6.2, G and wG fitted to the same detected stars of seeded frames.
+//! docs/method/bounds.md#set-1-reference-figures: set 1 (pixel-integrated Gaussian, sigma = 3)
+//! against the reference table there, G and wG fitted to the same detected stars of seeded frames.
 
 use super::*;
 use crate::detect;
@@ -72,6 +72,11 @@ pub(super) fn top_flux() -> f64 {
     60000.0 / PixelGaussian::new(SIGMA_P).value(0.0, 0.0)
 }
 
+/// The brightest level, sigma_B = 1: (R_f / sigma, std(G)/std(wG) = std(G)/std(E), its tolerance,
+/// full bound of docs/method/bounds.md#cramer-rao-bound).
+pub(super) const BRIGHTEST: [(f64, f64, f64, f64); 2] =
+    [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)];
+
 /// docs/method/bounds.md#set-1-reference-figures, one row a level: (sigma_B, F, R_f / sigma,
 /// G, wG = E (w = 1/M), E (w = 1/V)).
 pub(super) fn reference_table() -> [(f64, f64, f64, f64, f64, f64); 9] {
@@ -125,10 +130,8 @@ fn set1_reference_table_g_and_wg() {
 
 #[test]
 fn set1_brightest_level_ratio_and_bound() {
-    let f_top = top_flux();
-    // (R_f / sigma, std(G)/std(wG) target, tolerance, full bound of docs/method/bounds.md#cramer-rao-bound)
-    for (rf, want, tol, bound) in [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)] {
-        let lv = run_level(f_top, 1.0, rf, 8, 5000 + (rf * 10.0) as u64);
+    for (rf, want, tol, bound) in BRIGHTEST {
+        let lv = run_level(top_flux(), 1.0, rf, 8, 5000 + (rf * 10.0) as u64);
         let ratio = std_mean(&lv.g).0 / std_mean(&lv.wg).0;
         eprintln!(
             "R_f {rf}: std(G)/std(wG) = {ratio:.4}, mean CR bound {:.5}",

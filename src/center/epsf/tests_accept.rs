@@ -6,7 +6,7 @@ use super::build::{BuildParams, BuiltEpsf, build};
 use super::fit::{FitParams, FitStar, fit_all};
 use super::tests_build::sampling_frame;
 use super::{Candidate, FiducialGrid, Params, run_frame};
-use crate::center::tests_set1::{reference_table, tolerance, top_flux};
+use crate::center::tests_set1::{BRIGHTEST, reference_table, tolerance, top_flux};
 use crate::center::window::Weighting;
 use crate::center::{self, Method, NoiseModel};
 use crate::detect;
@@ -163,13 +163,13 @@ fn item3_set1_table_e_and_t() {
     assert!(bad.is_empty(), "{bad:?} outside tolerance:\n{report}");
 }
 
-/// Item 3, brightest level: std(G)/std(T) and E, T against the full bound of 6.1.
+/// Item 3, brightest level: std(G)/std(T) and E, T against the full bound
+/// (docs/method/bounds.md#cramer-rao-bound).
 #[test]
 fn item3_set1_brightest_ratio_and_bound() {
-    let f_top = top_flux();
-    for (rf, want, tol, bound) in [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)] {
+    for (rf, want, tol, bound) in BRIGHTEST {
         let built = set1_epsf(1.0, rf, 90 + (rf * 10.0) as u64);
-        let lv = set1_level(f_top, 1.0, rf, 8, 7000 + (rf * 10.0) as u64, &built);
+        let lv = set1_level(top_flux(), 1.0, rf, 8, 7000 + (rf * 10.0) as u64, &built);
         let s = |v: &[f64]| std_mean(v).0;
         let ratio = s(&lv.g) / s(&lv.t_m);
         let (t, e) = (s(&lv.t_m), s(&lv.e_m));
