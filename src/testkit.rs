@@ -62,6 +62,14 @@ pub fn grid_positions(nx: usize, ny: usize, cell: f64, rng: &mut Pcg64) -> Vec<(
     v
 }
 
+/// The stars of `grid_positions`, all of flux `flux`.
+pub fn grid_stars(nx: usize, ny: usize, cell: f64, flux: f64, rng: &mut Pcg64) -> Vec<Truth> {
+    grid_positions(nx, ny, cell, rng)
+        .into_iter()
+        .map(|(x, y)| Truth { x, y, flux })
+        .collect()
+}
+
 /// A profile rendered out to `.1` px from the centre, whatever its own support: the tests choose
 /// how far each star's light reaches.
 struct Reach<'a>(&'a dyn Epsf, f64);

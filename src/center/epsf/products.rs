@@ -130,7 +130,7 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
 
 #[cfg(test)]
 mod tests {
-    use super::super::build::{BuildParams, SamplingStar, build};
+    use super::super::build::{BuildParams, build};
     use super::super::testutil::*;
     use super::*;
     use crate::psf::Constant;
@@ -141,21 +141,9 @@ mod tests {
     fn writes_fits_png_counts_and_log() {
         let psf = Arc::new(PixelGaussian::new(1.5));
         let mut r = rng(5);
-        let pos = grid_positions(6, 6, 30.0, &mut r);
-        let truth: Vec<Truth> = pos
-            .iter()
-            .map(|&(x, y)| Truth { x, y, flux: 2e5 })
-            .collect();
+        let truth = grid_stars(6, 6, 30.0, 2e5, &mut r);
         let img = Scene::new(180, 180, &truth, &Constant(psf), 15.0).noisy(5.0, 6);
-        let stars: Vec<SamplingStar> = truth
-            .iter()
-            .map(|t| SamplingStar {
-                x: t.x + 0.05,
-                y: t.y - 0.05,
-                background: 1000.0,
-                flux: None,
-            })
-            .collect();
+        let stars = offset_starts(&truth, (0.05, -0.05));
         let b = build(&img, &stars, &BuildParams::new(1.5 * 2.35482, 3.75)).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let paths = write_products(dir.path(), "frame1", &FrameEpsf::Single(b.clone())).unwrap();

@@ -53,11 +53,7 @@ fn params_from_toml_with_defaults_and_clear_errors() {
 fn peer_baseline_run_frame_reaches_the_bound() {
     let psf = Arc::new(PixelGaussian::new(3.0));
     let mut r = rng(2024);
-    let pos = grid_positions(15, 15, 44.0, &mut r);
-    let truth: Vec<Truth> = pos
-        .iter()
-        .map(|&(x, y)| Truth { x, y, flux: 1e5 })
-        .collect();
+    let truth = grid_stars(15, 15, 44.0, 1e5, &mut r);
     let mut img = Scene::new(660, 660, &truth, &Constant(psf.clone()), 22.0).poisson_sky(0.0, 2025);
     let nd = rand_distr::Normal::new(0.0, 10.0).unwrap();
     for v in img.data.iter_mut() {
@@ -121,23 +117,11 @@ fn small_set1(
     let psf = Arc::new(PixelGaussian::new(1.5));
     let mut r = rng(seed);
     let side = (count as f64).sqrt().ceil() as usize;
-    let pos = grid_positions(side, side, 30.0, &mut r);
-    let truth: Vec<Truth> = pos
-        .iter()
-        .take(count)
-        .map(|&(x, y)| Truth { x, y, flux: 3e5 })
-        .collect();
+    let mut truth = grid_stars(side, side, 30.0, 3e5, &mut r);
+    truth.truncate(count);
     let size = side * 30;
     let img = Scene::new(size, size, &truth, &Constant(psf.clone()), 15.0).noisy(1.0, seed + 1);
-    let stars: Vec<SamplingStar> = truth
-        .iter()
-        .map(|t| SamplingStar {
-            x: t.x + 0.15,
-            y: t.y - 0.1,
-            background: 1000.0,
-            flux: None,
-        })
-        .collect();
+    let stars = offset_starts(&truth, (0.15, -0.1));
     let mut bp = BuildParams::new(1.5 * 2.35482, 3.75);
     bp.recentre = recentre;
     (build(&img, &stars, &bp).unwrap(), psf)

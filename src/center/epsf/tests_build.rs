@@ -76,9 +76,7 @@ fn residuals(
     seed: u64,
 ) -> (Vec<f64>, Vec<f64>) {
     let mut r = rng(seed);
-    let pos = grid_positions(15, 15, case.cell, &mut r);
-    let flux = case.flux;
-    let truth: Vec<Truth> = pos.iter().map(|&(x, y)| Truth { x, y, flux }).collect();
+    let truth = grid_stars(15, 15, case.cell, case.flux, &mut r);
     let size = (15.0 * case.cell) as usize;
     let field = Constant(case.psf.clone());
     let img = Scene::new(size, size, &truth, &field, case.render_radius).noisy(1.0, seed + 7);

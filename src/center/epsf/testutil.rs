@@ -2,12 +2,13 @@
 //! pixels, mixtures, a crude centroid and the Cramer-Rao bound of docs/method/bounds.md#cramer-rao-bound.
 #![allow(dead_code)]
 
+use super::build::SamplingStar;
 use crate::image::Image;
 use crate::psf::Epsf;
 use crate::simulate::profile::disc_sum_with;
 use rand::RngExt;
 
-pub use crate::testkit::{Scene, Truth, grid_positions, rng, std};
+pub use crate::testkit::{Scene, Truth, grid_positions, grid_stars, rng, std};
 
 const GL8: [(f64, f64); 8] = [
     (-0.960_289_856_497_536_3, 0.101_228_536_290_376_26),
@@ -142,6 +143,19 @@ pub fn cramer_rao_x(
         var += inv[0][0];
     }
     (var / phases as f64).sqrt()
+}
+
+/// Sampling stars started `(dx, dy)` px off the truth, on the known pedestal of 1000.
+pub fn offset_starts(truth: &[Truth], (dx, dy): (f64, f64)) -> Vec<SamplingStar> {
+    truth
+        .iter()
+        .map(|t| SamplingStar {
+            x: t.x + dx,
+            y: t.y + dy,
+            background: 1000.0,
+            flux: None,
+        })
+        .collect()
 }
 
 /// Intensity-weighted centroid in a (2 h + 1) box about the brightest pixel near (x, y): a crude
