@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use super::Error;
 use super::noise::{PixelNoise, SnrTerms, merline_howell_snr, rng_for, uniform};
-use super::profile::psi_max;
+use super::profile::{disc_sum, disc_sum_with, psi_max};
 use super::render::{Placed, add_star};
 use super::spec::ProfileSpec;
 use crate::image::Image;
@@ -242,19 +242,9 @@ pub struct Level {
 /// noise, no sky. Returns the kept levels and the first k that fails.
 pub fn ladder(psf: &dyn Epsf, r_f_px: f64, sigma_b: f64) -> (Vec<Level>, usize) {
     let pmax = psi_max(psf);
-    let n = r_f_px.floor() as i64;
-    let (mut n_pix, mut frac) = (0usize, 0.0);
-    for j in -n..=n {
-        for i in -n..=n {
-            let (x, y) = (i as f64, j as f64);
-            if x * x + y * y <= r_f_px * r_f_px {
-                n_pix += 1;
-                frac += psf.value(x, y);
-            }
-        }
-    }
+    let frac = disc_sum(psf, r_f_px);
     let terms = SnrTerms {
-        n_pix: n_pix as f64,
+        n_pix: disc_sum_with(r_f_px, |_, _| 1.0),
         n_b: f64::INFINITY,
         sky_e: 0.0,
         dark_e: 0.0,
