@@ -21,3 +21,6 @@ pub mod premium;
 pub mod psf;
 pub mod report;
 pub mod simulate;
+pub mod stats;
+#[cfg(test)]
+mod testkit;

@@ -1,5 +1,5 @@
-//! Predicted S/N (Merline & Howell 1995, science.md 2) and the Cramer-Rao bound on the centre
-//! (science.md 6.1), so that every method's error can be read against the best possible one.
+//! Predicted S/N (Merline & Howell 1995, docs/method/simulation.md#noise-model) and the Cramer-Rao bound on the centre
+//! (docs/method/bounds.md#cramer-rao-bound), so that every method's error can be read against the best possible one.
 
 use super::lsq::spd_inverse;
 use crate::psf::Epsf;
@@ -34,7 +34,7 @@ impl Default for NoiseModel {
 }
 
 impl NoiseModel {
-    /// The synthetic frames of science.md 3.1: gain 1, noiseless pedestal, Gaussian noise sigma_B
+    /// The synthetic frames of docs/method/simulation.md#frame-layout: gain 1, noiseless pedestal, Gaussian noise sigma_B
     /// in the role of read noise, no quantisation.
     pub fn synthetic(sigma_b_adu: f64) -> Self {
         NoiseModel {
@@ -76,7 +76,7 @@ pub fn merline_howell_snr(
     if var > 0.0 { star_e / var.sqrt() } else { 0.0 }
 }
 
-/// Predicted S/N of a star of `flux_in_aperture_adu` over `n_pix` pixels (science.md 2, n_B -> inf).
+/// Predicted S/N of a star of `flux_in_aperture_adu` over `n_pix` pixels (docs/method/simulation.md#noise-model, n_B -> inf).
 pub fn predicted_snr(
     noise: &NoiseModel,
     flux_in_aperture_adu: f64,
@@ -240,26 +240,21 @@ mod tests {
 
     #[test]
     fn bound_matches_science_table_6_1() {
-        // Full bound, sigma_B = 1, R_f = 2.5 sigma (science.md 6.1, ref. calc.).
-        for (f, want) in [
-            (1e4, 0.0339),
-            (1e5, 0.01057),
-            (1e6, 0.00334),
-            (3.42e6, 0.00180),
+        // Full bound, sigma_B = 1, at (R_f / sigma, F) (docs/method/bounds.md#cramer-rao-bound, ref. calc.).
+        for (rf, f, want) in [
+            (2.5, 1e4, 0.0339),
+            (2.5, 1e5, 0.01057),
+            (2.5, 1e6, 0.00334),
+            (2.5, 3.42e6, 0.00180),
+            (3.5, 1e4, 0.0316),
+            (3.5, 1e5, 0.00965),
+            (3.5, 1e6, 0.00304),
+            (3.5, 3.42e6, 0.00164),
         ] {
-            let got = mean_bound(f, 1.0, 2.5, true);
-            assert!((got / want - 1.0).abs() < 0.01, "F {f}: {got} vs {want}");
-        }
-        for (f, want) in [
-            (1e4, 0.0316),
-            (1e5, 0.00965),
-            (1e6, 0.00304),
-            (3.42e6, 0.00164),
-        ] {
-            let got = mean_bound(f, 1.0, 3.5, true);
+            let got = mean_bound(f, 1.0, rf, true);
             assert!(
                 (got / want - 1.0).abs() < 0.01,
-                "R_f 3.5, F {f}: {got} vs {want}"
+                "R_f {rf}, F {f}: {got} vs {want}"
             );
         }
     }

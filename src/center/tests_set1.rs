@@ -1,10 +1,10 @@
-//! science.md 11 item 3: set 1 (pixel-integrated Gaussian, sigma = 3) against the reference table
-//! of section 6.2, G and wG fitted to the same detected stars of seeded frames.
+//! docs/method/bounds.md#set-1-reference-figures: set 1 (pixel-integrated Gaussian, sigma = 3)
+//! against the reference table there, G and wG fitted to the same detected stars of seeded frames.
 
-use super::testsim::{grid_frame, nearest, std_mean};
 use super::*;
 use crate::detect;
 use crate::simulate::profile::PixelGaussian;
+use crate::testkit::{grid_frame, nearest, std_mean};
 
 const SIGMA_P: f64 = 3.0;
 
@@ -62,34 +62,43 @@ pub(super) fn run_level(flux: f64, sigma_b: f64, rf_sigma: f64, frames: usize, s
     Level { g, wg, crlb_mean }
 }
 
-/// 3 x the Monte-Carlo error of a std from n residuals (science.md 11 item 3).
-fn tolerance(n: usize) -> f64 {
+/// 3 x the Monte-Carlo error of a std from n residuals (docs/method/bounds.md#set-1-reference-figures).
+pub(super) fn tolerance(n: usize) -> f64 {
     3.0 / (2.0 * (n as f64 - 1.0)).sqrt()
 }
 
-fn top_flux() -> f64 {
-    // F_top = 60000 / psi_max (science.md 3.1).
+pub(super) fn top_flux() -> f64 {
+    // F_top = 60000 / psi_max (docs/method/simulation.md#stopping-rule).
     60000.0 / PixelGaussian::new(SIGMA_P).value(0.0, 0.0)
+}
+
+/// The brightest level, sigma_B = 1: (R_f / sigma, std(G)/std(wG) = std(G)/std(E), its tolerance,
+/// full bound of docs/method/bounds.md#cramer-rao-bound).
+pub(super) const BRIGHTEST: [(f64, f64, f64, f64); 2] =
+    [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)];
+
+/// docs/method/bounds.md#set-1-reference-figures, one row a level: (sigma_B, F, R_f / sigma,
+/// G, wG = E (w = 1/M), E (w = 1/V)).
+pub(super) fn reference_table() -> [(f64, f64, f64, f64, f64, f64); 9] {
+    let f_top = top_flux();
+    [
+        (1.0, 1e4, 2.5, 0.0410, 0.0403, 0.0339),
+        (1.0, 1e5, 2.5, 0.01289, 0.01170, 0.01057),
+        (1.0, 1e6, 2.5, 0.00407, 0.00338, 0.00334),
+        (1.0, f_top, 2.5, 0.00220, 0.00181, 0.00180),
+        (1.0, 1e6, 3.5, 0.00402, 0.00321, 0.00304),
+        (1.0, f_top, 3.5, 0.00217, 0.00168, 0.00164),
+        (10.0, 1e6, 2.5, 0.00410, 0.00343, 0.00339),
+        (100.0, 1e5, 2.5, 0.04764, 0.04847, 0.04761),
+        (100.0, 1e6, 2.5, 0.00613, 0.00637, 0.00598),
+    ]
 }
 
 #[test]
 fn set1_reference_table_g_and_wg() {
-    let f_top = top_flux();
-    // (sigma_B, F, R_f / sigma, G, wG) from science.md 6.2.
-    let table = [
-        (1.0, 1e4, 2.5, 0.0410, 0.0403),
-        (1.0, 1e5, 2.5, 0.01289, 0.01170),
-        (1.0, 1e6, 2.5, 0.00407, 0.00338),
-        (1.0, f_top, 2.5, 0.00220, 0.00181),
-        (1.0, 1e6, 3.5, 0.00402, 0.00321),
-        (1.0, f_top, 3.5, 0.00217, 0.00168),
-        (10.0, 1e6, 2.5, 0.00410, 0.00343),
-        (100.0, 1e5, 2.5, 0.04764, 0.04847),
-        (100.0, 1e6, 2.5, 0.00613, 0.00637),
-    ];
     let mut report = String::new();
     let mut bad = Vec::new();
-    for (row, &(sb, f, rf, want_g, want_wg)) in table.iter().enumerate() {
+    for (row, (sb, f, rf, want_g, want_wg, _)) in reference_table().into_iter().enumerate() {
         let lv = run_level(f, sb, rf, 4, 1000 + 100 * row as u64);
         assert!(
             lv.g.len() >= 4 * 220,
@@ -121,10 +130,8 @@ fn set1_reference_table_g_and_wg() {
 
 #[test]
 fn set1_brightest_level_ratio_and_bound() {
-    let f_top = top_flux();
-    // (R_f / sigma, std(G)/std(wG) target, tolerance, full bound of science.md 6.1)
-    for (rf, want, tol, bound) in [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)] {
-        let lv = run_level(f_top, 1.0, rf, 8, 5000 + (rf * 10.0) as u64);
+    for (rf, want, tol, bound) in BRIGHTEST {
+        let lv = run_level(top_flux(), 1.0, rf, 8, 5000 + (rf * 10.0) as u64);
         let ratio = std_mean(&lv.g).0 / std_mean(&lv.wg).0;
         eprintln!(
             "R_f {rf}: std(G)/std(wG) = {ratio:.4}, mean CR bound {:.5}",
@@ -149,7 +156,7 @@ fn set1_brightest_level_ratio_and_bound() {
 
 #[test]
 fn set1_model_weights_reach_the_variance_weighted_column() {
-    // science.md 6.2, column "E (w = 1/V)": for a Gaussian profile the sampled-Gaussian fit with
+    // docs/method/bounds.md#set-1-reference-figures, column "E (w = 1/V)": for a Gaussian profile the sampled-Gaussian fit with
     // model-variance weights is the same estimator as E with 1/V weights and a free baseline.
     for (row, (f, want)) in [(1e4, 0.0339), (1e6, 0.00334)].into_iter().enumerate() {
         let psf = PixelGaussian::new(SIGMA_P);

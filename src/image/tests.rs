@@ -1,27 +1,16 @@
 //! FITS I/O acceptance tests: round trips of every BITPIX, compression, bad inputs.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use super::*;
+pub(crate) use crate::testkit::real;
 
-/// The shared data folder, found by walking up from the crate root (see the common brief).
-pub(crate) fn shared_real() -> Option<PathBuf> {
-    let mut dir = Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf();
-    loop {
-        let cand = dir.join("shared/data/real");
-        if cand.is_dir() {
-            return Some(cand);
-        }
-        if !dir.pop() {
-            return None;
-        }
+/// Reading `path` fails with a message that names every one of `parts`.
+fn read_fails(path: &Path, hdu: Option<HduSelector>, parts: &[&str]) {
+    let msg = read_image(path, hdu).unwrap_err().to_string();
+    for part in parts {
+        assert!(msg.contains(part), "no '{part}' in {msg}");
     }
-}
-
-pub(crate) fn real(rel: &str) -> PathBuf {
-    shared_real()
-        .expect("shared/data/real not found above the crate root")
-        .join(rel)
 }
 
 /// A 7x5 ramp with distinct values, some of them masked.
@@ -242,10 +231,8 @@ fn writer_overwrites_and_selects_by_name() {
     let (img, h) = read_image(&path, Some(HduSelector::Name("SCI".into()))).unwrap();
     assert_eq!((img.width, img.height, img.get(3, 2)), (4, 3, 2.0));
     assert_eq!(h.get_str("EXTNAME"), Some("SCI"));
-    let e = read_image(&path, Some(HduSelector::Name("NOPE".into()))).unwrap_err();
-    assert!(e.to_string().contains("NOPE"), "{e}");
-    let e = read_image(&path, Some(HduSelector::Index(3))).unwrap_err();
-    assert!(e.to_string().contains("not found"), "{e}");
+    read_fails(&path, Some(HduSelector::Name("NOPE".into())), &["NOPE"]);
+    read_fails(&path, Some(HduSelector::Index(3)), &["not found"]);
 }
 
 #[test]
@@ -274,11 +261,10 @@ fn writer_refuses_what_it_cannot_store() {
 
 #[test]
 fn missing_file_is_named() {
-    let e = read_image(Path::new("/nonexistent/dir/frame_042.fits"), None).unwrap_err();
-    let s = e.to_string();
-    assert!(
-        s.contains("frame_042.fits") && s.contains("not found"),
-        "{s}"
+    read_fails(
+        Path::new("/nonexistent/dir/frame_042.fits"),
+        None,
+        &["frame_042.fits", "not found"],
     );
 }
 
@@ -315,14 +301,8 @@ fn table_only_file_has_no_image_hdu() {
         let hdu = f.create_table("CAT", &[col]).unwrap();
         hdu.write_col(&mut f, "X", &[1.0f64, 2.0]).unwrap();
     }
-    let e = read_image(&path, None).unwrap_err();
-    let s = e.to_string();
-    assert!(
-        s.contains("table.fits") && s.contains("no 2-D image HDU"),
-        "{s}"
-    );
-    let e = read_image(&path, Some(HduSelector::Index(1))).unwrap_err();
-    assert!(e.to_string().contains("is a table"), "{e}");
+    read_fails(&path, None, &["table.fits", "no 2-D image HDU"]);
+    read_fails(&path, Some(HduSelector::Index(1)), &["is a table"]);
 }
 
 #[test]
@@ -330,39 +310,36 @@ fn garbage_is_not_fits() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("notes.fits");
     std::fs::write(&path, "hello, this is not FITS\n".repeat(200)).unwrap();
-    let s = read_image(&path, None).unwrap_err().to_string();
-    assert!(s.contains("notes.fits") && s.contains("not a FITS"), "{s}");
+    read_fails(&path, None, &["notes.fits", "not a FITS"]);
 }
 
 #[test]
 fn real_files_open_gzip_fpack_and_bzero() {
-    let (img, h) = read_image(
-        &real("2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1350080.fits.gz"),
-        None,
-    )
-    .unwrap();
-    assert_eq!((img.width, img.height, h.bitpix()), (512, 1024, -32));
+    // The file opens, with this width, height and BITPIX.
+    let open = |rel: &str, want: (usize, usize, i32)| {
+        let (img, h) = read_image(&real(rel), None).unwrap();
+        assert_eq!((img.width, img.height, h.bitpix()), want, "{rel}");
+        (img, h)
+    };
+    let (_, h) = open(
+        "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s1350080.fits.gz",
+        (512, 1024, -32),
+    );
     assert_eq!(h.get_str("CTYPE1"), Some("RA---SIN"));
     assert_eq!(h.get_f64("CRVAL2"), Some(-16.2469759));
-    let (img, h) = read_image(
-        &real("legacysurvey_decam_cutout_gaia_dr2/c4d_171113_060340_ooi_r_ls9.N6.fits"),
-        None,
-    )
-    .unwrap();
-    assert_eq!((img.width, img.height, h.bitpix()), (280, 375, -32));
+    let (_, h) = open(
+        "legacysurvey_decam_cutout_gaia_dr2/c4d_171113_060340_ooi_r_ls9.N6.fits",
+        (280, 375, -32),
+    );
     // Inherited from the primary header, and the extension's own keys.
     assert_eq!(h.get_str("DATE-OBS"), Some("2017-11-13T06:03:40.037227"));
     assert_eq!(h.get_str("EXTNAME"), Some("N6"));
     assert_eq!(h.get_f64("PV2_10"), Some(-0.0004451106481842));
-    let (img, h) = read_image(
-        &real("m13_amateur_5frames_astropy_data/M13_blue_0001.fits"),
-        None,
-    )
-    .unwrap();
-    assert_eq!(
-        (img.width, img.height, h.bitpix(), h.bzero()),
-        (1392, 1040, 16, 32768.0)
+    let (img, h) = open(
+        "m13_amateur_5frames_astropy_data/M13_blue_0001.fits",
+        (1392, 1040, 16),
     );
+    assert_eq!(h.bzero(), 32768.0);
     // uint16 data: every value is an integer in [0, 65535]; the sky is about 510 ADU.
     assert!(
         img.data

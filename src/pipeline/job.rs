@@ -380,14 +380,14 @@ fn write_plate_products(
     crate::image::write_image(&path, &crate::image::Image::filled(1, 1, 0.0), &cards)
         .map_err(|e| fail(frame, "plate", e))?;
     if plan.plots {
-        let stars: Vec<plate::plot::PlotStar> = p
+        let stars: Vec<crate::report::plate_plots::PlotStar> = p
             .fitted
             .iter()
             .zip(&p.solution.residuals)
             .map(|(f, r)| {
                 let c = &centers[f.star];
                 let g = m.catalogue.stars[f.catalog_index].g_mag;
-                plate::plot::PlotStar {
+                crate::report::plate_plots::PlotStar {
                     x: c.x,
                     y: c.y,
                     mag: g.filter(|g| g.is_finite()).unwrap_or(c.instrumental_mag()),
@@ -398,7 +398,7 @@ fn write_plate_products(
             })
             .collect();
         let title = format!("{} {label}", frame.name);
-        plate::plot::check_plots(
+        crate::report::plate_plots::check_plots(
             &dir.join(label),
             &title,
             &stars,

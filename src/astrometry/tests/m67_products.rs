@@ -16,11 +16,11 @@ fn m67_frame1_check_plots_and_wcs_agree_with_the_plate() {
     let tmp = tempfile::tempdir().expect("tmp");
     let dir =
         std::env::var_os("ASTROPLATE_KEEP_PLOTS").map_or(tmp.path().to_path_buf(), PathBuf::from);
-    let stars: Vec<plate::plot::PlotStar> = p
+    let stars: Vec<crate::report::plate_plots::PlotStar> = p
         .fitted
         .iter()
         .zip(&p.solution.residuals)
-        .map(|(fs, r)| plate::plot::PlotStar {
+        .map(|(fs, r)| crate::report::plate_plots::PlotStar {
             x: f.centers[fs.star].x,
             y: f.centers[fs.star].y,
             mag: data.catalogue[fs.catalog_index].g_mag.unwrap_or(f64::NAN),
@@ -29,7 +29,7 @@ fn m67_frame1_check_plots_and_wcs_agree_with_the_plate() {
             used: r.used,
         })
         .collect();
-    let out = plate::plot::check_plots(
+    let out = crate::report::plate_plots::check_plots(
         &dir.join("m67_frame1"),
         "M67 frame 1",
         &stars,

@@ -1,4 +1,4 @@
-//! The ePSF builder of science.md 5.2 (after Anderson & King 2000 and photutils' EPSFBuilder):
+//! The ePSF builder of docs/method/epsf.md#builder (after Anderson & King 2000 and photutils' EPSFBuilder):
 //! residual sampling to the nearest node, per-node clipped median, hole filling, smoothing,
 //! recentring, normalisation and refits of the sampling stars, iterated to convergence.
 
@@ -8,6 +8,7 @@ use super::kernel::{Kernel, KernelError, KernelKind, auto_kernel_size};
 use super::stats::clipped_median_sorted;
 use crate::image::Image;
 use crate::psf::Epsf;
+use crate::stats::median;
 use std::sync::Arc;
 
 /// How the table is recentred after each update.
@@ -34,7 +35,7 @@ impl Recentre {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Smoothing {
-    /// psi <- K * (psi + R), as science.md 5.2 and photutils.
+    /// psi <- K * (psi + R), as docs/method/epsf.md#builder and photutils.
     #[default]
     Table,
     /// psi <- psi + K * R.
@@ -47,7 +48,7 @@ pub enum Smoothing {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NodeWeights {
-    /// Every sample counts once (times its star's fiducial weight): science.md 5.2.
+    /// Every sample counts once (times its star's fiducial weight): docs/method/epsf.md#builder.
     #[default]
     Equal,
     /// Samples weighted by f_s^2 / V, the inverse variance of the normalised residual.
@@ -92,7 +93,7 @@ pub struct BuildParams {
 }
 
 impl BuildParams {
-    /// science.md defaults for a frame of FWHM `fwhm_px` fitted within `fit_radius_px`.
+    /// docs/method/epsf.md#builder defaults for a frame of FWHM `fwhm_px` fitted within `fit_radius_px`.
     pub fn new(fwhm_px: f64, fit_radius_px: f64) -> Self {
         let ovs = super::grid::auto_ovs(fwhm_px);
         BuildParams {
@@ -267,20 +268,7 @@ struct State {
     fit: Option<EpsfFit>,
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
-/// Builds the ePSF with per-star sample weights (the fiducial builds of science.md 5.4: the
+/// Builds the ePSF with per-star sample weights (the fiducial builds of docs/method/epsf.md#spatially-variable-epsf: the
 /// node statistic becomes the weighted median; weight 0 excludes a star).
 pub fn build_weighted(
     image: &Image,
@@ -526,7 +514,7 @@ pub fn build_weighted(
                 }
             }
         }
-        let med_chi2 = median(&mut chi2s);
+        let med_chi2 = median(&chi2s);
         if med_chi2.is_finite() {
             for s in st
                 .iter_mut()
@@ -541,14 +529,14 @@ pub fn build_weighted(
         }
         let dropped = used_before - st.iter().filter(|s| s.status == StarStatus::Used).count();
         // Convergence looks at the survivors only.
-        let mut shifts: Vec<f64> = st
+        let shifts: Vec<f64> = st
             .iter()
             .zip(&moved)
             .filter(|(s, m)| s.status == StarStatus::Used && m.is_finite())
             .map(|(_, m)| *m)
             .collect();
         let max_shift = shifts.iter().copied().fold(0.0, f64::max);
-        let med_shift = median(&mut shifts);
+        let med_shift = median(&shifts);
         let used = st
             .iter()
             .filter(|s| s.status == StarStatus::Used && !s.skip)

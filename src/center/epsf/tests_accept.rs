@@ -1,13 +1,12 @@
-//! Acceptance on seeded frames: science.md 11 items 3 (set 1 E and T against the table of 6.2,
+//! Acceptance on seeded frames: docs/method/bounds.md#set-1-reference-figures (set 1 E and T against the table there,
 //! G/T ratio and the bound), 7 (no T drift for the asymmetric set-4 stand-in) and 8 (set 5,
 //! spatially variable PSF, before and after a 30-constant mapping).
 
 use super::build::{BuildParams, BuiltEpsf, build};
 use super::fit::{FitParams, FitStar, fit_all};
 use super::tests_build::sampling_frame;
-use super::testutil::{Truth, render, render_exact, rng};
 use super::{Candidate, FiducialGrid, Params, run_frame};
-use crate::center::testsim::{grid_frame, nearest, std_mean};
+use crate::center::tests_set1::{BRIGHTEST, reference_table, tolerance, top_flux};
 use crate::center::window::Weighting;
 use crate::center::{self, Method, NoiseModel};
 use crate::detect;
@@ -16,6 +15,7 @@ use crate::psf::{Constant, Epsf, PsfField};
 use crate::simulate::profile::{
     FiducialField, Mixture, Moffat, PixelGaussian, paper_set4, paper_set5,
 };
+use crate::testkit::{Scene, Truth, grid_frame, grid_positions, nearest, rng, std_mean};
 use rand::RngExt;
 use std::sync::Arc;
 
@@ -122,30 +122,13 @@ fn set1_epsf(sigma_b: f64, rf_sigma: f64, seed: u64) -> BuiltEpsf {
     build(&img, &stars, &bp).expect("set-1 ePSF builds")
 }
 
-fn tolerance(n: usize) -> f64 {
-    3.0 / (2.0 * (n as f64 - 1.0)).sqrt()
-}
-
 /// Item 3: T (1/M), T (1/V) and the built E against the "wG = E" and "E (w = 1/V)" columns.
 #[test]
 fn item3_set1_table_e_and_t() {
-    let f_top = 60000.0 / PixelGaussian::new(3.0).value(0.0, 0.0);
-    // (sigma_B, F, R_f / sigma, E 1/M, E 1/V) from science.md 6.2.
-    let table = [
-        (1.0, 1e4, 2.5, 0.0403, 0.0339),
-        (1.0, 1e5, 2.5, 0.01170, 0.01057),
-        (1.0, 1e6, 2.5, 0.00338, 0.00334),
-        (1.0, f_top, 2.5, 0.00181, 0.00180),
-        (1.0, 1e6, 3.5, 0.00321, 0.00304),
-        (1.0, f_top, 3.5, 0.00168, 0.00164),
-        (10.0, 1e6, 2.5, 0.00343, 0.00339),
-        (100.0, 1e5, 2.5, 0.04847, 0.04761),
-        (100.0, 1e6, 2.5, 0.00637, 0.00598),
-    ];
     let mut cache: Vec<((u64, u64), BuiltEpsf)> = Vec::new();
     let mut report = String::new();
     let mut bad = Vec::new();
-    for (row, &(sb, f, rf, want_m, want_v)) in table.iter().enumerate() {
+    for (row, (sb, f, rf, _, want_m, want_v)) in reference_table().into_iter().enumerate() {
         let key = (sb as u64, (rf * 10.0) as u64);
         if !cache.iter().any(|(k, _)| *k == key) {
             cache.push((key, set1_epsf(sb, rf, 70 + key.0 + key.1)));
@@ -180,13 +163,13 @@ fn item3_set1_table_e_and_t() {
     assert!(bad.is_empty(), "{bad:?} outside tolerance:\n{report}");
 }
 
-/// Item 3, brightest level: std(G)/std(T) and E, T against the full bound of 6.1.
+/// Item 3, brightest level: std(G)/std(T) and E, T against the full bound
+/// (docs/method/bounds.md#cramer-rao-bound).
 #[test]
 fn item3_set1_brightest_ratio_and_bound() {
-    let f_top = 60000.0 / PixelGaussian::new(3.0).value(0.0, 0.0);
-    for (rf, want, tol, bound) in [(2.5, 1.22, 0.04, 0.00180), (3.5, 1.30, 0.05, 0.00164)] {
+    for (rf, want, tol, bound) in BRIGHTEST {
         let built = set1_epsf(1.0, rf, 90 + (rf * 10.0) as u64);
-        let lv = set1_level(f_top, 1.0, rf, 8, 7000 + (rf * 10.0) as u64, &built);
+        let lv = set1_level(top_flux(), 1.0, rf, 8, 7000 + (rf * 10.0) as u64, &built);
         let s = |v: &[f64]| std_mean(v).0;
         let ratio = s(&lv.g) / s(&lv.t_m);
         let (t, e) = (s(&lv.t_m), s(&lv.e_m));
@@ -233,7 +216,7 @@ fn item7_set4_t_and_e_do_not_drift() {
     let field = Constant(psf.clone());
     for peak in [30.0, 300.0, 3000.0, 60000.0] {
         let mut r = rng(405);
-        let truth: Vec<Truth> = super::testutil::grid_positions(6, 6, 48.0, &mut r)
+        let truth: Vec<Truth> = grid_positions(6, 6, 48.0, &mut r)
             .into_iter()
             .map(|(x, y)| Truth {
                 x,
@@ -241,7 +224,7 @@ fn item7_set4_t_and_e_do_not_drift() {
                 flux: peak / peak0,
             })
             .collect();
-        let img = render_exact(288, 288, &truth, &field, 24.0, 1000.0);
+        let img = Scene::new(288, 288, &truth, &field, 24.0).exact();
         let starts: Vec<FitStar> = truth
             .iter()
             .map(|t| FitStar {
@@ -269,7 +252,7 @@ fn item7_set4_t_and_e_do_not_drift() {
 }
 
 /// Least-squares mapping of measured onto true x with the 15 terms of order <= 4 in normalised
-/// coordinates (the x half of the 30-constant model of science.md 8.2); returns the residuals.
+/// coordinates (the x half of the 30-constant model of docs/method/plate.md#polynomial-orders); returns the residuals.
 fn poly_residuals(meas: &[(f64, f64)], true_x: &[f64], half: f64, centre: (f64, f64)) -> Vec<f64> {
     let terms: Vec<(i32, i32)> = (0..=4)
         .flat_map(|d| (0..=d).map(move |q| (d - q, q)))
@@ -318,7 +301,7 @@ fn item8_set5_variable_psf() {
             truth.push(Truth { x, y, flux });
         }
     }
-    let img = render(w, h, &truth, &truth_field, 21.0, 1000.0, 1.0, false, 809);
+    let img = Scene::new(w, h, &truth, &truth_field, 21.0).noisy(1.0, 809);
     let dparams = detect::Params {
         fwhm_px: fwhm,
         ..Default::default()

@@ -47,28 +47,14 @@ fn params_from_toml_with_defaults_and_clear_errors() {
 
 /// The peer baseline on stamps: 225 Gaussian stars (sigma 3 px, F = 1e5) on a Poisson sky of
 /// 1000 with read noise 10; the ePSF is built from those same stars by `run_frame`.
-/// std(x - x_true) must be within 5 % of the Cramer-Rao bound (science.md 6.1, V = F psi + sky
+/// std(x - x_true) must be within 5 % of the Cramer-Rao bound (docs/method/bounds.md#cramer-rao-bound, V = F psi + sky
 /// + read^2, B fixed).
 #[test]
 fn peer_baseline_run_frame_reaches_the_bound() {
     let psf = Arc::new(PixelGaussian::new(3.0));
     let mut r = rng(2024);
-    let pos = grid_positions(15, 15, 44.0, &mut r);
-    let truth: Vec<Truth> = pos
-        .iter()
-        .map(|&(x, y)| Truth { x, y, flux: 1e5 })
-        .collect();
-    let mut img = render(
-        660,
-        660,
-        &truth,
-        &Constant(psf.clone()),
-        22.0,
-        1000.0,
-        0.0,
-        true,
-        2025,
-    );
+    let truth = grid_stars(15, 15, 44.0, 1e5, &mut r);
+    let mut img = Scene::new(660, 660, &truth, &Constant(psf.clone()), 22.0).poisson_sky(0.0, 2025);
     let nd = rand_distr::Normal::new(0.0, 10.0).unwrap();
     for v in img.data.iter_mut() {
         *v += rand_distr::Distribution::sample(&nd, &mut r);
@@ -131,33 +117,11 @@ fn small_set1(
     let psf = Arc::new(PixelGaussian::new(1.5));
     let mut r = rng(seed);
     let side = (count as f64).sqrt().ceil() as usize;
-    let pos = grid_positions(side, side, 30.0, &mut r);
-    let truth: Vec<Truth> = pos
-        .iter()
-        .take(count)
-        .map(|&(x, y)| Truth { x, y, flux: 3e5 })
-        .collect();
+    let mut truth = grid_stars(side, side, 30.0, 3e5, &mut r);
+    truth.truncate(count);
     let size = side * 30;
-    let img = render(
-        size,
-        size,
-        &truth,
-        &Constant(psf.clone()),
-        15.0,
-        1000.0,
-        1.0,
-        false,
-        seed + 1,
-    );
-    let stars: Vec<SamplingStar> = truth
-        .iter()
-        .map(|t| SamplingStar {
-            x: t.x + 0.15,
-            y: t.y - 0.1,
-            background: 1000.0,
-            flux: None,
-        })
-        .collect();
+    let img = Scene::new(size, size, &truth, &Constant(psf.clone()), 15.0).noisy(1.0, seed + 1);
+    let stars = offset_starts(&truth, (0.15, -0.1));
     let mut bp = BuildParams::new(1.5 * 2.35482, 3.75);
     bp.recentre = recentre;
     (build(&img, &stars, &bp).unwrap(), psf)
@@ -219,7 +183,9 @@ fn free_background_is_recovered() {
         y: 29.6,
         flux: 5e5,
     }];
-    let img = render_exact(60, 60, &t, &Constant(Arc::new(psf)), 20.0, 1234.5);
+    let img = Scene::new(60, 60, &t, &Constant(Arc::new(psf)), 20.0)
+        .pedestal(1234.5)
+        .exact();
     let mut fp = FitParams::new(10.0);
     fp.background_free = true;
     let f = fit_star(&img, &psf, 30.0, 30.0, 1200.0, &fp).unwrap();
@@ -250,17 +216,7 @@ fn sampling_star_selection_rules() {
         .iter()
         .map(|&(x, y, flux)| Truth { x, y, flux })
         .collect();
-    let img = render(
-        160,
-        140,
-        &truth,
-        &Constant(psf),
-        12.0,
-        1000.0,
-        2.0,
-        false,
-        3,
-    );
+    let img = Scene::new(160, 140, &truth, &Constant(psf), 12.0).noisy(2.0, 3);
     let cands: Vec<Candidate> = stars
         .iter()
         .enumerate()

@@ -1,4 +1,4 @@
-//! Builder acceptance on seeded stamps: science.md 11 item 5 (std(E)/std(T) <= 1.05 with the
+//! Builder acceptance on seeded stamps: docs/method/epsf.md#acceptance (std(E)/std(T) <= 1.05 with the
 //! default kernel rule and 15 ovs sampling stars; a 5 x 5 kernel must fail the bound).
 
 use super::build::{BuildParams, SamplingStar, build};
@@ -10,7 +10,7 @@ use crate::simulate::profile::PixelGaussian;
 use rand::RngExt;
 use std::sync::Arc;
 
-/// A sampling frame of `count` stars with peaks log-uniform in [2000, 50000] (science.md 3.1),
+/// A sampling frame of `count` stars with peaks log-uniform in [2000, 50000] (docs/method/simulation.md#frame-layout),
 /// and the sampling-star list with centroid starts and annulus backgrounds.
 #[allow(clippy::too_many_arguments)]
 pub fn sampling_frame(
@@ -43,19 +43,9 @@ pub fn sampling_frame(
     let field = Constant(psf);
     // sigma_b < 0: noise-free (diagnostics).
     let img = if sigma_b < 0.0 {
-        render_exact(size, size, &truth, &field, render_radius, 1000.0)
+        Scene::new(size, size, &truth, &field, render_radius).exact()
     } else {
-        render(
-            size,
-            size,
-            &truth,
-            &field,
-            render_radius,
-            1000.0,
-            sigma_b,
-            false,
-            seed + 1,
-        )
+        Scene::new(size, size, &truth, &field, render_radius).noisy(sigma_b, seed + 1)
     };
     let h = fwhm.ceil() as i64;
     let stars = truth
@@ -76,35 +66,20 @@ pub fn sampling_frame(
     (img, stars)
 }
 
-/// A science frame of 225 stars of flux `flux`; returns residuals x_meas - x_true of E and T.
-#[allow(clippy::too_many_arguments)]
-pub fn residuals(
-    truth_psf: Arc<dyn Epsf>,
+/// A science frame of 225 stars of the case (sigma_B = 1); returns residuals x_meas - x_true of
+/// E (fitted with `built`) and T (with the true profile).
+fn residuals(
+    case: &Case,
     built: &dyn PsfField,
-    flux: f64,
-    cell: f64,
-    render_radius: f64,
     fit: &FitParams,
-    sigma_b: f64,
     true_b: bool,
     seed: u64,
 ) -> (Vec<f64>, Vec<f64>) {
     let mut r = rng(seed);
-    let pos = grid_positions(15, 15, cell, &mut r);
-    let truth: Vec<Truth> = pos.iter().map(|&(x, y)| Truth { x, y, flux }).collect();
-    let size = (15.0 * cell) as usize;
-    let field = Constant(truth_psf);
-    let img = render(
-        size,
-        size,
-        &truth,
-        &field,
-        render_radius,
-        1000.0,
-        sigma_b,
-        false,
-        seed + 7,
-    );
+    let truth = grid_stars(15, 15, case.cell, case.flux, &mut r);
+    let size = (15.0 * case.cell) as usize;
+    let field = Constant(case.psf.clone());
+    let img = Scene::new(size, size, &truth, &field, case.render_radius).noisy(1.0, seed + 7);
     // Both methods start from the same perturbed centres and fit the same stars.
     let starts: Vec<FitStar> = truth
         .iter()
@@ -183,17 +158,7 @@ fn ratio_e_over_t(
     };
     let field = Constant(built.grid.clone());
     let fit = FitParams::new(rf);
-    let (de, dt) = residuals(
-        case.psf.clone(),
-        &field,
-        case.flux,
-        case.cell,
-        case.render_radius,
-        &fit,
-        1.0,
-        true_b,
-        seed + 100,
-    );
+    let (de, dt) = residuals(case, &field, &fit, true_b, seed + 100);
     (std(&de) / std(&dt), std(&de), std(&dt), report)
 }
 
@@ -249,28 +214,51 @@ fn item5_set1_5x5_kernel_fails() {
     assert!(ratio > 1.05, "the 5 x 5 kernel should fail: ratio {ratio}");
 }
 
-#[test]
-fn item5_moffat_fwhm_2_5() {
-    let case = moffat(2.5, 1.5114);
-    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, &keep, false, 21);
-    eprintln!("moffat 2.5: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.4} {rep:?}");
+/// The default builder reaches the true profile of a narrow Moffat with the kernel size and
+/// oversampling it chooses, and the 5 x 5 quartic kernel does not.
+fn item5_moffat(fwhm: f64, beta: f64, seed: u64, kernel_size: usize, ovs: usize) {
+    let case = moffat(fwhm, beta);
+    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, &keep, false, seed);
+    eprintln!("moffat {fwhm:.1}: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.4} {rep:?}");
     assert!(ratio <= 1.05, "std(E)/std(T) = {ratio}");
-    assert!(rep.kernel_size == 13 && rep.ovs == 4);
-    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), &keep, false, 21);
-    eprintln!("moffat 2.5 5x5: ratio {bad:.3}");
+    assert!(rep.kernel_size == kernel_size && rep.ovs == ovs, "{rep:?}");
+    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), &keep, false, seed);
+    eprintln!("moffat {fwhm:.1} 5x5: ratio {bad:.3}");
     assert!(bad > 1.05);
 }
 
 #[test]
+fn item5_moffat_fwhm_2_5() {
+    item5_moffat(2.5, 1.5114, 21, 13, 4);
+}
+
+#[test]
 fn item5_moffat_fwhm_2_0() {
-    let case = moffat(2.0, 1.1989);
-    let (ratio, se, st, rep) = ratio_e_over_t(&case, None, &keep, false, 31);
-    eprintln!("moffat 2.0: std(E) {se:.5} std(T) {st:.5} ratio {ratio:.4} {rep:?}");
-    assert!(ratio <= 1.05, "std(E)/std(T) = {ratio}");
-    assert!(rep.kernel_size == 15 && rep.ovs == 6);
-    let (bad, ..) = ratio_e_over_t(&case, Some((KernelKind::Quartic, 5)), &keep, false, 31);
-    eprintln!("moffat 2.0 5x5: ratio {bad:.3}");
-    assert!(bad > 1.05);
+    item5_moffat(2.0, 1.1989, 31, 15, 6);
+}
+
+/// One row of the diagnostic tables: std(E)/std(T) for seeds 101, 202 and 303, T first holding
+/// the annulus background (as E does), then the true pedestal.
+fn three_realisations(
+    case: &Case,
+    kernel: Option<(KernelKind, usize)>,
+    tweak: &dyn Fn(&mut BuildParams),
+) -> String {
+    let ratios = |true_b| {
+        [101u64, 202, 303]
+            .map(|seed| format!("{:.3}", ratio_e_over_t(case, kernel, tweak, true_b, seed).0))
+            .join(" ")
+    };
+    format!("{} | {}", ratios(false), ratios(true))
+}
+
+/// The cases of the diagnostic tables.
+fn diag_cases() -> [(&'static str, Case); 3] {
+    [
+        ("set 1", set1()),
+        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
+        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
+    ]
 }
 
 /// Figures for docs/epsf.md: std(E)/std(T) per case and builder variant over three
@@ -279,11 +267,7 @@ fn item5_moffat_fwhm_2_0() {
 #[ignore]
 fn diag_item5_table() {
     use super::build::{NodeWeights, Smoothing};
-    let cases = [
-        ("set 1", set1()),
-        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
-        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
-    ];
+    let cases = diag_cases();
     type Variant = (&'static str, Option<KernelKind>, fn(&mut BuildParams));
     let variants: [Variant; 6] = [
         ("default (separable quartic)", None, |_| {}),
@@ -312,16 +296,7 @@ fn diag_item5_table() {
                 };
                 (k, n)
             });
-            let mut a = Vec::new();
-            let mut t = Vec::new();
-            for seed in [101u64, 202, 303] {
-                a.push(ratio_e_over_t(case, k, tweak, false, seed).0);
-                t.push(ratio_e_over_t(case, k, tweak, true, seed).0);
-            }
-            eprintln!(
-                "{name} | {label} | {:.3} {:.3} {:.3} | {:.3} {:.3} {:.3}",
-                a[0], a[1], a[2], t[0], t[1], t[2]
-            );
+            eprintln!("{name} | {label} | {}", three_realisations(case, k, tweak));
         }
     }
 }
@@ -348,17 +323,7 @@ fn diag_smoothed_truth() {
         let peak_err = (v[c] - g.values()[c]) / g.values()[c];
         let sm = EpsfGrid::new(v, 4, 11, Interpolation::Spline).unwrap();
         let field = Constant(Arc::new(sm));
-        let (de, dt) = residuals(
-            case.psf.clone(),
-            &field,
-            case.flux,
-            case.cell,
-            case.render_radius,
-            &fit,
-            1.0,
-            false,
-            111,
-        );
+        let (de, dt) = residuals(&case, &field, &fit, false, 111);
         let d: Vec<f64> = de.iter().zip(&dt).map(|(a, b)| a - b).collect();
         eprintln!(
             "{kind:?} {n}: peak err {peak_err:.3e} ratio {:.4} std(E-T) {:.5}",
@@ -373,11 +338,7 @@ fn diag_smoothed_truth() {
 #[ignore]
 fn diag_quadratic_variants() {
     use super::build::{NodeWeights, Smoothing};
-    let cases = [
-        ("set 1", set1()),
-        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
-        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
-    ];
+    let cases = diag_cases();
     type Variant = (&'static str, fn(&mut BuildParams));
     let variants: [Variant; 2] = [
         ("quadratic + twicing", |b| b.smoothing = Smoothing::Twicing),
@@ -388,34 +349,8 @@ fn diag_quadratic_variants() {
     for (name, case) in cases.iter() {
         let n = super::kernel::auto_kernel_size(case.fwhm, super::grid::auto_ovs(case.fwhm));
         for (label, tweak) in variants.iter() {
-            let mut a = Vec::new();
-            let mut t = Vec::new();
-            for seed in [101u64, 202, 303] {
-                a.push(
-                    ratio_e_over_t(
-                        case,
-                        Some((KernelKind::SeparableQuadratic, n)),
-                        tweak,
-                        false,
-                        seed,
-                    )
-                    .0,
-                );
-                t.push(
-                    ratio_e_over_t(
-                        case,
-                        Some((KernelKind::SeparableQuadratic, n)),
-                        tweak,
-                        true,
-                        seed,
-                    )
-                    .0,
-                );
-            }
-            eprintln!(
-                "{name} | {label} | {:.3} {:.3} {:.3} | {:.3} {:.3} {:.3}",
-                a[0], a[1], a[2], t[0], t[1], t[2]
-            );
+            let k = Some((KernelKind::SeparableQuadratic, n));
+            eprintln!("{name} | {label} | {}", three_realisations(case, k, tweak));
         }
     }
 }
@@ -425,11 +360,7 @@ fn diag_quadratic_variants() {
 fn diag_quadratic_peak_bias() {
     use super::grid::{EpsfGrid, Interpolation, auto_ovs, half_size_px};
     use super::kernel::{Kernel, auto_kernel_size};
-    for (name, case) in [
-        ("set 1", set1()),
-        ("Moffat FWHM 2.0", moffat(2.0, 1.1989)),
-        ("Moffat FWHM 2.5", moffat(2.5, 1.5114)),
-    ] {
+    for (name, case) in diag_cases() {
         let ovs = auto_ovs(case.fwhm);
         let re = half_size_px(case.fwhm, 2.5 * case.sigma);
         let n = auto_kernel_size(case.fwhm, ovs);
