@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use super::csv_reader::read_delimited;
-use super::table::{ColumnInfo, Kind};
+use super::table::{ColumnInfo, Kind, read_text};
 use super::{CatalogStar, Error, Params, ReadStats};
 
 /// One entry of the `datatype` list.
@@ -27,10 +27,7 @@ pub(crate) fn read_ecsv(
     path: &Path,
     params: &Params,
 ) -> Result<(Vec<CatalogStar>, ReadStats), Error> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = read_text(path)?;
     let (header, body_offset, header_lines) =
         split_header(&text).map_err(|message| Error::Format {
             path: path.to_path_buf(),

@@ -8,6 +8,14 @@ use std::path::{Path, PathBuf};
 use super::params::{ColumnMap, DataRelease, NoPmPolicy, Params};
 use super::{CatalogStar, Error};
 
+/// The whole file as text, for the text formats; an I/O error names the file.
+pub(crate) fn read_text(path: &Path) -> Result<String, Error> {
+    std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
 /// The quantities the reader extracts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Field {

@@ -72,10 +72,7 @@ pub(crate) fn read_votable(
     path: &Path,
     params: &Params,
 ) -> Result<(Vec<CatalogStar>, ReadStats), Error> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = table::read_text(path)?;
     let fmt = |message: String| Error::Format {
         path: path.to_path_buf(),
         message: format!("VOTable: {message}"),
