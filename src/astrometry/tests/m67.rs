@@ -3,27 +3,12 @@
 //! mirror parity are found by the pattern match), with the rms figures per order that
 //! docs/plate.md records.
 
-use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use super::*;
 use crate::catalog;
 use crate::image::time::parse_epoch;
 use crate::load_centers::{self, LoadedCenters};
-
-/// shared/data/real, found by walking up from the crate root.
-fn real_data() -> PathBuf {
-    let mut dir = Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf();
-    loop {
-        let cand = dir.join("shared/data/real");
-        if cand.is_dir() {
-            return cand;
-        }
-        if !dir.pop() {
-            panic!("no shared/data/real above {}", env!("CARGO_MANIFEST_DIR"));
-        }
-    }
-}
 
 pub(super) struct M67 {
     pub loaded: LoadedCenters,
@@ -42,7 +27,7 @@ pub(super) struct M67Frame {
 pub(super) fn m67() -> &'static M67 {
     static DATA: OnceLock<M67> = OnceLock::new();
     DATA.get_or_init(|| {
-        let real = real_data();
+        let real = crate::testkit::shared_real();
         let dir = real.join("m67_72frame_centroids_vancky");
         let lp: load_centers::Params = toml::from_str(
             r#"path = "centroids_cleaned.csv"
@@ -119,12 +104,6 @@ pub(super) fn sep_mas(a: (f64, f64), b: (f64, f64)) -> f64 {
     ((a.0 - b.0) * b.1.to_radians().cos()).hypot(a.1 - b.1) * 3.6e6
 }
 
-pub(super) fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+pub(super) fn median(v: Vec<f64>) -> f64 {
+    crate::stats::median(&v)
 }
