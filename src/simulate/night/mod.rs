@@ -331,14 +331,9 @@ impl Night {
                 msg: format!("frame {k} asked of a night of {} frames", self.setups.len()),
             });
         }
-        let setup = &self.setups[k];
         let mut rng = rng_for(c.seed, 1000 + k as u64);
         let spec = self.profile(k);
-        let field = spec.build()?;
-        let tel = c.telescope();
-        let (start, jyear) = self.times(k);
-        let (ra_c, dec_c) = self.pointing(k);
-        let (a0, d0) = (ra_c.to_radians(), dec_c.to_radians());
+        // The image-motion field draws from the frame's stream before the pixel noise does.
         let motion = ImageMotion::new(
             c.image_motion_mas,
             c.image_motion_corr_arcsec,
@@ -347,6 +342,38 @@ impl Night {
             &mut rng,
         );
         let name = c.frame_name(k);
+        let (mut lambda, truth) = self.render_stars(k, &spec, &motion, &name)?;
+        self.add_detector(&mut lambda, &mut rng);
+        let image = Image {
+            width: c.width,
+            height: c.height,
+            data: lambda,
+            mask: Vec::new(),
+        };
+        Ok(NightFrame {
+            name,
+            image,
+            cards: self.header_cards(k, &spec),
+            truth,
+            profile: spec,
+        })
+    }
+
+    /// The expected counts of every star of the sky that reaches frame k, and the truth rows of
+    /// those whose centre falls on it.
+    fn render_stars(
+        &self,
+        k: usize,
+        spec: &ProfileSpec,
+        motion: &ImageMotion,
+        name: &str,
+    ) -> Result<(Vec<f64>, Vec<TruthRow>), Error> {
+        let c = &self.config;
+        let field = spec.build()?;
+        let tel = c.telescope();
+        let (_, jyear) = self.times(k);
+        let (ra_c, dec_c) = self.pointing(k);
+        let (a0, d0) = (ra_c.to_radians(), dec_c.to_radians());
         let (w, h) = (c.width, c.height);
         // Stars off the frame whose wings reach it are rendered too.
         let margin = (0..9)
@@ -361,10 +388,11 @@ impl Night {
         let mut lambda = vec![0.0; w * h];
         let mut truth = Vec::new();
         // Stars are rendered in catalogue order; a psf is built per star only for a field.
-        let constant: Option<Arc<dyn crate::psf::Epsf>> = match &spec {
+        let constant: Option<Arc<dyn crate::psf::Epsf>> = match spec {
             ProfileSpec::Fiducial { .. } | ProfileSpec::ShapeField { .. } => None,
             _ => Some(spec.build_epsf()?),
         };
+        let transparency = self.setups[k].transparency;
         for s in &self.sky {
             let (ra, dec) = catalog::propagate::propagate(
                 s.ra_deg,
@@ -385,7 +413,7 @@ impl Night {
             let (mx, my) = motion.offset_mas(x0, y0);
             let x = x0 + mx / (1000.0 * c.scale_arcsec_per_px);
             let y = y0 + my / (1000.0 * c.scale_arcsec_per_px);
-            let flux = 10f64.powf(-0.4 * (s.g - c.zeropoint_g)) * setup.transparency;
+            let flux = 10f64.powf(-0.4 * (s.g - c.zeropoint_g)) * transparency;
             let local;
             let psf: &dyn crate::psf::Epsf = match &constant {
                 Some(p) => p.as_ref(),
@@ -403,7 +431,7 @@ impl Night {
             );
             if x >= -0.5 && y >= -0.5 && x < w as f64 - 0.5 && y < h as f64 - 0.5 {
                 truth.push(TruthRow {
-                    frame: name.clone(),
+                    frame: name.to_string(),
                     source_id: s.source_id,
                     x: x + 1.0,
                     y: y + 1.0,
@@ -416,6 +444,12 @@ impl Night {
                 });
             }
         }
+        Ok((lambda, truth))
+    }
+
+    /// Sky, bias, photon and read noise, then hot pixels, cosmic rays, saturation and the ADC.
+    fn add_detector(&self, lambda: &mut [f64], rng: &mut rand_pcg::Pcg64) {
+        let c = &self.config;
         let noise = PixelNoise {
             pedestal_adu: c.bias_adu,
             sky_adu: c.sky_adu,
@@ -425,23 +459,27 @@ impl Night {
             clip_adu: None,
             quantise: false,
         };
-        noise.apply(&mut lambda, &mut rng);
+        noise.apply(lambda, rng);
         for &(i, j, v) in &self.hot {
-            lambda[j * w + i] += v;
+            lambda[j * c.width + i] += v;
         }
-        add_cosmic_rays(&mut lambda, w, h, c.cosmic_rays, &mut rng);
+        add_cosmic_rays(lambda, c.width, c.height, c.cosmic_rays, rng);
         for p in lambda.iter_mut() {
             *p = p.min(c.saturation_adu);
             if c.quantise {
                 *p = crate::simulate::noise::round_fast(*p);
             }
         }
-        let image = Image {
-            width: w,
-            height: h,
-            data: lambda,
-            mask: Vec::new(),
-        };
+    }
+
+    /// The header an observatory would write (with the pointing error), and the truth the
+    /// simulator keeps in SIM* keys.
+    fn header_cards(&self, k: usize, spec: &ProfileSpec) -> Vec<Card> {
+        let c = &self.config;
+        let setup = &self.setups[k];
+        let (start, jyear) = self.times(k);
+        let (ra_c, dec_c) = self.pointing(k);
+        let (a0, d0) = (ra_c.to_radians(), dec_c.to_radians());
         let rad = std::f64::consts::PI / (180.0 * 3600.0);
         let (ex, ey) = setup.pointing_error_arcsec;
         let (ra_h, dec_h) = catalog::projection::deproject(ex * rad, ey * rad, a0, d0);
@@ -475,13 +513,7 @@ impl Night {
         for (key, val) in spec.header_cards("SIMPSF") {
             cards.push(Card::str(&key, &val, "generating profile"));
         }
-        Ok(NightFrame {
-            name,
-            image,
-            cards,
-            truth,
-            profile: spec,
-        })
+        cards
     }
 }
 
