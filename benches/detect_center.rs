@@ -119,7 +119,7 @@ fn main() {
         let (out, w, c) = timed(|| detect::run(&img, Some(65535.0), &dparams).expect("detect"));
         t[2].push(w);
         t[3].push(c);
-        let sigma = out.fwhm_px / center::FWHM_PER_SIGMA;
+        let sigma = out.fwhm_px / astroplate::psf::FWHM_PER_SIGMA;
         let (cs, w, c) =
             timed(|| center::run(&img, &out.detections, sigma, &noise, &cparams).expect("center"));
         t[4].push(w);

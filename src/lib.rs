@@ -13,9 +13,13 @@ pub mod crossmatch;
 pub mod detect;
 pub mod flags;
 pub mod image;
+pub mod lsq;
 pub mod pipeline;
 pub mod plate;
 pub mod premium;
 pub mod psf;
 pub mod report;
 pub mod simulate;
+
+#[cfg(test)]
+mod tests_module_graph;

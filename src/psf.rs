@@ -6,6 +6,9 @@
 //! Analytic profiles (simulator), gridded ePSF tables (builder) and spatially variable fields all
 //! implement these traits, so `epsf` and `true_epsf` share one fitting routine.
 
+/// FWHM / sigma of a Gaussian, 2 sqrt(2 ln 2).
+pub const FWHM_PER_SIGMA: f64 = 2.354_820_045_030_949;
+
 /// A pixel-integrated, unit-flux PSF as a function of offset (dx, dy) in pixels.
 pub trait Epsf: Send + Sync {
     /// psi(dx, dy).

@@ -8,10 +8,6 @@
 
 pub mod bound;
 pub mod epsf;
-pub mod fit;
-pub mod lsq;
-pub mod models;
-pub mod window;
 
 #[cfg(test)]
 mod tests_profiles;
@@ -23,19 +19,14 @@ mod tests_set1;
 pub(crate) mod testsim;
 
 pub use bound::{NoiseModel, cramer_rao, merline_howell_snr, predicted_snr};
-pub use fit::Scratch;
-pub use window::Weighting;
 
 use crate::detect::Detection;
 use crate::flags;
 use crate::image::Image;
-use crate::psf::Epsf;
+use crate::lsq::models::{Gaussian, Moffat, VarianceModel, moffat_fwhm};
+use crate::lsq::{self, LsqError, Options, Scratch, Weighting, WindowInfo};
+use crate::psf::{Epsf, FWHM_PER_SIGMA};
 use bound::{SampledGaussian, SampledMoffat};
-use lsq::{LsqError, Options};
-use models::{Gaussian, Moffat, VarianceModel, moffat_fwhm};
-
-/// FWHM / sigma of a Gaussian, 2 sqrt(2 ln 2).
-pub const FWHM_PER_SIGMA: f64 = 2.354_820_045_030_949;
 
 /// A centering method (the `methods` key of the `center` stage).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -288,7 +279,7 @@ pub fn center_one(
         Method::Gauss | Method::Wgauss => {
             let model = Gaussian { variance };
             let p0 = [det.x, det.y, amp0, frame_sigma_px, det.background];
-            fit::fit_in_window(
+            lsq::fit_in_window(
                 &model,
                 image,
                 p0,
@@ -323,7 +314,7 @@ pub fn center_one(
             let beta0 = 2.5;
             let r0 = FWHM_PER_SIGMA * frame_sigma_px / moffat_fwhm(1.0, beta0);
             let p0 = [det.x, det.y, amp0, r0, beta0, det.background];
-            fit::fit_in_window(
+            lsq::fit_in_window(
                 &model,
                 image,
                 p0,
@@ -460,7 +451,7 @@ struct Summary {
     chi2_reduced: f64,
     iterations: usize,
     npix: usize,
-    info: window::WindowInfo,
+    info: WindowInfo,
     profile: Profile,
 }
 
@@ -470,7 +461,7 @@ enum Profile {
     Moffat(SampledMoffat),
 }
 
-impl crate::psf::Epsf for Profile {
+impl Epsf for Profile {
     fn value(&self, dx: f64, dy: f64) -> f64 {
         match self {
             Profile::Gauss(g) => g.value(dx, dy),

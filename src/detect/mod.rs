@@ -12,12 +12,11 @@ mod tests_night;
 
 pub use background::Background;
 
-use crate::center::fit::{self, Scratch};
-use crate::center::lsq::Options;
-use crate::center::models::Gaussian;
-use crate::center::{FWHM_PER_SIGMA, Weighting};
 use crate::flags;
 use crate::image::Image;
+use crate::lsq::models::Gaussian;
+use crate::lsq::{self, Options, Scratch, Weighting};
+use crate::psf::FWHM_PER_SIGMA;
 
 /// Frame-sized working buffers, kept per thread between frames: fresh ones cost a page fault per
 /// 4 KiB and a zeroing pass, about a quarter of the detection time of a 2048^2 frame. Every
@@ -495,7 +494,7 @@ fn measure_fwhm(image: &Image, dets: &[Detection], sigma0: f64, params: &Params)
     for d in dets.iter().filter(|d| d.flags == 0).take(params.fwhm_stars) {
         let p0 = [d.x, d.y, d.peak.max(1.0), sigma0, d.background];
         let radius = params.fit_radius_sigma * sigma0;
-        let Ok(f) = fit::fit_in_window(
+        let Ok(f) = lsq::fit_in_window(
             &model,
             image,
             p0,

@@ -5,10 +5,11 @@ use std::path::Path;
 use super::context::FrameContext;
 use super::log::FrameLog;
 use crate::center::epsf::{self, Candidate, EpsfFit};
-use crate::center::{self, Center, FWHM_PER_SIGMA, Method, NoiseModel, bound};
+use crate::center::{self, Center, Method, NoiseModel, bound};
 use crate::detect::DetectOutput;
 use crate::flags;
 use crate::image::Image;
+use crate::psf::FWHM_PER_SIGMA;
 use crate::psf::PsfField;
 
 /// The frame's noise for weights, S/N and the Cramer-Rao bound.

@@ -4,7 +4,7 @@
 //! (the relative error of a median of n values falls as 1/sqrt(n)).
 
 use super::Bin;
-use crate::center::lsq::{self, Model, Pixel};
+use crate::lsq::{self, Model, Pixel};
 
 /// Fitted curve parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -5,7 +5,7 @@
 
 use std::sync::Arc;
 
-use crate::psf::{Epsf, PsfField, fiducial_weights};
+use crate::psf::{Epsf, FWHM_PER_SIGMA, PsfField, fiducial_weights};
 
 /// Standard normal CDF, Phi(z) = (1 + erf(z / sqrt 2)) / 2.
 pub fn normal_cdf(z: f64) -> f64 {
@@ -517,7 +517,7 @@ impl PsfField for MoffatShapeField {
 /// baseline) that best fits, unweighted, the pixel-integrated profile at phase 0 with the centre
 /// fixed, over the pixels with r <= 2.5 s; iterated from s = FWHM / 2.35482 until s is stable.
 pub fn sigma_p(psf: &dyn Epsf, fwhm_px: f64) -> f64 {
-    let mut s = fwhm_px / 2.354_820_045_030_949;
+    let mut s = fwhm_px / FWHM_PER_SIGMA;
     let radius = 8.0 * s + 30.0;
     let n = radius.ceil() as i64;
     let mut pix: Vec<(f64, f64)> = Vec::new();

@@ -19,7 +19,7 @@ use super::Error;
 use super::profile::{
     FiducialField, Mixture, Moffat, MoffatShape, MoffatShapeField, PixelGaussian,
 };
-use crate::psf::{Constant, Epsf, PsfField};
+use crate::psf::{Constant, Epsf, FWHM_PER_SIGMA, PsfField};
 
 /// One displaced, weighted component of a mixture.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -156,7 +156,7 @@ impl ProfileSpec {
     /// Nominal FWHM (px): where the sigma_P iteration starts and what sizes the ePSF grid.
     pub fn fwhm_px(&self) -> f64 {
         match self {
-            ProfileSpec::Gaussian { sigma } => 2.354_820_045_030_949 * sigma,
+            ProfileSpec::Gaussian { sigma } => FWHM_PER_SIGMA * sigma,
             ProfileSpec::Moffat(s) => s.fwhm(),
             ProfileSpec::Mixture { parts } => parts
                 .iter()

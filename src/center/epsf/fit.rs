@@ -4,10 +4,10 @@
 
 use super::stats::clipped_median_std;
 use crate::center::bound::NoiseModel;
-use crate::center::lsq::{self, Model, Options, Pixel};
-use crate::center::window::{Weighting, gather, same_pixels};
 use crate::flags;
 use crate::image::Image;
+use crate::lsq::window::{gather, same_pixels};
+use crate::lsq::{self, Model, Options, Pixel, Weighting};
 use crate::psf::{Epsf, PsfField};
 
 /// Settings of one E/T fit.

@@ -39,9 +39,9 @@ pub use grid::{EpsfGrid, Interpolation};
 pub use kernel::{Kernel, KernelKind};
 
 use crate::center::bound::NoiseModel;
-use crate::center::window::Weighting;
 use crate::flags;
 use crate::image::Image;
+use crate::lsq::Weighting;
 
 /// Errors of the ePSF method.
 #[derive(Debug, thiserror::Error)]

@@ -8,10 +8,10 @@ use super::tests_build::sampling_frame;
 use super::testutil::{Truth, render, render_exact, rng};
 use super::{Candidate, FiducialGrid, Params, run_frame};
 use crate::center::testsim::{grid_frame, nearest, std_mean};
-use crate::center::window::Weighting;
 use crate::center::{self, Method, NoiseModel};
 use crate::detect;
 use crate::flags;
+use crate::lsq::Weighting;
 use crate::psf::{Constant, Epsf, PsfField};
 use crate::simulate::profile::{
     FiducialField, Mixture, Moffat, PixelGaussian, paper_set4, paper_set5,

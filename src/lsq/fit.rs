@@ -1,8 +1,8 @@
 //! The window loop of science.md 4.1 shared by every analytic model: gather S around the current
 //! centre, fit, rebuild S around the new centre and refit until S no longer changes.
 
-use super::lsq::{self, LsqError, Model, Options, Pixel, Solution};
 use super::window::{self, Weighting, WindowInfo};
+use super::{LsqError, Model, Options, Pixel, Solution, solve};
 use crate::image::Image;
 
 /// Reusable buffers of one caller (one frame or one thread): no allocation per star.
@@ -52,7 +52,7 @@ pub fn fit_in_window<const N: usize, M: Model<N>>(
     let mut iterations = 0;
     let mut rebuilds = 0;
     loop {
-        let sol = lsq::solve(model, &scratch.current, p, opts)?;
+        let sol = solve(model, &scratch.current, p, opts)?;
         iterations += sol.iterations;
         p = sol.params;
         if !(p[0].is_finite() && p[1].is_finite()) {

@@ -1,7 +1,7 @@
 //! The analytic centering models of science.md 4.2: a sampled circular Gaussian and a circular
 //! Moffat, each plus a flat baseline, evaluated at pixel centres with analytic derivatives.
 
-use super::lsq::{Model, Pixel};
+use super::{Model, Pixel};
 
 /// Expected pixel variance in ADU^2 for model weights (`weights = "model"`):
 /// V = max(model - b_ref, 0) / G + var_floor, with b_ref the star's local background and

@@ -1,7 +1,7 @@
 //! The fitting window S of science.md 4.1: the pixels whose centres lie within R_f of the current
 //! centre estimate (boundary included), with the weights of the chosen mode.
 
-use super::lsq::Pixel;
+use super::Pixel;
 use crate::image::Image;
 
 /// How pixels are weighted in the least-squares objective.
