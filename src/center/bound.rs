@@ -1,7 +1,7 @@
 //! Predicted S/N (Merline & Howell 1995, science.md 2) and the Cramer-Rao bound on the centre
 //! (science.md 6.1), so that every method's error can be read against the best possible one.
 
-use crate::lsq::spd_inverse;
+use crate::lsq::linalg::spd_inverse;
 use crate::psf::Epsf;
 
 /// Quantisation noise of an integer-valued pixel, 1/sqrt(12) ADU.

@@ -1,10 +1,10 @@
 //! Least-squares fit of the plate model with sigma clipping and order fall-back.
 
-use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 use super::terms::{MAX_ORDER, Normalisation, eval_terms, n_terms};
 use super::{Error, MAS_PER_RAD, Params};
+use crate::lsq::linalg::{Matrix, lstsq_qr};
 
 /// Residuals below this (mas) are never clipped: exact synthetic data leaves rounding noise
 /// of ~1e-9 mas whose own "3 sigma" tail would otherwise be rejected.
@@ -241,6 +241,10 @@ pub fn fit(
     }
 }
 
+/// Rank test of the design matrix: a diagonal element of R below this fraction of the largest
+/// means the stars do not determine every term (e.g. all on one line).
+const RANK_TOL: f64 = 1e-10;
+
 /// Weighted least squares for both axes at once by Householder QR of the design matrix.
 fn solve(
     stars: &[PlateInput],
@@ -254,8 +258,8 @@ fn solve(
     let nt_poly = n_terms(order);
     let nt = nt_poly + usize::from(with_mag);
     let n_used = used.iter().filter(|&&u| u).count();
-    let mut a = DMatrix::<f64>::zeros(n_used, nt);
-    let mut b = DMatrix::<f64>::zeros(n_used, 2);
+    let mut a = Matrix::zeros(n_used, nt);
+    let mut b = Matrix::zeros(n_used, 2);
     let mut t = [0.0; 16];
     for (row, (s, _)) in stars.iter().zip(used).filter(|(_, u)| **u).enumerate() {
         let w = s.weight.unwrap_or(1.0).sqrt();
@@ -270,19 +274,8 @@ fn solve(
         b[(row, 0)] = w * s.xi_rad;
         b[(row, 1)] = w * s.eta_rad;
     }
-    let qr = a.qr();
-    qr.q_tr_mul(&mut b);
-    let r = qr.r();
-    let dmax = (0..nt).map(|k| r[(k, k)].abs()).fold(0.0, f64::max);
-    if dmax.is_nan() || dmax <= 0.0 || (0..nt).any(|k| r[(k, k)].abs() <= 1e-10 * dmax) {
-        return Err(Error::Singular);
-    }
-    let top = b.rows(0, nt).into_owned();
-    let x = r.solve_upper_triangular(&top).ok_or(Error::Singular)?;
-    Ok((
-        x.column(0).iter().copied().collect(),
-        x.column(1).iter().copied().collect(),
-    ))
+    let x = lstsq_qr(a, b, RANK_TOL).map_err(|_| Error::Singular)?;
+    Ok((x.column(0).to_vec(), x.column(1).to_vec()))
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

@@ -2,10 +2,9 @@
 //! about the pixel where it gives the tangent point, its linear part as CD, its higher orders
 //! as the SIP A/B polynomial of the same order, and a fitted inverse AP/BP of one order more.
 
-use nalgebra::DMatrix;
-
 use super::{Error, PlateSolution, exponents};
 use crate::image::{Projection, Sip, Wcs};
+use crate::lsq::linalg::{Matrix, lstsq_svd};
 
 const R2D: f64 = 180.0 / std::f64::consts::PI;
 
@@ -156,8 +155,8 @@ pub fn to_wcs(
     let terms: Vec<(usize, usize)> = (0..=ap_order)
         .flat_map(|d| (0..=d).map(move |q| (d - q, q)))
         .collect();
-    let mut m = DMatrix::<f64>::zeros(pts.len(), nt);
-    let mut rhs = DMatrix::<f64>::zeros(pts.len(), 2);
+    let mut m = Matrix::zeros(pts.len(), nt);
+    let mut rhs = Matrix::zeros(pts.len(), 2);
     for (r, &(u, v)) in pts.iter().enumerate() {
         let (uu, vv) = forward(u, v);
         for (k, &(p, q)) in terms.iter().enumerate() {
@@ -166,10 +165,7 @@ pub fn to_wcs(
         rhs[(r, 0)] = u - uu;
         rhs[(r, 1)] = v - vv;
     }
-    let x = m
-        .svd(true, true)
-        .solve(&rhs, 1e-14)
-        .map_err(|_| Error::Singular)?;
+    let x = lstsq_svd(m, rhs, 1e-14).map_err(|_| Error::Singular)?;
     let mut ap: Poly = vec![vec![0.0; ap_order + 1]; ap_order + 1];
     let mut bp: Poly = vec![vec![0.0; ap_order + 1]; ap_order + 1];
     for (k, &(p, q)) in terms.iter().enumerate() {

@@ -8,6 +8,7 @@
 //! coefficient table is Q Z Q^T with one (N+2) x N matrix Q per grid size, computed once per
 //! table; an evaluation then reads 16 coefficients, and its derivatives come from the same 16.
 
+use crate::lsq::linalg::gauss_jordan_in_place;
 use crate::psf::Epsf;
 
 /// How the table is interpolated between nodes.
@@ -347,47 +348,8 @@ fn not_a_knot_operator(n: usize) -> Vec<f64> {
     for i in 0..n {
         rhs[(i + 1) * n + i] = 6.0;
     }
-    gauss_solve(&mut a, m, &mut rhs, n);
+    gauss_jordan_in_place(&mut a, m, &mut rhs, n);
     rhs
-}
-
-/// Solves A X = B in place (A m x m, B m x k, row-major) by partial pivoting.
-fn gauss_solve(a: &mut [f64], m: usize, b: &mut [f64], k: usize) {
-    for col in 0..m {
-        let piv = (col..m)
-            .max_by(|&r, &s| a[r * m + col].abs().total_cmp(&a[s * m + col].abs()))
-            .unwrap_or(col);
-        if piv != col {
-            for c in 0..m {
-                a.swap(col * m + c, piv * m + c);
-            }
-            for c in 0..k {
-                b.swap(col * k + c, piv * k + c);
-            }
-        }
-        let d = a[col * m + col];
-        for r in 0..m {
-            if r == col {
-                continue;
-            }
-            let f = a[r * m + col] / d;
-            if f == 0.0 {
-                continue;
-            }
-            for c in col..m {
-                a[r * m + c] -= f * a[col * m + c];
-            }
-            for c in 0..k {
-                b[r * k + c] -= f * b[col * k + c];
-            }
-        }
-    }
-    for r in 0..m {
-        let d = a[r * m + r];
-        for c in 0..k {
-            b[r * k + c] /= d;
-        }
-    }
 }
 
 /// C = Q Z Q^T for the node table Z (n x n, row-major in y).

@@ -4,6 +4,8 @@
 //! H = A (A^T A)^-1 A^T of the polynomial basis over the n x n offsets: the values that a
 //! least-squares polynomial fit assigns to an array that is 1 at the centre and 0 elsewhere.
 
+use crate::lsq::linalg::gaussian_elimination_in_place;
+
 /// Polynomial basis of the smoothing kernel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -123,45 +125,13 @@ pub fn hat_matrix_kernel(kind: KernelKind, n: usize) -> Result<Vec<f64>, KernelE
         }
     }
     let mut z = row(0.0, 0.0);
-    if !solve_dense(&mut g, p, &mut z) {
+    if gaussian_elimination_in_place(&mut g, p, &mut z).is_err() {
         return Err(KernelError::Singular { size: n });
     }
     Ok(rows
         .iter()
         .map(|r| r.iter().zip(&z).map(|(a, b)| a * b).sum())
         .collect())
-}
-
-fn solve_dense(a: &mut [f64], n: usize, b: &mut [f64]) -> bool {
-    for col in 0..n {
-        let piv = (col..n)
-            .max_by(|&r, &s| a[r * n + col].abs().total_cmp(&a[s * n + col].abs()))
-            .unwrap_or(col);
-        if a[piv * n + col].abs() < 1e-14 {
-            return false;
-        }
-        if piv != col {
-            for c in 0..n {
-                a.swap(col * n + c, piv * n + c);
-            }
-            b.swap(col, piv);
-        }
-        for r in col + 1..n {
-            let f = a[r * n + col] / a[col * n + col];
-            for c in col..n {
-                a[r * n + c] -= f * a[col * n + c];
-            }
-            b[r] -= f * b[col];
-        }
-    }
-    for r in (0..n).rev() {
-        let mut s = b[r];
-        for c in r + 1..n {
-            s -= a[r * n + c] * b[c];
-        }
-        b[r] = s / a[r * n + r];
-    }
-    true
 }
 
 impl Kernel {

@@ -12,6 +12,7 @@ use crate::center::{self, Method, NoiseModel};
 use crate::detect;
 use crate::flags;
 use crate::lsq::Weighting;
+use crate::lsq::linalg::{Matrix, lstsq_svd};
 use crate::psf::{Constant, Epsf, PsfField};
 use crate::simulate::profile::{
     FiducialField, Mixture, Moffat, PixelGaussian, paper_set4, paper_set5,
@@ -275,22 +276,22 @@ fn poly_residuals(meas: &[(f64, f64)], true_x: &[f64], half: f64, centre: (f64, 
         .flat_map(|d| (0..=d).map(move |q| (d - q, q)))
         .collect();
     let rows = meas.len();
-    let mut a = nalgebra::DMatrix::<f64>::zeros(rows, terms.len());
-    let mut b = nalgebra::DVector::<f64>::zeros(rows);
+    let mut a = Matrix::zeros(rows, terms.len());
+    let mut b = Matrix::zeros(rows, 1);
     for (k, &(x, y)) in meas.iter().enumerate() {
         let (u, v) = ((x - centre.0) / half, (y - centre.1) / half);
         for (c, &(p, q)) in terms.iter().enumerate() {
             a[(k, c)] = u.powi(p) * v.powi(q);
         }
-        b[k] = true_x[k] - x;
+        b[(k, 0)] = true_x[k] - x;
     }
-    let coef = a
-        .clone()
-        .svd(true, true)
-        .solve(&b, 1e-12)
-        .expect("SVD least squares");
-    let fit = &a * coef;
-    (0..rows).map(|k| b[k] - fit[k]).collect()
+    let coef = lstsq_svd(a.clone(), b.clone(), 1e-12).expect("SVD least squares");
+    (0..rows)
+        .map(|k| {
+            let fit: f64 = (0..terms.len()).map(|c| a[(k, c)] * coef[(c, 0)]).sum();
+            b[(k, 0)] - fit
+        })
+        .collect()
 }
 
 /// Item 8: set 5 (3 x 3 fiducial Moffat beta 2.2 tables, FWHM 4.05): raw std of E and G exceed

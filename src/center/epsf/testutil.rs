@@ -250,7 +250,7 @@ pub fn cramer_rao_x(
                 }
             }
         }
-        let inv = crate::lsq::spd_inverse(&fm).unwrap();
+        let inv = crate::lsq::linalg::spd_inverse(&fm).unwrap();
         var += inv[0][0];
     }
     (var / phases as f64).sqrt()
