@@ -5,13 +5,16 @@
 //!   Both are written twice, on nalgebra (`dense_nalgebra`) and on faer (`dense_faer`), with
 //!   the same contract; the `pub use` below picks one for the whole crate. It picks nalgebra for
 //!   now: the products recorded from the shipped pipelines hold O-C residuals and SIP-inverse
-//!   terms that are differences of numbers a million times larger, and faer's different (equally
-//!   accurate) rounding moves them by about 1e-19 rad, beyond the 1e-9 relative tolerance the
-//!   golden test applies to them. See docs/architecture.md, "Linear algebra".
+//!   terms that are small differences of much larger numbers, and faer's different (equally
+//!   accurate) rounding moves them by a few units in the last place of those numbers, beyond
+//!   the 1e-9 relative tolerance the golden test applies to them. See docs/architecture.md,
+//!   "Linear algebra".
 //! - The per-star systems of the Levenberg-Marquardt fits (3 to 6 parameters, thousands per
 //!   frame) and the small Fisher matrices of the Cramer-Rao bound use a Cholesky written out on
-//!   fixed-size arrays (`small`): faer's per-call set-up (heap matrices, scratch space) costs
-//!   more than the factorisation of a 5 x 5 system itself.
+//!   fixed-size arrays (`small`): faer's general routines take 2 to 4 times as long per solve
+//!   at these sizes, even on views of stack arrays.
+//! - The ePSF builder's square systems (spline operator, smoothing kernel) use the elimination
+//!   they were written with (`elimination`), which keeps the built ePSFs bit for bit.
 //!
 //! Callers pass and get plain slices, arrays or the column-major [`Matrix`] of this module, so
 //! a change of library touches these files only.

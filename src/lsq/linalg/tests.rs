@@ -155,3 +155,36 @@ fn small_cholesky_agrees_with_the_dense_solver() {
     not_pd[0][0] = -1.0;
     assert!(cholesky_solve(&not_pd, &b).is_none());
 }
+
+#[test]
+fn both_eliminations_solve_a_square_system_and_the_checked_one_reports_a_small_pivot() {
+    let n = 4;
+    let a = random(n, n, 9);
+    let x = random(n, 2, 10);
+    let b = product(&a, &x);
+    let row_major = |m: &Matrix| -> Vec<f64> {
+        (0..m.nrows())
+            .flat_map(|i| (0..m.ncols()).map(move |j| (i, j)))
+            .map(|ij| m[ij])
+            .collect()
+    };
+    let mut aa = row_major(&a);
+    let mut bb = row_major(&b);
+    gauss_jordan_in_place(&mut aa, n, &mut bb, 2);
+    for i in 0..n {
+        for k in 0..2 {
+            assert!((bb[i * 2 + k] - x[(i, k)]).abs() < 1e-12, "{i} {k}");
+        }
+    }
+    let mut aa = row_major(&a);
+    let mut b0: Vec<f64> = (0..n).map(|i| b[(i, 0)]).collect();
+    gaussian_elimination_in_place(&mut aa, n, &mut b0).expect("regular");
+    for i in 0..n {
+        assert!((b0[i] - x[(i, 0)]).abs() < 1e-12, "{i}");
+    }
+    let mut singular = vec![1.0, 2.0, 2.0, 4.0];
+    assert!(matches!(
+        gaussian_elimination_in_place(&mut singular, 2, &mut [1.0, 1.0]),
+        Err(LinalgError::SmallPivot { column: 1 })
+    ));
+}
