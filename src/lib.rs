@@ -15,6 +15,7 @@ pub mod detect;
 pub mod flags;
 pub mod image;
 pub mod load_centers;
+pub mod lsq;
 pub mod pipeline;
 pub mod plate;
 pub mod premium;
@@ -24,3 +25,5 @@ pub mod simulate;
 pub mod stats;
 #[cfg(test)]
 mod testkit;
+#[cfg(test)]
+mod tests_module_graph;

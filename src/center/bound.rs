@@ -1,7 +1,7 @@
 //! Predicted S/N (Merline & Howell 1995, docs/method/simulation.md#noise-model) and the Cramer-Rao bound on the centre
 //! (docs/method/bounds.md#cramer-rao-bound), so that every method's error can be read against the best possible one.
 
-use super::lsq::spd_inverse;
+use crate::lsq::linalg::spd_inverse;
 use crate::psf::Epsf;
 
 /// Quantisation noise of an integer-valued pixel, 1/sqrt(12) ADU.

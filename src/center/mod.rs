@@ -1,19 +1,15 @@
-//! Centering: least-squares fits of star images (science.md section 4).
+//! Centering: least-squares fits of star images (docs/method/centering.md).
 //!
 //! Every method starts from the same detections and builds its own window S around its own
-//! centre (science.md 4.1). `gauss` and `wgauss` fit a sampled circular Gaussian plus baseline
-//! (unit and 1/max(M, 1) weights, science.md 4.2); `moffat` fits a circular Moffat with free beta
+//! centre (docs/method/centering.md#fitting-window). `gauss` and `wgauss` fit a sampled circular Gaussian plus baseline
+//! (unit and 1/max(M, 1) weights, docs/method/centering.md#gauss-and-wgauss); `moffat` fits a circular Moffat with free beta
 //! plus baseline (1/M weights). `epsf` and `true_epsf` live in `center::epsf`; [`run_frame`] measures
 //! every method on a frame's detections, the ePSF ones included.
 
 pub mod bound;
 pub mod epsf;
-pub mod fit;
 mod frame;
-pub mod lsq;
-pub mod models;
 mod truth;
-pub mod window;
 
 #[cfg(test)]
 mod tests_profiles;
@@ -21,25 +17,18 @@ mod tests_profiles;
 mod tests_real;
 #[cfg(test)]
 mod tests_set1;
-#[cfg(test)]
-pub(crate) mod testsim;
 
 pub use bound::{NoiseModel, cramer_rao, merline_howell_snr, predicted_snr};
-pub use fit::Scratch;
 pub use frame::{FrameCenters, FrameNoise, MethodReport, run_frame};
 pub use truth::SimulatedTruth;
-pub use window::Weighting;
 
 use crate::detect::Detection;
 use crate::flags;
 use crate::image::Image;
-use crate::psf::Epsf;
+use crate::lsq::models::{Gaussian, Moffat, VarianceModel, moffat_fwhm};
+use crate::lsq::{self, LsqError, Options, Scratch, Weighting, WindowInfo};
+use crate::psf::{Epsf, FWHM_PER_SIGMA};
 use bound::{SampledGaussian, SampledMoffat};
-use lsq::{LsqError, Options};
-use models::{Gaussian, Moffat, VarianceModel, moffat_fwhm};
-
-/// FWHM / sigma of a Gaussian, 2 sqrt(2 ln 2).
-pub const FWHM_PER_SIGMA: f64 = 2.354_820_045_030_949;
 
 /// A centering method (the `methods` key of the `center` stage).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -97,7 +86,7 @@ pub enum Error {
     SimulatedHeader { key: &'static str, reason: String },
 }
 
-/// Parameters of the `center` stage (science.md 4.1 defaults).
+/// Parameters of the `center` stage (docs/method/centering.md#solver).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Params {
@@ -345,7 +334,7 @@ pub fn center_one(
         Method::Gauss | Method::Wgauss => {
             let model = Gaussian { variance };
             let p0 = [det.x, det.y, amp0, frame_sigma_px, det.background];
-            fit::fit_in_window(
+            lsq::fit_in_window(
                 &model,
                 image,
                 p0,
@@ -380,7 +369,7 @@ pub fn center_one(
             let beta0 = 2.5;
             let r0 = FWHM_PER_SIGMA * frame_sigma_px / moffat_fwhm(1.0, beta0);
             let p0 = [det.x, det.y, amp0, r0, beta0, det.background];
-            fit::fit_in_window(
+            lsq::fit_in_window(
                 &model,
                 image,
                 p0,
@@ -483,7 +472,7 @@ pub fn center_one(
     c.y = xy[1];
     c.x_err = err[0];
     c.y_err = err[1];
-    // Flux inside R_f of the fitted profile, for the predicted S/N of science.md 2.
+    // Flux inside R_f of the fitted profile, for the predicted S/N of docs/method/simulation.md#noise-model.
     let in_window: f64 = scratch
         .current
         .iter()
@@ -517,7 +506,7 @@ struct Summary {
     chi2_reduced: f64,
     iterations: usize,
     npix: usize,
-    info: window::WindowInfo,
+    info: WindowInfo,
     profile: Profile,
 }
 
@@ -527,7 +516,7 @@ enum Profile {
     Moffat(SampledMoffat),
 }
 
-impl crate::psf::Epsf for Profile {
+impl Epsf for Profile {
     fn value(&self, dx: f64, dy: f64) -> f64 {
         match self {
             Profile::Gauss(g) => g.value(dx, dy),

@@ -1,4 +1,4 @@
-//! Cross-match of detections with the reference catalogue (science.md 8.1): an initial
+//! Cross-match of detections with the reference catalogue (docs/method/matching.md): an initial
 //! pixel -> tangent-plane transform from the hint (header WCS, or pointing + scale + rotation +
 //! parity, with an offset vote) or, when orientation, parity or pointing are unknown or wrong, a
 //! triangle pattern match; then mutual nearest neighbours in a k-d tree with an iteratively

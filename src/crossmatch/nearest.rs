@@ -1,4 +1,4 @@
-//! Mutual nearest-neighbour matching in the tangent plane (science.md 8.1 step 3).
+//! Mutual nearest-neighbour matching in the tangent plane (docs/method/matching.md#k-d-tree-matching).
 
 use crate::catalog::KdTree;
 

@@ -1,4 +1,4 @@
-//! The matching sequence of science.md 8.1 for one frame.
+//! The matching sequence of docs/method/matching.md for one frame.
 
 use std::collections::HashMap;
 

@@ -1,10 +1,10 @@
 //! Detection on seeded frames with known truth.
 
 use super::*;
-use crate::center::testsim::nearest;
 use crate::center::{NoiseModel, predicted_snr};
 use crate::psf::Epsf;
 use crate::simulate::profile::PixelGaussian;
+use crate::testkit::nearest;
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal, Poisson};
 use rand_pcg::Pcg64;

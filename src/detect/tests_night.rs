@@ -2,11 +2,11 @@
 //! (Moffat stars, sky, read noise, quantisation, cosmic rays, hot pixels, saturation).
 
 use super::*;
-use crate::center::testsim::std_mean;
 use crate::center::{self, Method, NoiseModel};
 use crate::simulate::night::Night;
 use crate::simulate::params::night_preset;
 use crate::simulate::profile::disc_sum;
+use crate::testkit::std_mean;
 
 #[test]
 fn ynao_1m_m35_completeness_false_rate_and_gauss_against_bound() {

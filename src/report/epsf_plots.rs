@@ -6,12 +6,24 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::font;
-use crate::center::epsf::build::BuiltEpsf;
+
+/// An oversampled square table of PSF values, as the picture needs it. Report draws what the
+/// stages made and imports none of them, so the ePSF grid comes in through this view.
+pub trait NodeTable {
+    /// Nodes per axis.
+    fn size(&self) -> usize;
+    /// Row-major node values.
+    fn values(&self) -> &[f64];
+    fn half_size_px(&self) -> usize;
+    /// Nodes per pixel.
+    fn ovs(&self) -> usize;
+    /// Offset of node `u` from the centre, pixels.
+    fn node_offset(&self, u: usize) -> f64;
+}
 
 /// Contours of log10(psi / peak) at -0.5, -1, ..., -4 over a grey-scale image of the table.
-pub fn contour_png(path: &Path, b: &BuiltEpsf, title: &str) -> Result<(), String> {
+pub fn contour_png(path: &Path, g: &dyn NodeTable, title: &str) -> Result<(), String> {
     font::ensure_registered();
-    let g = &b.grid;
     let n = g.size();
     let vals = g.values();
     let peak = vals

@@ -50,7 +50,7 @@ fn m67_centroids_solve_at_order_4() {
     assert!(plates.iter().all(|r| r["order"] == "4"));
     let premium = read_csv(&out.path().join("premium.csv"));
     assert!(!premium.is_empty());
-    // science.md 11 item 9: the smallest-separation bin is the lowest level.
+    // The smallest-separation bin is the lowest level (docs/method/premium.md#expected-shape).
     let v: Vec<f64> = premium
         .iter()
         .map(|r| r["std_mas"].parse().unwrap())

@@ -115,7 +115,8 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
         out.push(p);
         let p = dir.join(format!("{stem}_epsf{suffix}.png"));
         let title = format!("{stem} ePSF{suffix} (contours every 0.5 dex below the peak)");
-        crate::report::epsf_plots::contour_png(&p, b, &title).map_err(|e| err(&p, e))?;
+        crate::report::epsf_plots::contour_png(&p, b.grid.as_ref(), &title)
+            .map_err(|e| err(&p, e))?;
         out.push(p);
         if let Some((k, _, _)) = fid {
             log.push_str(&format!("# fiducial {k}\n"));

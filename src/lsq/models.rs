@@ -1,7 +1,7 @@
-//! The analytic centering models of science.md 4.2: a sampled circular Gaussian and a circular
+//! The analytic centering models of docs/method/centering.md#gauss-and-wgauss: a sampled circular Gaussian and a circular
 //! Moffat, each plus a flat baseline, evaluated at pixel centres with analytic derivatives.
 
-use super::lsq::{Model, Pixel};
+use super::{Model, Pixel};
 
 /// Expected pixel variance in ADU^2 for model weights (`weights = "model"`):
 /// V = max(model - b_ref, 0) / G + var_floor, with b_ref the star's local background and
@@ -144,7 +144,7 @@ mod tests {
 
     #[test]
     fn moffat_fwhm_matches_science_table() {
-        // science.md 3.2: FWHM = 1.7684 r0 for beta = 1.2.
+        // docs/method/simulation.md#moffat-width: FWHM = 1.7684 r0 for beta = 1.2.
         assert!((moffat_fwhm(1.0, 1.2) - 1.7684).abs() < 1e-4);
     }
 }

@@ -1,7 +1,7 @@
-//! The fitting window S of science.md 4.1: the pixels whose centres lie within R_f of the current
+//! The fitting window S of docs/method/centering.md#fitting-window: the pixels whose centres lie within R_f of the current
 //! centre estimate (boundary included), with the weights of the chosen mode.
 
-use super::lsq::Pixel;
+use super::Pixel;
 use crate::image::Image;
 
 /// How pixels are weighted in the least-squares objective.
@@ -88,7 +88,7 @@ mod tests {
 
     #[test]
     fn disc_of_radius_7_5_has_177_pixels() {
-        // science.md 3.1: 177 pixels inside R_f = 2.5 * 3 about a pixel centre.
+        // docs/method/simulation.md#stopping-rule: 177 pixels inside R_f = 2.5 * 3 about a pixel centre.
         let img = Image::filled(64, 64, 1000.0);
         let mut px = Vec::new();
         let info = gather(&img, 30.0, 30.0, 7.5, Weighting::Counts, &mut px);

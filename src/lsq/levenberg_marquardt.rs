@@ -1,9 +1,11 @@
 //! Levenberg-Marquardt for the small fits of centering (3 to 6 parameters), written for this
-//! problem: fixed-size arrays, no allocation per star, the stopping rule of science.md 4.1.
+//! problem: fixed-size arrays, no allocation per star, the stopping rule of docs/method/centering.md#fitting-window.
 //!
 //! Minimises chi2 = sum_k w_k (M_k - model_k(p))^2. The step solves
 //! (A + lambda diag A) d = g with A = J^T W J and g = J^T W r, the Marquardt scaling that makes
 //! the damping independent of the parameters' units (pixels, counts).
+
+use super::linalg::{cholesky_solve, spd_inverse};
 
 /// One pixel of a fitting window: its centre (0-based), measured value and weight.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,7 +40,7 @@ pub trait Model<const N: usize> {
     }
 }
 
-/// Stopping rule (science.md 4.1 defaults).
+/// Stopping rule (docs/method/centering.md#solver).
 #[derive(Debug, Clone, Copy)]
 pub struct Options {
     pub max_iter: usize,
@@ -62,7 +64,7 @@ impl Default for Options {
 #[derive(Debug, Clone, Copy)]
 pub struct Solution<const N: usize> {
     pub params: [f64; N],
-    /// (J^T W J)^-1 times the reduced chi2: the formal covariance of science.md 4.1.
+    /// (J^T W J)^-1 times the reduced chi2: the formal covariance of docs/method/centering.md#fitting-window.
     pub covariance: [[f64; N]; N],
     pub chi2: f64,
     /// Number of pixels minus N.
@@ -138,63 +140,6 @@ fn accumulate<const N: usize, M: Model<N>>(
         }
     }
     Some(Normal { a, g, chi2 })
-}
-
-/// Solves the symmetric positive-definite system a x = b by Cholesky; None if not positive.
-pub fn cholesky_solve<const N: usize>(a: &[[f64; N]; N], b: &[f64; N]) -> Option<[f64; N]> {
-    let l = cholesky(a)?;
-    let mut y = [0.0; N];
-    for i in 0..N {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[i][k] * y[k];
-        }
-        y[i] = s / l[i][i];
-    }
-    let mut x = [0.0; N];
-    for i in (0..N).rev() {
-        let mut s = y[i];
-        for k in i + 1..N {
-            s -= l[k][i] * x[k];
-        }
-        x[i] = s / l[i][i];
-    }
-    Some(x)
-}
-
-fn cholesky<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
-    let mut l = [[0.0; N]; N];
-    for i in 0..N {
-        for j in 0..=i {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
-            if i == j {
-                if s <= 0.0 || !s.is_finite() {
-                    return None;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
-        }
-    }
-    Some(l)
-}
-
-/// Inverse of a symmetric positive-definite matrix.
-pub fn spd_inverse<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
-    let mut inv = [[0.0; N]; N];
-    for k in 0..N {
-        let mut e = [0.0; N];
-        e[k] = 1.0;
-        let col = cholesky_solve(a, &e)?;
-        for i in 0..N {
-            inv[i][k] = col[i];
-        }
-    }
-    Some(inv)
 }
 
 /// Weight buffer size that fits a window of radius 3.5 sigma for sigma up to ~7 px on the stack;
