@@ -276,6 +276,74 @@ pub fn build_weighted(
     weights: &[f64],
     params: &BuildParams,
 ) -> Result<BuiltEpsf, BuildError> {
+    check_inputs(stars, weights, params)?;
+    let geo = Geometry::of(params);
+    let mut warnings = Vec::new();
+    let mut st = initial_states(image, stars, weights, geo.r_e);
+    let n_used = st.iter().filter(|s| s.status == StarStatus::Used).count();
+    if n_used < params.min_stars {
+        return Err(BuildError::TooFewStars {
+            found: n_used,
+            needed: params.min_stars,
+        });
+    }
+    let (kernel_size, kernel) = choose_kernel(&st, geo.n, params, &mut warnings)?;
+    let mut it = Iteration::new(geo.n);
+    let mut converged = false;
+    for iteration in 1..=params.max_iter {
+        if it.step(image, &mut st, &kernel, geo, params, iteration)? {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        warnings.push(format!(
+            "not converged after {} iterations (last max shift {:.2e} px, tol {:.1e})",
+            params.max_iter,
+            it.log.last().map_or(f64::NAN, |l| l.max_shift_px),
+            params.tol_px
+        ));
+    }
+    let Some(grid) = it.grid else {
+        return Err(BuildError::Invalid("no iteration ran".into()));
+    };
+    let effective_stars = effective(&st);
+    let out_stars = stars
+        .iter()
+        .zip(&st)
+        .map(|(s0, s)| SampledStar {
+            x0: s0.x,
+            y0: s0.y,
+            x: s.x,
+            y: s.y,
+            flux: s.f,
+            background: s.b,
+            weight: s.w,
+            status: s.status,
+            fit: s.fit,
+        })
+        .collect();
+    Ok(BuiltEpsf {
+        grid: Arc::new(grid),
+        recentre: params.recentre,
+        kernel: params.kernel,
+        kernel_size,
+        sample_counts: it.counts,
+        stars: out_stars,
+        log: it.log,
+        warnings,
+        converged,
+        effective_stars,
+    })
+}
+
+/// Refuses inputs the builder cannot index before any pixel is read, so the loops below need
+/// no guards against an empty table or mismatched weights.
+fn check_inputs(
+    stars: &[SamplingStar],
+    weights: &[f64],
+    params: &BuildParams,
+) -> Result<(), BuildError> {
     if weights.len() != stars.len() {
         return Err(BuildError::Invalid(format!(
             "{} weights for {} stars",
@@ -289,12 +357,51 @@ pub fn build_weighted(
             params.ovs, params.half_size_px, params.max_iter
         )));
     }
-    let ovs = params.ovs;
-    let r_e = params.half_size_px;
-    let n = 2 * r_e * ovs + 1;
-    let c = (r_e * ovs) as f64;
-    let mut warnings = Vec::new();
+    Ok(())
+}
 
+/// The table's shape, fixed for the whole build: every step maps pixel offsets to the same
+/// N x N nodes around centre node `c`.
+#[derive(Clone, Copy)]
+struct Geometry {
+    ovs: usize,
+    r_e: usize,
+    /// Nodes per side, 2 R_E ovs + 1.
+    n: usize,
+    /// Index of the centre node along each axis.
+    c: f64,
+}
+
+impl Geometry {
+    fn of(params: &BuildParams) -> Self {
+        let (ovs, r_e) = (params.ovs, params.half_size_px);
+        Geometry {
+            ovs,
+            r_e,
+            n: 2 * r_e * ovs + 1,
+            c: (r_e * ovs) as f64,
+        }
+    }
+}
+
+/// Sum of the sample weights of the stars still used: the star count the kernel-size rule and
+/// `effective_stars` are about (docs/method/epsf.md#spatially-variable-epsf).
+fn effective(st: &[State]) -> f64 {
+    st.iter()
+        .filter(|s| s.status == StarStatus::Used)
+        .map(|s| s.w)
+        .sum()
+}
+
+/// Step 1 of docs/method/epsf.md#builder: the first pass divides residuals by a flux, so a star
+/// without one gets the sum of (M - B) within R_E of its initial centre; a star with no
+/// positive flux or no weight could only add noise and is dropped before it samples.
+fn initial_states(
+    image: &Image,
+    stars: &[SamplingStar],
+    weights: &[f64],
+    r_e: usize,
+) -> Vec<State> {
     let mut st: Vec<State> = stars
         .iter()
         .zip(weights)
@@ -309,7 +416,6 @@ pub fn build_weighted(
             fit: None,
         })
         .collect();
-    // Step 1: initial flux = sum of (M - B) within R_E of the initial centre.
     let re2 = (r_e * r_e) as f64;
     for s in st.iter_mut() {
         if s.f.is_finite() && s.f > 0.0 {
@@ -334,22 +440,20 @@ pub fn build_weighted(
             s.status = StarStatus::DroppedFit;
         }
     }
-    let effective = |st: &[State]| -> f64 {
-        st.iter()
-            .filter(|s| s.status == StarStatus::Used)
-            .map(|s| s.w)
-            .sum()
-    };
-    let n_used = st.iter().filter(|s| s.status == StarStatus::Used).count();
-    if n_used < params.min_stars {
-        return Err(BuildError::TooFewStars {
-            found: n_used,
-            needed: params.min_stars,
-        });
-    }
-    let eff0 = effective(&st);
+    st
+}
+
+/// Too few (effective) stars per oversampling step leave nodes noisy, so the kernel widens 1.5x
+/// and the build says so (docs/method/epsf.md#kernel-size). Returns the size used and its kernel.
+fn choose_kernel(
+    st: &[State],
+    n: usize,
+    params: &BuildParams,
+    warnings: &mut Vec<String>,
+) -> Result<(usize, Kernel), BuildError> {
+    let eff0 = effective(st);
     let mut kernel_size = params.kernel_size;
-    let wanted = params.min_stars_per_ovs * ovs as f64;
+    let wanted = params.min_stars_per_ovs * params.ovs as f64;
     if eff0 < wanted && params.kernel != KernelKind::None {
         let widened = ((kernel_size as f64 * 1.5).ceil() as usize) | 1;
         let widened = widened.min(if n % 2 == 1 { n } else { n - 1 });
@@ -359,179 +463,63 @@ pub fn build_weighted(
         ));
         kernel_size = widened;
     }
-    let kernel = Kernel::new(params.kernel, kernel_size)?;
+    Ok((kernel_size, Kernel::new(params.kernel, kernel_size)?))
+}
 
-    let mut values = vec![0.0; n * n];
-    let mut grid: Option<EpsfGrid> = None;
-    let mut log = Vec::new();
-    let mut counts = vec![0u32; n * n];
-    let mut converged = false;
+/// What the builder carries from one iteration to the next: the table, its interpolating grid
+/// (the model residuals are taken against), the per-node sample counts and the log, plus the
+/// sample buffer, reused so a pass allocates no per-star storage.
+struct Iteration {
+    values: Vec<f64>,
+    grid: Option<EpsfGrid>,
+    counts: Vec<u32>,
+    log: Vec<IterationLog>,
+    /// (node, residual, weight) of every sample of the current pass.
+    samples: Vec<(u32, f64, f64)>,
+}
 
-    // Sample buffers, reused: (node, residual, weight).
-    let mut samples: Vec<(u32, f64, f64)> = Vec::new();
-    for iteration in 1..=params.max_iter {
-        // Step 2: residual sampling.
-        samples.clear();
-        for s in st
-            .iter()
-            .filter(|s| s.status == StarStatus::Used && !s.skip)
-        {
-            let (ic, jc) = (s.x.round() as i64, s.y.round() as i64);
-            for j in jc - r_e as i64..=jc + r_e as i64 {
-                if j < 0 || j >= image.height as i64 {
-                    continue;
-                }
-                let dy = j as f64 - s.y;
-                let v = (c + ovs as f64 * dy).round();
-                if v < 0.0 || v >= n as f64 {
-                    continue;
-                }
-                for i in ic - r_e as i64..=ic + r_e as i64 {
-                    if i < 0 || i >= image.width as i64 || image.is_masked(i as usize, j as usize) {
-                        continue;
-                    }
-                    let dx = i as f64 - s.x;
-                    let u = (c + ovs as f64 * dx).round();
-                    if u < 0.0 || u >= n as f64 {
-                        continue;
-                    }
-                    let model = grid.as_ref().map_or(0.0, |g| g.value(dx, dy));
-                    let m = image.get(i as usize, j as usize);
-                    let r = (m - s.b) / s.f - model;
-                    let w = match params.node_weights {
-                        NodeWeights::Equal => s.w,
-                        // Variance of r: V / f^2 with V from the frame's noise model at the
-                        // measured level (the pixel's own count stands in for the model).
-                        NodeWeights::InverseVariance => {
-                            let nm = &params.fit.noise;
-                            let v = (m - s.b).max(0.0) / nm.gain_e_per_adu
-                                + nm.floor_adu2(nm.sky_at(s.b));
-                            s.w * s.f * s.f / v.max(1e-12)
-                        }
-                    };
-                    samples.push(((v as usize * n + u as usize) as u32, r, w));
-                }
-            }
+impl Iteration {
+    fn new(n: usize) -> Self {
+        Iteration {
+            values: vec![0.0; n * n],
+            grid: None,
+            counts: vec![0u32; n * n],
+            log: Vec::new(),
+            samples: Vec::new(),
         }
-        // Step 3: per-node clipped (weighted) median. Counting sort by node, then sort each
-        // node's residuals.
-        counts.iter_mut().for_each(|k| *k = 0);
-        for s in &samples {
-            counts[s.0 as usize] += 1;
-        }
-        let mut start = vec![0usize; n * n + 1];
-        for k in 0..n * n {
-            start[k + 1] = start[k] + counts[k] as usize;
-        }
-        let mut fill = start.clone();
-        let mut sv = vec![0.0; samples.len()];
-        let mut sw = vec![0.0; samples.len()];
-        let mut order: Vec<(f64, f64)> = Vec::new();
-        for s in &samples {
-            let k = s.0 as usize;
-            sv[fill[k]] = s.1;
-            sw[fill[k]] = s.2;
-            fill[k] += 1;
-        }
-        let mut update = vec![f64::NAN; n * n];
-        for k in 0..n * n {
-            let (a, b) = (start[k], start[k + 1]);
-            if a == b {
-                continue;
-            }
-            order.clear();
-            order.extend(sv[a..b].iter().copied().zip(sw[a..b].iter().copied()));
-            order.sort_by(|p, q| p.0.total_cmp(&q.0));
-            for (t, (v, w)) in order.iter().enumerate() {
-                sv[a + t] = *v;
-                sw[a + t] = *w;
-            }
-            update[k] =
-                clipped_median_sorted(&sv[a..b], &sw[a..b], params.clip_sigma, params.clip_passes);
-        }
+    }
+
+    /// One pass of steps 2-9 of docs/method/epsf.md#builder. Returns whether the build has
+    /// converged (every surviving star moved by less than `tol_px`).
+    fn step(
+        &mut self,
+        image: &Image,
+        st: &mut [State],
+        kernel: &Kernel,
+        geo: Geometry,
+        params: &BuildParams,
+        iteration: usize,
+    ) -> Result<bool, BuildError> {
+        let n = geo.n;
+        sample_residuals(
+            image,
+            st,
+            self.grid.as_ref(),
+            geo,
+            params,
+            &mut self.samples,
+        );
+        let mut update = node_statistic(&self.samples, &mut self.counts, n, params);
         let empty_nodes = fill_empty(&mut update, n);
-        // Steps 4 and 5.
-        if params.smoothing == Smoothing::Update && params.kernel != KernelKind::None {
-            let su = kernel.smooth(&update, n);
-            for k in 0..n * n {
-                values[k] += su[k];
-            }
-        } else {
-            for k in 0..n * n {
-                values[k] += update[k];
-            }
-            if params.kernel != KernelKind::None {
-                let sm = kernel.smooth(&values, n);
-                if params.smoothing == Smoothing::Twicing {
-                    // Tukey's twicing: K x + K (x - K x) = (2K - K^2) x cancels the leading
-                    // smoothing bias (the kernel's fourth-moment term) at the cost of a
-                    // slightly larger noise gain.
-                    let rest: Vec<f64> = values.iter().zip(&sm).map(|(a, b)| a - b).collect();
-                    let sr = kernel.smooth(&rest, n);
-                    values = sm.iter().zip(&sr).map(|(a, b)| a + b).collect();
-                } else {
-                    values = sm;
-                }
-            }
-        }
-        // Step 6.
-        let (cx, cy) = recentre(&mut values, ovs, r_e, params)?;
-        // Step 7.
-        let norm: f64 = values.iter().sum::<f64>() / (ovs * ovs) as f64;
-        if !norm.is_finite() || norm <= 0.0 {
-            return Err(BuildError::Invalid(format!(
-                "iteration {iteration}: the table sums to {norm}, not a positive flux"
-            )));
-        }
-        values.iter_mut().for_each(|v| *v /= norm);
-        let g = EpsfGrid::new(values.clone(), ovs, r_e, params.interpolation)?;
-        // Step 8: refit the sampling stars.
-        let used_before = st.iter().filter(|s| s.status == StarStatus::Used).count();
-        let mut chi2s = Vec::with_capacity(st.len());
-        let mut moved = vec![f64::NAN; st.len()];
-        for (k, s) in st.iter_mut().enumerate() {
-            if s.status != StarStatus::Used {
-                continue;
-            }
-            match fit_star(image, &g, s.x, s.y, s.b, &params.fit).ok() {
-                Some(f) if f.ok() => {
-                    moved[k] = (f.x - s.x).hypot(f.y - s.y);
-                    chi2s.push(f.reduced_chi2);
-                    s.x = f.x;
-                    s.y = f.y;
-                    s.f = f.flux;
-                    if params.fit.background_free {
-                        s.b = f.background;
-                    }
-                    s.fit = Some(f);
-                    s.skip = false;
-                }
-                _ => {
-                    s.skip = true;
-                    if iteration >= 3 {
-                        s.status = StarStatus::DroppedFit;
-                    }
-                }
-            }
-        }
-        let med_chi2 = median(&chi2s);
-        if med_chi2.is_finite() {
-            for s in st
-                .iter_mut()
-                .filter(|s| s.status == StarStatus::Used && !s.skip)
-            {
-                if s.fit
-                    .is_some_and(|f| f.reduced_chi2 > params.chi2_drop_factor * med_chi2)
-                {
-                    s.status = StarStatus::DroppedChi2;
-                }
-            }
-        }
-        let dropped = used_before - st.iter().filter(|s| s.status == StarStatus::Used).count();
+        self.apply_update(&update, kernel, n, params);
+        let (cx, cy) = recentre(&mut self.values, geo.ovs, geo.r_e, params)?;
+        normalise(&mut self.values, geo.ovs, iteration)?;
+        let g = EpsfGrid::new(self.values.clone(), geo.ovs, geo.r_e, params.interpolation)?;
+        let refit = refit_stars(image, &g, st, params, iteration);
         // Convergence looks at the survivors only.
         let shifts: Vec<f64> = st
             .iter()
-            .zip(&moved)
+            .zip(&refit.moved)
             .filter(|(s, m)| s.status == StarStatus::Used && m.is_finite())
             .map(|(_, m)| *m)
             .collect();
@@ -541,70 +529,240 @@ pub fn build_weighted(
             .iter()
             .filter(|s| s.status == StarStatus::Used && !s.skip)
             .count();
-        log.push(IterationLog {
+        self.log.push(IterationLog {
             iteration,
             stars_used: used,
-            samples: samples.len(),
+            samples: self.samples.len(),
             empty_nodes,
             recentre_x_px: cx,
             recentre_y_px: cy,
             max_shift_px: max_shift,
             median_shift_px: med_shift,
-            median_reduced_chi2: med_chi2,
-            dropped,
+            median_reduced_chi2: refit.median_chi2,
+            dropped: refit.dropped,
         });
-        grid = Some(g);
+        self.grid = Some(g);
         if used < params.min_stars {
             return Err(BuildError::TooFewStars {
                 found: used,
                 needed: params.min_stars,
             });
         }
-        // Step 9: stop when every surviving star moved by less than tol.
-        if max_shift < params.tol_px {
-            converged = true;
-            break;
+        Ok(max_shift < params.tol_px)
+    }
+
+    /// Steps 4 and 5: adds the node update to the table and smooths, either the update alone or
+    /// the whole table (optionally twiced), as `params.smoothing` chooses.
+    fn apply_update(&mut self, update: &[f64], kernel: &Kernel, n: usize, params: &BuildParams) {
+        let values = &mut self.values;
+        if params.smoothing == Smoothing::Update && params.kernel != KernelKind::None {
+            let su = kernel.smooth(update, n);
+            for k in 0..n * n {
+                values[k] += su[k];
+            }
+        } else {
+            for k in 0..n * n {
+                values[k] += update[k];
+            }
+            if params.kernel != KernelKind::None {
+                let sm = kernel.smooth(values, n);
+                if params.smoothing == Smoothing::Twicing {
+                    // Tukey's twicing: K x + K (x - K x) = (2K - K^2) x cancels the leading
+                    // smoothing bias (the kernel's fourth-moment term) at the cost of a
+                    // slightly larger noise gain.
+                    let rest: Vec<f64> = values.iter().zip(&sm).map(|(a, b)| a - b).collect();
+                    let sr = kernel.smooth(&rest, n);
+                    *values = sm.iter().zip(&sr).map(|(a, b)| a + b).collect();
+                } else {
+                    *values = sm;
+                }
+            }
         }
     }
-    if !converged {
-        warnings.push(format!(
-            "not converged after {} iterations (last max shift {:.2e} px, tol {:.1e})",
-            params.max_iter,
-            log.last().map_or(f64::NAN, |l| l.max_shift_px),
-            params.tol_px
-        ));
-    }
-    let Some(grid) = grid else {
-        return Err(BuildError::Invalid("no iteration ran".into()));
-    };
-    let effective_stars = effective(&st);
-    let out_stars = stars
+}
+
+/// Step 2: each pixel within R_E of a used star, scaled by the star's flux, minus the current
+/// model, becomes a sample of its nearest node. The weight is the star's, or with
+/// inverse-variance node weights the star's over the residual's variance.
+fn sample_residuals(
+    image: &Image,
+    st: &[State],
+    grid: Option<&EpsfGrid>,
+    geo: Geometry,
+    params: &BuildParams,
+    samples: &mut Vec<(u32, f64, f64)>,
+) {
+    let Geometry { ovs, r_e, n, c } = geo;
+    samples.clear();
+    for s in st
         .iter()
-        .zip(&st)
-        .map(|(s0, s)| SampledStar {
-            x0: s0.x,
-            y0: s0.y,
-            x: s.x,
-            y: s.y,
-            flux: s.f,
-            background: s.b,
-            weight: s.w,
-            status: s.status,
-            fit: s.fit,
-        })
-        .collect();
-    Ok(BuiltEpsf {
-        grid: Arc::new(grid),
-        recentre: params.recentre,
-        kernel: params.kernel,
-        kernel_size,
-        sample_counts: counts,
-        stars: out_stars,
-        log,
-        warnings,
-        converged,
-        effective_stars,
-    })
+        .filter(|s| s.status == StarStatus::Used && !s.skip)
+    {
+        let (ic, jc) = (s.x.round() as i64, s.y.round() as i64);
+        for j in jc - r_e as i64..=jc + r_e as i64 {
+            if j < 0 || j >= image.height as i64 {
+                continue;
+            }
+            let dy = j as f64 - s.y;
+            let v = (c + ovs as f64 * dy).round();
+            if v < 0.0 || v >= n as f64 {
+                continue;
+            }
+            for i in ic - r_e as i64..=ic + r_e as i64 {
+                if i < 0 || i >= image.width as i64 || image.is_masked(i as usize, j as usize) {
+                    continue;
+                }
+                let dx = i as f64 - s.x;
+                let u = (c + ovs as f64 * dx).round();
+                if u < 0.0 || u >= n as f64 {
+                    continue;
+                }
+                let model = grid.map_or(0.0, |g| g.value(dx, dy));
+                let m = image.get(i as usize, j as usize);
+                let r = (m - s.b) / s.f - model;
+                let w = match params.node_weights {
+                    NodeWeights::Equal => s.w,
+                    // Variance of r: V / f^2 with V from the frame's noise model at the
+                    // measured level (the pixel's own count stands in for the model).
+                    NodeWeights::InverseVariance => {
+                        let nm = &params.fit.noise;
+                        let v =
+                            (m - s.b).max(0.0) / nm.gain_e_per_adu + nm.floor_adu2(nm.sky_at(s.b));
+                        s.w * s.f * s.f / v.max(1e-12)
+                    }
+                };
+                samples.push(((v as usize * n + u as usize) as u32, r, w));
+            }
+        }
+    }
+}
+
+/// Step 3: the per-node clipped (weighted) median of the samples, NaN where a node got none;
+/// `counts` keeps the samples per node for the build's provenance. A counting sort by node
+/// groups the samples, then each node's residuals are sorted for the median.
+fn node_statistic(
+    samples: &[(u32, f64, f64)],
+    counts: &mut [u32],
+    n: usize,
+    params: &BuildParams,
+) -> Vec<f64> {
+    counts.iter_mut().for_each(|k| *k = 0);
+    for s in samples {
+        counts[s.0 as usize] += 1;
+    }
+    let mut start = vec![0usize; n * n + 1];
+    for k in 0..n * n {
+        start[k + 1] = start[k] + counts[k] as usize;
+    }
+    let mut fill = start.clone();
+    let mut sv = vec![0.0; samples.len()];
+    let mut sw = vec![0.0; samples.len()];
+    let mut order: Vec<(f64, f64)> = Vec::new();
+    for s in samples {
+        let k = s.0 as usize;
+        sv[fill[k]] = s.1;
+        sw[fill[k]] = s.2;
+        fill[k] += 1;
+    }
+    let mut update = vec![f64::NAN; n * n];
+    for k in 0..n * n {
+        let (a, b) = (start[k], start[k + 1]);
+        if a == b {
+            continue;
+        }
+        order.clear();
+        order.extend(sv[a..b].iter().copied().zip(sw[a..b].iter().copied()));
+        order.sort_by(|p, q| p.0.total_cmp(&q.0));
+        for (t, (v, w)) in order.iter().enumerate() {
+            sv[a + t] = *v;
+            sw[a + t] = *w;
+        }
+        update[k] =
+            clipped_median_sorted(&sv[a..b], &sw[a..b], params.clip_sigma, params.clip_passes);
+    }
+    update
+}
+
+/// Step 7: scales the table to unit total flux (the node sum over ovs^2), which the refits'
+/// fluxes are measured against; a table that sums to nothing positive cannot be a PSF.
+fn normalise(values: &mut [f64], ovs: usize, iteration: usize) -> Result<(), BuildError> {
+    let norm: f64 = values.iter().sum::<f64>() / (ovs * ovs) as f64;
+    if !norm.is_finite() || norm <= 0.0 {
+        return Err(BuildError::Invalid(format!(
+            "iteration {iteration}: the table sums to {norm}, not a positive flux"
+        )));
+    }
+    values.iter_mut().for_each(|v| *v /= norm);
+    Ok(())
+}
+
+/// What the refits of one pass report to the log and the convergence test.
+struct Refit {
+    /// Shift of each star's centre in this pass (px), NaN where it was not refitted.
+    moved: Vec<f64>,
+    median_chi2: f64,
+    /// Stars that left the used set in this pass.
+    dropped: usize,
+}
+
+/// Step 8: refits the used stars with the new table, moving their centres, fluxes (and
+/// backgrounds when free). A failed refit skips the star for one pass and drops it from
+/// iteration 3 on, when the table no longer explains the failure; stars far above the median
+/// reduced chi2 are dropped as blends or defects.
+fn refit_stars(
+    image: &Image,
+    g: &EpsfGrid,
+    st: &mut [State],
+    params: &BuildParams,
+    iteration: usize,
+) -> Refit {
+    let used_before = st.iter().filter(|s| s.status == StarStatus::Used).count();
+    let mut chi2s = Vec::with_capacity(st.len());
+    let mut moved = vec![f64::NAN; st.len()];
+    for (k, s) in st.iter_mut().enumerate() {
+        if s.status != StarStatus::Used {
+            continue;
+        }
+        match fit_star(image, g, s.x, s.y, s.b, &params.fit).ok() {
+            Some(f) if f.ok() => {
+                moved[k] = (f.x - s.x).hypot(f.y - s.y);
+                chi2s.push(f.reduced_chi2);
+                s.x = f.x;
+                s.y = f.y;
+                s.f = f.flux;
+                if params.fit.background_free {
+                    s.b = f.background;
+                }
+                s.fit = Some(f);
+                s.skip = false;
+            }
+            _ => {
+                s.skip = true;
+                if iteration >= 3 {
+                    s.status = StarStatus::DroppedFit;
+                }
+            }
+        }
+    }
+    let median_chi2 = median(&chi2s);
+    if median_chi2.is_finite() {
+        for s in st
+            .iter_mut()
+            .filter(|s| s.status == StarStatus::Used && !s.skip)
+        {
+            if s.fit
+                .is_some_and(|f| f.reduced_chi2 > params.chi2_drop_factor * median_chi2)
+            {
+                s.status = StarStatus::DroppedChi2;
+            }
+        }
+    }
+    let dropped = used_before - st.iter().filter(|s| s.status == StarStatus::Used).count();
+    Refit {
+        moved,
+        median_chi2,
+        dropped,
+    }
 }
 
 /// Fills NaN nodes with the mean of their non-empty 8-neighbours, repeatedly; boundary nodes
