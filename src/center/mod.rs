@@ -331,112 +331,31 @@ pub fn center_one(
     scratch: &mut Scratch,
 ) -> Center {
     let weighting = params.weights.unwrap_or(method.default_weighting());
-    let radius = params.fit_radius_sigma * frame_sigma_px;
-    let opts = params.options();
     let sky = noise.sky_at(det.background);
-    let variance = (weighting == Weighting::Model).then(|| VarianceModel {
-        gain_e_per_adu: noise.gain_e_per_adu,
-        background_adu: det.background,
-        floor_adu2: noise.floor_adu2(sky),
-    });
+    let setup = FitSetup {
+        image,
+        det,
+        frame_sigma_px,
+        radius: params.fit_radius_sigma * frame_sigma_px,
+        weighting,
+        opts: params.options(),
+        max_rebuilds: params.max_rebuilds,
+        variance: (weighting == Weighting::Model).then(|| VarianceModel {
+            gain_e_per_adu: noise.gain_e_per_adu,
+            background_adu: det.background,
+            floor_adu2: noise.floor_adu2(sky),
+        }),
+    };
     let mut c = Center::unmeasured(det.id, det.flags);
-    let amp0 = det.peak.max(1.0);
     let summary = match method {
-        Method::Gauss | Method::Wgauss => {
-            let model = Gaussian { variance };
-            let p0 = [det.x, det.y, amp0, frame_sigma_px, det.background];
-            fit::fit_in_window(
-                &model,
-                image,
-                p0,
-                radius,
-                weighting,
-                &opts,
-                params.max_rebuilds,
-                scratch,
-            )
-            .map(|f| {
-                let p = f.solution.params;
-                let s = p[3].abs();
-                c.sigma_px = Some(s);
-                Summary {
-                    converged: f.solution.converged,
-                    xy: [p[0], p[1]],
-                    err: [f.solution.error(0), f.solution.error(1)],
-                    total: 2.0 * std::f64::consts::PI * p[2] * s * s,
-                    baseline: p[4],
-                    amplitude: p[2],
-                    fwhm: FWHM_PER_SIGMA * s,
-                    chi2_reduced: f.solution.reduced_chi2(),
-                    iterations: f.iterations,
-                    npix: f.npix,
-                    info: f.info,
-                    profile: Profile::Gauss(SampledGaussian { sigma: s }),
-                }
-            })
-        }
-        Method::Moffat => {
-            let model = Moffat { variance };
-            let beta0 = 2.5;
-            let r0 = FWHM_PER_SIGMA * frame_sigma_px / moffat_fwhm(1.0, beta0);
-            let p0 = [det.x, det.y, amp0, r0, beta0, det.background];
-            fit::fit_in_window(
-                &model,
-                image,
-                p0,
-                radius,
-                weighting,
-                &opts,
-                params.max_rebuilds,
-                scratch,
-            )
-            .map(|f| {
-                let p = f.solution.params;
-                c.beta = Some(p[4]);
-                // The total flux of a Moffat diverges for beta <= 1.
-                let total = if p[4] > 1.0 {
-                    std::f64::consts::PI * p[2] * p[3] * p[3] / (p[4] - 1.0)
-                } else {
-                    f64::INFINITY
-                };
-                Summary {
-                    converged: f.solution.converged,
-                    xy: [p[0], p[1]],
-                    err: [f.solution.error(0), f.solution.error(1)],
-                    total,
-                    baseline: p[5],
-                    amplitude: p[2],
-                    fwhm: moffat_fwhm(p[3], p[4]),
-                    chi2_reduced: f.solution.reduced_chi2(),
-                    iterations: f.iterations,
-                    npix: f.npix,
-                    info: f.info,
-                    profile: Profile::Moffat(SampledMoffat {
-                        r0: p[3],
-                        beta: p[4].max(1.0 + 1e-6),
-                    }),
-                }
-            })
-        }
+        Method::Gauss | Method::Wgauss => fit_gaussian(&setup, &mut c, scratch),
+        Method::Moffat => fit_moffat(&setup, &mut c, scratch),
         Method::Epsf | Method::TrueEpsf => {
             c.flags |= flags::FIT_NO_CONVERGENCE;
             return c;
         }
     };
-    let Summary {
-        converged,
-        xy,
-        err,
-        total,
-        baseline: base,
-        amplitude: amp,
-        fwhm,
-        chi2_reduced: chi2r,
-        iterations: iters,
-        npix,
-        info,
-        profile: prof,
-    } = match summary {
+    let s = match summary {
         Ok(r) => r,
         Err(LsqError::TooFewPixels { .. }) => {
             c.flags |= flags::FIT_TOO_FEW_PIXELS;
@@ -447,62 +366,201 @@ pub fn center_one(
             return c;
         }
     };
-    if info.leaves_frame {
+    if !record_fit(&mut c, det, &s, params, frame_sigma_px) {
+        return c;
+    }
+    c.x = s.xy[0];
+    c.y = s.xy[1];
+    c.x_err = s.err[0];
+    c.y_err = s.err[1];
+    // Flux inside R_f of the fitted profile, for the predicted S/N of
+    // docs/method/simulation.md#noise-model.
+    let in_window: f64 = scratch
+        .current
+        .iter()
+        .map(|px| s.profile.value(px.x - s.xy[0], px.y - s.xy[1]))
+        .sum::<f64>()
+        * s.total;
+    c.snr = predicted_snr(noise, in_window, s.npix, sky);
+    c.crlb_px = cramer_rao(
+        &s.profile,
+        s.xy[0],
+        s.xy[1],
+        s.total,
+        sky,
+        noise,
+        setup.radius,
+        params.crlb_background,
+    )
+    .map_or(f64::NAN, |(sx, sy)| ((sx * sx + sy * sy) / 2.0).sqrt());
+    c
+}
+
+/// What every analytic fit of one detection shares: the start, the window, the weights and the
+/// solver settings, gathered once so the per-model fits take them together.
+struct FitSetup<'a> {
+    image: &'a Image,
+    det: &'a Detection,
+    frame_sigma_px: f64,
+    /// Fitting radius R_f (px).
+    radius: f64,
+    weighting: Weighting,
+    opts: Options,
+    max_rebuilds: usize,
+    /// The model-variance weights, when `weighting` asks for them.
+    variance: Option<VarianceModel>,
+}
+
+impl FitSetup<'_> {
+    /// Starting amplitude: the detection's peak, floored so a faint start cannot be non-positive.
+    fn amp0(&self) -> f64 {
+        self.det.peak.max(1.0)
+    }
+}
+
+/// Fits the sampled circular Gaussian plus baseline (docs/method/centering.md#gauss-and-wgauss)
+/// from the detection's centroid, peak and background and the frame sigma; records the fitted
+/// sigma on `c`, which the width flags and the output report.
+fn fit_gaussian(
+    setup: &FitSetup,
+    c: &mut Center,
+    scratch: &mut Scratch,
+) -> Result<Summary, LsqError> {
+    let det = setup.det;
+    let model = Gaussian {
+        variance: setup.variance,
+    };
+    let p0 = [
+        det.x,
+        det.y,
+        setup.amp0(),
+        setup.frame_sigma_px,
+        det.background,
+    ];
+    fit::fit_in_window(
+        &model,
+        setup.image,
+        p0,
+        setup.radius,
+        setup.weighting,
+        &setup.opts,
+        setup.max_rebuilds,
+        scratch,
+    )
+    .map(|f| {
+        let p = f.solution.params;
+        let s = p[3].abs();
+        c.sigma_px = Some(s);
+        Summary {
+            converged: f.solution.converged,
+            xy: [p[0], p[1]],
+            err: [f.solution.error(0), f.solution.error(1)],
+            total: 2.0 * std::f64::consts::PI * p[2] * s * s,
+            baseline: p[4],
+            amplitude: p[2],
+            fwhm: FWHM_PER_SIGMA * s,
+            chi2_reduced: f.solution.reduced_chi2(),
+            iterations: f.iterations,
+            npix: f.npix,
+            info: f.info,
+            profile: Profile::Gauss(SampledGaussian { sigma: s }),
+        }
+    })
+}
+
+/// Fits the circular Moffat with free beta plus baseline (docs/method/centering.md#moffat),
+/// started at beta 2.5 with r0 from the frame FWHM; records the fitted beta on `c`.
+fn fit_moffat(
+    setup: &FitSetup,
+    c: &mut Center,
+    scratch: &mut Scratch,
+) -> Result<Summary, LsqError> {
+    let det = setup.det;
+    let model = Moffat {
+        variance: setup.variance,
+    };
+    let beta0 = 2.5;
+    let r0 = FWHM_PER_SIGMA * setup.frame_sigma_px / moffat_fwhm(1.0, beta0);
+    let p0 = [det.x, det.y, setup.amp0(), r0, beta0, det.background];
+    fit::fit_in_window(
+        &model,
+        setup.image,
+        p0,
+        setup.radius,
+        setup.weighting,
+        &setup.opts,
+        setup.max_rebuilds,
+        scratch,
+    )
+    .map(|f| {
+        let p = f.solution.params;
+        c.beta = Some(p[4]);
+        // The total flux of a Moffat diverges for beta <= 1.
+        let total = if p[4] > 1.0 {
+            std::f64::consts::PI * p[2] * p[3] * p[3] / (p[4] - 1.0)
+        } else {
+            f64::INFINITY
+        };
+        Summary {
+            converged: f.solution.converged,
+            xy: [p[0], p[1]],
+            err: [f.solution.error(0), f.solution.error(1)],
+            total,
+            baseline: p[5],
+            amplitude: p[2],
+            fwhm: moffat_fwhm(p[3], p[4]),
+            chi2_reduced: f.solution.reduced_chi2(),
+            iterations: f.iterations,
+            npix: f.npix,
+            info: f.info,
+            profile: Profile::Moffat(SampledMoffat {
+                r0: p[3],
+                beta: p[4].max(1.0 + 1e-6),
+            }),
+        }
+    })
+}
+
+/// Applies the failure rules of docs/method/centering.md#failure-rules to a finished fit and
+/// records its diagnostics on `c` either way, so a rejected star still reports what the fit
+/// found. Returns whether the fit is accepted (its position may be used).
+fn record_fit(
+    c: &mut Center,
+    det: &Detection,
+    s: &Summary,
+    params: &Params,
+    frame_sigma_px: f64,
+) -> bool {
+    if s.info.leaves_frame {
         c.flags |= flags::EDGE;
     }
-    if info.masked > 0 {
+    if s.info.masked > 0 {
         c.flags |= flags::MASKED;
     }
     let mut fail = 0;
-    if !converged {
+    if !s.converged {
         fail |= flags::FIT_NO_CONVERGENCE;
     }
-    if (xy[0] - det.x).hypot(xy[1] - det.y) > params.max_shift_px {
+    if (s.xy[0] - det.x).hypot(s.xy[1] - det.y) > params.max_shift_px {
         fail |= flags::FIT_MOVED;
     }
-    if not_positive(amp) || not_positive(total) {
+    if not_positive(s.amplitude) || not_positive(s.total) {
         fail |= flags::FIT_BAD_FLUX;
     }
-    let width_sigma = fwhm / FWHM_PER_SIGMA;
+    let width_sigma = s.fwhm / FWHM_PER_SIGMA;
     if !(width_sigma >= params.sigma_range[0] * frame_sigma_px
         && width_sigma <= params.sigma_range[1] * frame_sigma_px)
     {
         fail |= flags::FIT_BAD_WIDTH;
     }
-    c.iterations = iters;
-    c.npix = npix;
-    c.chi2_reduced = chi2r;
-    c.flux = total;
-    c.background = base;
-    c.fwhm_px = fwhm;
-    if fail != 0 {
-        c.flags |= fail;
-        return c;
-    }
-    c.x = xy[0];
-    c.y = xy[1];
-    c.x_err = err[0];
-    c.y_err = err[1];
-    // Flux inside R_f of the fitted profile, for the predicted S/N of science.md 2.
-    let in_window: f64 = scratch
-        .current
-        .iter()
-        .map(|px| prof.value(px.x - xy[0], px.y - xy[1]))
-        .sum::<f64>()
-        * total;
-    c.snr = predicted_snr(noise, in_window, npix, sky);
-    c.crlb_px = cramer_rao(
-        &prof,
-        xy[0],
-        xy[1],
-        total,
-        sky,
-        noise,
-        radius,
-        params.crlb_background,
-    )
-    .map_or(f64::NAN, |(sx, sy)| ((sx * sx + sy * sy) / 2.0).sqrt());
-    c
+    c.iterations = s.iterations;
+    c.npix = s.npix;
+    c.chi2_reduced = s.chi2_reduced;
+    c.flux = s.total;
+    c.background = s.baseline;
+    c.fwhm_px = s.fwhm;
+    c.flags |= fail;
+    fail == 0
 }
 
 /// What a finished analytic fit reports, whichever model it was.
