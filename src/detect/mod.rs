@@ -199,8 +199,13 @@ pub fn run(
         params.flat_tolerance_sigma,
     )
     .ok_or(Error::NoBackground)?;
+    let frame = FrameView {
+        image,
+        bg: &bg,
+        masked: image.has_mask(),
+        params,
+    };
 
-    let masked = image.has_mask();
     let mut buffers = BUFFERS.with(|b| std::mem::take(&mut *b.borrow_mut()));
     for v in [
         &mut buffers.residual,
@@ -216,17 +221,67 @@ pub fn run(
         tmp,
         above,
     } = &mut buffers;
-    let mut level_row = vec![0.0; w];
-    let mut rms_row = vec![0.0; w];
-    for j in 0..h {
-        bg.fill_row(j, &mut level_row, &mut rms_row);
+    let mut rows = MeshRows {
+        level: vec![0.0; w],
+        rms: vec![0.0; w],
+    };
+    subtract_background(&frame, residual, &mut rows);
+    let sigma_k = params.fwhm_px / FWHM_PER_SIGMA;
+    let taps = filter::gaussian_taps(sigma_k);
+    let nf = filter::noise_factor(&taps);
+    filter::smooth(residual, w, h, &taps, tmp, smoothed);
+    threshold(&frame, smoothed, above, nf, &mut rows);
+    let offsets = segment::disc_offsets((params.fwhm_px / 2.0).max(2.0));
+    let (peaks, comps) = segment::find_peaks(above, smoothed, w, h, params.min_area_px, &offsets);
+    let mut dets = measure_peaks(&frame, residual, &peaks, &comps, Matched { sigma_k, nf });
+    number_by_flux(&mut dets);
+    let (fwhm_px, fwhm_stars) = flag_and_measure_fwhm(image, &mut dets, saturation_adu, params);
+    BUFFERS.with(|b| *b.borrow_mut() = buffers);
+    Ok(DetectOutput {
+        detections: dets,
+        background: bg,
+        fwhm_px,
+        fwhm_stars,
+    })
+}
+
+/// The frame and what every pass of detection reads about it; `masked` is computed once
+/// because it scans the whole mask.
+struct FrameView<'a> {
+    image: &'a Image,
+    bg: &'a Background,
+    /// Whether any pixel is masked.
+    masked: bool,
+    params: &'a Params,
+}
+
+/// One row of the background mesh's level and rms, reused for every row of the frame.
+struct MeshRows {
+    level: Vec<f64>,
+    rms: Vec<f64>,
+}
+
+/// The matched filter: its Gaussian sigma (px) and the factor by which it scales the noise.
+#[derive(Clone, Copy)]
+struct Matched {
+    sigma_k: f64,
+    nf: f64,
+}
+
+/// residual = image - background level, 0 at masked pixels, so neither the filter nor the
+/// moments see the sky or a masked value (docs/method/detection.md#background-mesh).
+fn subtract_background(frame: &FrameView, residual: &mut [f32], rows: &mut MeshRows) {
+    let image = frame.image;
+    let w = image.width;
+    for j in 0..image.height {
+        frame.bg.fill_row(j, &mut rows.level, &mut rows.rms);
         let src = &image.data[j * w..(j + 1) * w];
         let dst = &mut residual[j * w..(j + 1) * w];
         // Unmasked frames take the branch-free loop, which vectorises.
-        for ((r, &v), &l) in dst.iter_mut().zip(src).zip(&level_row) {
+        for ((r, &v), &l) in dst.iter_mut().zip(src).zip(&rows.level) {
             *r = (v - l) as f32;
         }
-        if masked {
+        if frame.masked {
             for (i, r) in dst.iter_mut().enumerate() {
                 if image.mask[j * w + i] {
                     *r = 0.0;
@@ -234,17 +289,27 @@ pub fn run(
             }
         }
     }
-    let sigma_k = params.fwhm_px / FWHM_PER_SIGMA;
-    let taps = filter::gaussian_taps(sigma_k);
-    let nf = filter::noise_factor(&taps);
-    filter::smooth(residual, w, h, &taps, tmp, smoothed);
+}
+
+/// above = the smoothed residual exceeds threshold_sigma times the smoothed noise (the mesh rms,
+/// or the one global sigma of a flat frame), never at a masked pixel
+/// (docs/method/detection.md#matched-filter).
+fn threshold(
+    frame: &FrameView,
+    smoothed: &[f32],
+    above: &mut [bool],
+    nf: f64,
+    rows: &mut MeshRows,
+) {
+    let (image, bg, params) = (frame.image, frame.bg, frame.params);
+    let w = image.width;
     let mut thr_row = vec![0.0f32; w];
-    for j in 0..h {
+    for j in 0..image.height {
         if bg.flat {
             thr_row.fill((params.threshold_sigma * bg.sigma_bg * nf) as f32);
         } else {
-            bg.fill_row(j, &mut level_row, &mut rms_row);
-            for (t, &r) in thr_row.iter_mut().zip(&rms_row) {
+            bg.fill_row(j, &mut rows.level, &mut rows.rms);
+            for (t, &r) in thr_row.iter_mut().zip(&rows.rms) {
                 *t = (params.threshold_sigma * r * nf) as f32;
             }
         }
@@ -253,60 +318,47 @@ pub fn run(
         for ((a, &v), &t) in out.iter_mut().zip(row).zip(&thr_row) {
             *a = v > t;
         }
-        if masked {
+        if frame.masked {
             for (i, a) in out.iter_mut().enumerate() {
                 *a &= !image.mask[j * w + i];
             }
         }
     }
-    let offsets = segment::disc_offsets((params.fwhm_px / 2.0).max(2.0));
-    let (peaks, comps) = segment::find_peaks(above, smoothed, w, h, params.min_area_px, &offsets);
+}
 
+/// The box of half-size ceil(FWHM) around a peak, clipped to the frame (inclusive bounds).
+#[derive(Clone, Copy)]
+struct PeakBox {
+    i0: i64,
+    i1: i64,
+    j0: i64,
+    j1: i64,
+}
+
+/// Turns each peak into a detection: first moments, flux and peak of its box, the cosmic-ray
+/// test and the matched-filter significance (docs/method/detection.md#first-moments).
+fn measure_peaks(
+    frame: &FrameView,
+    residual: &[f32],
+    peaks: &[segment::Peak],
+    comps: &[segment::Component],
+    matched: Matched,
+) -> Vec<Detection> {
+    let (image, bg, params) = (frame.image, frame.bg, frame.params);
+    let (w, h) = (image.width, image.height);
+    let Matched { sigma_k, nf } = matched;
     let half = params.fwhm_px.ceil() as i64;
     let mut border: Vec<f64> = Vec::with_capacity(8 * half as usize + 4);
     // Neighbour-pair fall-off of the expected PSF: diagonal pairs of a pixel-integrated Gaussian.
     let psf_falloff = (-1.0 / (sigma_k * sigma_k + 1.0 / 12.0)).exp();
     let mut dets: Vec<Detection> = Vec::with_capacity(peaks.len());
-    for pk in &peaks {
+    for pk in peaks {
         let (ip, jp) = (pk.i as i64, pk.j as i64);
         let (i0, i1) = ((ip - half).max(0), (ip + half).min(w as i64 - 1));
         let (j0, j1) = ((jp - half).max(0), (jp + half).min(h as i64 - 1));
-        // Local pedestal: the median of the box's border, which takes out the wing of a brighter
-        // neighbour before the first moments are taken.
-        border.clear();
-        for j in j0..=j1 {
-            for i in i0..=i1 {
-                let on_border = i == i0 || i == i1 || j == j0 || j == j1;
-                if on_border && !image.is_masked(i as usize, j as usize) {
-                    border.push(residual[j as usize * w + i as usize] as f64);
-                }
-            }
-        }
-        let pedestal = if border.is_empty() {
-            0.0
-        } else {
-            let m = border.len() / 2;
-            *border.select_nth_unstable_by(m, |a, b| a.total_cmp(b)).1
-        }
-        .max(0.0);
-        let (mut sw, mut sx, mut sy, mut flux, mut peak) = (0.0, 0.0, 0.0, 0.0, f64::NEG_INFINITY);
-        for j in j0..=j1 {
-            for i in i0..=i1 {
-                let (iu, ju) = (i as usize, j as usize);
-                if image.is_masked(iu, ju) {
-                    continue;
-                }
-                let r = residual[ju * w + iu] as f64;
-                flux += r;
-                peak = peak.max(r);
-                let wgt = r - pedestal;
-                if wgt > 0.0 {
-                    sw += wgt;
-                    sx += wgt * i as f64;
-                    sy += wgt * j as f64;
-                }
-            }
-        }
+        let bx = PeakBox { i0, i1, j0, j1 };
+        let pedestal = local_pedestal(image, residual, bx, &mut border);
+        let (sw, sx, sy, flux, peak) = box_moments(image, residual, bx, pedestal);
         let (x, y) = if sw > 0.0 {
             (sx / sw, sy / sw)
         } else {
@@ -342,6 +394,64 @@ pub fn run(
             },
         });
     }
+    dets
+}
+
+/// Local pedestal: the median of the box's unmasked border (at least 0), which takes out the
+/// wing of a brighter neighbour before the first moments are taken. `border` is scratch.
+fn local_pedestal(image: &Image, residual: &[f32], bx: PeakBox, border: &mut Vec<f64>) -> f64 {
+    let w = image.width;
+    border.clear();
+    for j in bx.j0..=bx.j1 {
+        for i in bx.i0..=bx.i1 {
+            let on_border = i == bx.i0 || i == bx.i1 || j == bx.j0 || j == bx.j1;
+            if on_border && !image.is_masked(i as usize, j as usize) {
+                border.push(residual[j as usize * w + i as usize] as f64);
+            }
+        }
+    }
+    if border.is_empty() {
+        0.0
+    } else {
+        let m = border.len() / 2;
+        *border.select_nth_unstable_by(m, |a, b| a.total_cmp(b)).1
+    }
+    .max(0.0)
+}
+
+/// Sums over the box's unmasked pixels: the weight, x- and y-moments of the residual above the
+/// pedestal, the total residual flux and its highest pixel, as (sw, sx, sy, flux, peak).
+fn box_moments(
+    image: &Image,
+    residual: &[f32],
+    bx: PeakBox,
+    pedestal: f64,
+) -> (f64, f64, f64, f64, f64) {
+    let w = image.width;
+    let (mut sw, mut sx, mut sy, mut flux, mut peak) = (0.0, 0.0, 0.0, 0.0, f64::NEG_INFINITY);
+    for j in bx.j0..=bx.j1 {
+        for i in bx.i0..=bx.i1 {
+            let (iu, ju) = (i as usize, j as usize);
+            if image.is_masked(iu, ju) {
+                continue;
+            }
+            let r = residual[ju * w + iu] as f64;
+            flux += r;
+            peak = peak.max(r);
+            let wgt = r - pedestal;
+            if wgt > 0.0 {
+                sw += wgt;
+                sx += wgt * i as f64;
+                sy += wgt * j as f64;
+            }
+        }
+    }
+    (sw, sx, sy, flux, peak)
+}
+
+/// Orders the detections brightest first (ties by y, then x, so the order never depends on the
+/// peak search) and numbers them in that order.
+fn number_by_flux(dets: &mut [Detection]) {
     dets.sort_by(|a, b| {
         b.flux
             .total_cmp(&a.flux)
@@ -351,34 +461,38 @@ pub fn run(
     for (k, d) in dets.iter_mut().enumerate() {
         d.id = k;
     }
-    let base_flags: Vec<u32> = dets.iter().map(|d| d.flags).collect();
+}
 
-    // First pass of the geometric flags with the expected FWHM, to choose the FWHM stars.
+/// The geometric flags depend on the FWHM, which is measured on stars those flags select: a
+/// first pass with the expected FWHM picks the FWHM stars, a second pass redoes the flags with
+/// the measured one (docs/method/detection.md#frame-fwhm). Returns the frame FWHM and the
+/// number of stars it rests on.
+fn flag_and_measure_fwhm(
+    image: &Image,
+    dets: &mut [Detection],
+    saturation_adu: Option<f64>,
+    params: &Params,
+) -> (f64, usize) {
+    let base_flags: Vec<u32> = dets.iter().map(|d| d.flags).collect();
     let sat = saturation_adu.map(|s| s * params.saturation_fraction);
     let sigma0 = params.fwhm_px / FWHM_PER_SIGMA;
-    set_geometric_flags(image, &mut dets, &base_flags, sigma0, sat, params);
+    set_geometric_flags(image, dets, &base_flags, sigma0, sat, params);
     let (fwhm_px, fwhm_stars) = if params.measure_fwhm {
-        measure_fwhm(image, &dets, sigma0, params)
+        measure_fwhm(image, dets, sigma0, params)
     } else {
         (params.fwhm_px, 0)
     };
     if fwhm_stars > 0 {
         set_geometric_flags(
             image,
-            &mut dets,
+            dets,
             &base_flags,
             fwhm_px / FWHM_PER_SIGMA,
             sat,
             params,
         );
     }
-    BUFFERS.with(|b| *b.borrow_mut() = buffers);
-    Ok(DetectOutput {
-        detections: dets,
-        background: bg,
-        fwhm_px,
-        fwhm_stars,
-    })
+    (fwhm_px, fwhm_stars)
 }
 
 /// A peak pixel c whose neighbours fall off, along the sharpest of the four directions, to a pair
