@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
-pub enum ImageError {
+pub enum Error {
     #[error("{}: file not found", path.display())]
     NotFound { path: PathBuf },
 

@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use fitsio::sys;
 
-use super::error::ImageError;
+use super::error::Error;
 use super::frame::Image;
 use super::header::{Card, CardValue, Header, is_structural, parse_value};
 
@@ -97,7 +97,7 @@ impl Default for WriteOptions {
 
 /// Writes `image` as a float32 (BITPIX -32) primary HDU with `cards` after the structural
 /// keywords, replacing `path` atomically. Masked pixels are written as NaN.
-pub fn write_image(path: &Path, image: &Image, cards: &[Card]) -> Result<(), ImageError> {
+pub fn write_image(path: &Path, image: &Image, cards: &[Card]) -> Result<(), Error> {
     write_image_with(path, image, cards, &WriteOptions::default())
 }
 
@@ -108,8 +108,8 @@ pub fn write_image_with(
     image: &Image,
     cards: &[Card],
     opts: &WriteOptions,
-) -> Result<(), ImageError> {
-    let bad = |reason: String| ImageError::BadWrite {
+) -> Result<(), Error> {
+    let bad = |reason: String| Error::BadWrite {
         path: path.to_path_buf(),
         reason,
     };
@@ -168,15 +168,15 @@ pub fn write_image_with(
     ));
     let result = write_to(&tmp, path, image, cards, opts, &masked).and_then(|()| {
         // cfitsio has closed the file; make its bytes durable before the rename publishes them.
-        let f = std::fs::File::open(&tmp).map_err(|source| ImageError::Io {
+        let f = std::fs::File::open(&tmp).map_err(|source| Error::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        f.sync_all().map_err(|source| ImageError::Io {
+        f.sync_all().map_err(|source| Error::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        std::fs::rename(&tmp, path).map_err(|source| ImageError::Io {
+        std::fs::rename(&tmp, path).map_err(|source| Error::Io {
             path: path.to_path_buf(),
             source,
         })
@@ -225,7 +225,7 @@ fn write_to(
     cards: &[Card],
     opts: &WriteOptions,
     masked: &dyn Fn(usize) -> bool,
-) -> Result<(), ImageError> {
+) -> Result<(), Error> {
     let _ = std::fs::remove_file(tmp);
     // Errors name the target file: the temporary name means nothing to the user.
     let mut f = Fits::create(tmp, target)?;
@@ -255,7 +255,7 @@ fn write_to(
     f.check(status, "creating the image HDU")?;
 
     if opts.compression.is_some() && opts.bitpix == Bitpix::I64 {
-        return Err(ImageError::BadWrite {
+        return Err(Error::BadWrite {
             path: target.to_path_buf(),
             reason: "cfitsio cannot tile-compress BITPIX 64".into(),
         });
@@ -371,8 +371,8 @@ fn stored_values(
     image: &Image,
     opts: &WriteOptions,
     masked: &dyn Fn(usize) -> bool,
-) -> Result<Vec<i64>, ImageError> {
-    let bad = |reason: String| ImageError::BadWrite {
+) -> Result<Vec<i64>, Error> {
+    let bad = |reason: String| Error::BadWrite {
         path: target.to_path_buf(),
         reason,
     };
@@ -422,7 +422,7 @@ fn stored_values(
 ///
 /// An HDU counts as a 2-D image when it is an image (plain or tile-compressed) with NAXIS >= 2,
 /// NAXIS1, NAXIS2 > 0 and any further axes of length 1.
-pub fn read_image(path: &Path, hdu: Option<HduSelector>) -> Result<(Image, Header), ImageError> {
+pub fn read_image(path: &Path, hdu: Option<HduSelector>) -> Result<(Image, Header), Error> {
     let mut f = Fits::open(path)?;
     let nhdu = f.num_hdus()?;
     let hdunum = match &hdu {
@@ -435,13 +435,13 @@ pub fn read_image(path: &Path, hdu: Option<HduSelector>) -> Result<(Image, Heade
                     break;
                 }
             }
-            found.ok_or_else(|| ImageError::NoImageHdu {
+            found.ok_or_else(|| Error::NoImageHdu {
                 path: path.to_path_buf(),
             })?
         }
         Some(HduSelector::Index(i)) => {
             if *i >= nhdu as usize {
-                return Err(ImageError::HduNotFound {
+                return Err(Error::HduNotFound {
                     path: path.to_path_buf(),
                     hdu: format!("#{i} (the file has {nhdu})"),
                 });
@@ -451,7 +451,7 @@ pub fn read_image(path: &Path, hdu: Option<HduSelector>) -> Result<(Image, Heade
         Some(HduSelector::Name(name)) => f.move_to_name(name)?,
     };
     f.move_to(hdunum)?;
-    let (width, height) = f.image_shape()?.map_err(|detail| ImageError::NotAnImage {
+    let (width, height) = f.image_shape()?.map_err(|detail| Error::NotAnImage {
         path: path.to_path_buf(),
         hdu: format!("#{}", hdunum - 1),
         detail,
@@ -478,17 +478,17 @@ impl Drop for Fits {
     }
 }
 
-fn c_path(path: &Path) -> Result<CString, ImageError> {
-    CString::new(path.to_string_lossy().as_bytes()).map_err(|_| ImageError::NotFits {
+fn c_path(path: &Path) -> Result<CString, Error> {
+    CString::new(path.to_string_lossy().as_bytes()).map_err(|_| Error::NotFits {
         path: path.to_path_buf(),
         detail: "path contains a NUL byte".into(),
     })
 }
 
 impl Fits {
-    fn open(path: &Path) -> Result<Self, ImageError> {
+    fn open(path: &Path) -> Result<Self, Error> {
         if !path.is_file() {
-            return Err(ImageError::NotFound {
+            return Err(Error::NotFound {
                 path: path.to_path_buf(),
             });
         }
@@ -508,7 +508,7 @@ impl Fits {
         Ok(f)
     }
 
-    fn create(tmp: &Path, target: &Path) -> Result<Self, ImageError> {
+    fn create(tmp: &Path, target: &Path) -> Result<Self, Error> {
         let c = c_path(tmp)?;
         let mut ptr = ptr::null_mut();
         let mut status = 0;
@@ -522,7 +522,7 @@ impl Fits {
         Ok(f)
     }
 
-    fn close(mut self) -> Result<(), ImageError> {
+    fn close(mut self) -> Result<(), Error> {
         let mut status = 0;
         // SAFETY: `self.ptr` is a handle cfitsio opened and nothing has closed yet (it is nulled after closing).
         unsafe { sys::ffclos(self.ptr, &mut status) };
@@ -530,14 +530,14 @@ impl Fits {
         self.check(status, "closing")
     }
 
-    fn check(&self, status: c_int, op: &str) -> Result<(), ImageError> {
+    fn check(&self, status: c_int, op: &str) -> Result<(), Error> {
         if status == 0 {
             return Ok(());
         }
         Err(translate(&self.path, op, status))
     }
 
-    fn num_hdus(&mut self) -> Result<c_int, ImageError> {
+    fn num_hdus(&mut self) -> Result<c_int, Error> {
         let mut n = 0;
         let mut status = 0;
         // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
@@ -547,7 +547,7 @@ impl Fits {
     }
 
     /// Moves to HDU `k` (1-based, cfitsio's numbering).
-    fn move_to(&mut self, k: c_int) -> Result<(), ImageError> {
+    fn move_to(&mut self, k: c_int) -> Result<(), Error> {
         let mut status = 0;
         let mut t = 0;
         // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
@@ -555,8 +555,8 @@ impl Fits {
         self.check(status, &format!("moving to HDU #{}", k - 1))
     }
 
-    fn move_to_name(&mut self, name: &str) -> Result<c_int, ImageError> {
-        let c = CString::new(name).map_err(|_| ImageError::HduNotFound {
+    fn move_to_name(&mut self, name: &str) -> Result<c_int, Error> {
+        let c = CString::new(name).map_err(|_| Error::HduNotFound {
             path: self.path.clone(),
             hdu: format!("{name:?}"),
         })?;
@@ -572,7 +572,7 @@ impl Fits {
             )
         };
         if status == sys::BAD_HDU_NUM as c_int {
-            return Err(ImageError::HduNotFound {
+            return Err(Error::HduNotFound {
                 path: self.path.clone(),
                 hdu: format!("'{name}'"),
             });
@@ -585,7 +585,7 @@ impl Fits {
     }
 
     /// Width and height of the current HDU if it is a 2-D image, else why it is not.
-    fn image_shape(&mut self) -> Result<Result<(usize, usize), String>, ImageError> {
+    fn image_shape(&mut self) -> Result<Result<(usize, usize), String>, Error> {
         let mut status = 0;
         let mut t = 0;
         // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
@@ -612,7 +612,7 @@ impl Fits {
     }
 
     /// The current HDU's records and valued cards.
-    fn hdu_cards(&mut self) -> Result<(Vec<Card>, Vec<String>), ImageError> {
+    fn hdu_cards(&mut self) -> Result<(Vec<Card>, Vec<String>), Error> {
         let mut status = 0;
         let (mut nexist, mut nmore) = (0, 0);
         // SAFETY: `self.ptr` is an open cfitsio handle owned by `self`; every pointer passed is to a live local or buffer of the size cfitsio expects.
@@ -677,7 +677,7 @@ impl Fits {
     }
 
     /// The header of HDU `hdunum` (current), merged after the primary's when it inherits.
-    fn header(&mut self, hdunum: c_int) -> Result<Header, ImageError> {
+    fn header(&mut self, hdunum: c_int) -> Result<Header, Error> {
         let (cards, records) = self.hdu_cards()?;
         let mut status = 0;
         let mut bitpix = 0;
@@ -733,7 +733,7 @@ impl Fits {
         ))
     }
 
-    fn read_pixels(&mut self, width: usize, height: usize) -> Result<Image, ImageError> {
+    fn read_pixels(&mut self, width: usize, height: usize) -> Result<Image, Error> {
         let n = width * height;
         let mut data = vec![0.0f64; n];
         let mut nul = vec![0 as c_char; n];
@@ -773,7 +773,7 @@ impl Fits {
         })
     }
 
-    fn write_card(&mut self, c: &Card) -> Result<(), ImageError> {
+    fn write_card(&mut self, c: &Card) -> Result<(), Error> {
         let key = CString::new(c.key.as_str()).unwrap_or_default();
         let comment = CString::new(c.comment.replace('\0', "")).unwrap_or_default();
         let mut status = 0;
@@ -862,7 +862,7 @@ fn cstr(buf: &[c_char]) -> String {
 }
 
 /// cfitsio's status text plus the most recent message of its error stack (the detail).
-fn translate(path: &Path, op: &str, status: c_int) -> ImageError {
+fn translate(path: &Path, op: &str, status: c_int) -> Error {
     let mut text = [0 as c_char; 96];
     // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
     unsafe { sys::ffgerr(status, text.as_mut_ptr()) };
@@ -880,13 +880,13 @@ fn translate(path: &Path, op: &str, status: c_int) -> ImageError {
         .unwrap_or(text.clone());
     let path = path.to_path_buf();
     match status as u32 {
-        sys::FILE_NOT_OPENED if !path.exists() => ImageError::NotFound { path },
-        sys::END_OF_FILE | sys::READ_ERROR | sys::NO_END | 254 | 255 => ImageError::Truncated {
+        sys::FILE_NOT_OPENED if !path.exists() => Error::NotFound { path },
+        sys::END_OF_FILE | sys::READ_ERROR | sys::NO_END | 254 | 255 => Error::Truncated {
             path,
             detail: format!("{op}: {detail}"),
         },
-        252 | 221 | 225 => ImageError::NotFits { path, detail },
-        _ => ImageError::Fits {
+        252 | 221 | 225 => Error::NotFits { path, detail },
+        _ => Error::Fits {
             path,
             op: op.to_string(),
             code: status,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use chrono::NaiveDateTime;
 use serde::{Deserialize, Serialize};
 
-use super::error::ImageError;
+use super::error::Error;
 use super::fits::{HduSelector, read_image};
 use super::frame::Image;
 use super::header::{CardValue, Header};
@@ -74,7 +74,7 @@ pub fn read_frame(
     path: &Path,
     hdu: Option<HduSelector>,
     overrides: &MetaOverrides,
-) -> Result<Frame, ImageError> {
+) -> Result<Frame, Error> {
     let (image, header) = read_image(path, hdu)?;
     let meta = FrameMeta::from_header(path, image.width, image.height, &header, overrides)?;
     Ok(Frame {
@@ -91,8 +91,8 @@ impl FrameMeta {
         height: usize,
         h: &Header,
         o: &MetaOverrides,
-    ) -> Result<FrameMeta, ImageError> {
-        let bad = |key: &str, value: String, reason: String| ImageError::BadKeyword {
+    ) -> Result<FrameMeta, Error> {
+        let bad = |key: &str, value: String, reason: String| Error::BadKeyword {
             path: path.to_path_buf(),
             key: key.to_string(),
             value,
@@ -114,7 +114,7 @@ impl FrameMeta {
             date_obs_utc.map(|t| t + time::duration_from_s(exptime_s.unwrap_or(0.0) / 2.0));
         let mid_tt = mid_utc.and_then(time::utc_to_tt);
         let epoch_tt_jyear = mid_tt.map(|t| time::julian_epoch(time::julian_date(t)));
-        let wcs = Wcs::from_header(h).map_err(|reason| ImageError::BadWcs {
+        let wcs = Wcs::from_header(h).map_err(|reason| Error::BadWcs {
             path: path.to_path_buf(),
             reason,
         })?;
@@ -183,13 +183,13 @@ fn pick(
     keys: &[&str],
     min: f64,
     path: &Path,
-) -> Result<Option<f64>, ImageError> {
+) -> Result<Option<f64>, Error> {
     if ov.is_some() {
         return Ok(ov);
     }
     for &k in keys {
         let Some(v) = h.get(k) else { continue };
-        let err = |reason: &str| ImageError::BadKeyword {
+        let err = |reason: &str| Error::BadKeyword {
             path: path.to_path_buf(),
             key: k.to_string(),
             value: value_text(v),
@@ -368,7 +368,7 @@ mod tests {
     use super::*;
     use crate::image::header::Card;
 
-    fn meta(cards: Vec<Card>) -> Result<FrameMeta, ImageError> {
+    fn meta(cards: Vec<Card>) -> Result<FrameMeta, Error> {
         FrameMeta::from_header(
             Path::new("night1/f001.fits"),
             100,

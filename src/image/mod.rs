@@ -8,7 +8,7 @@ mod meta;
 pub mod time;
 pub mod wcs;
 
-pub use error::ImageError;
+pub use error::Error;
 pub use fits::{
     Bitpix, Compression, HduSelector, WriteOptions, read_image, write_image, write_image_with,
 };

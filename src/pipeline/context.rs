@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use super::plan::Plan;
-use crate::image::{FrameMeta, Header, Image, ImageError, MetaOverrides, Wcs};
+use crate::image::{self, FrameMeta, Header, Image, MetaOverrides, Wcs};
 
 /// The frame's facts, resolved.
 pub struct FrameContext {
@@ -27,7 +27,7 @@ impl FrameContext {
         header: &Header,
         image: &Image,
         plan: &Plan,
-    ) -> Result<Self, ImageError> {
+    ) -> Result<Self, image::Error> {
         // Gain, read noise, saturation and scale from the file override the header; pointing
         // and date are fallbacks for frames whose header has none.
         let overrides = &plan.overrides;
