@@ -59,7 +59,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("astroplate: {e}");
+            eprintln!("astroplate: {}", astroplate::pipeline::error::one_line(&e));
             ExitCode::FAILURE
         }
     }

@@ -153,6 +153,8 @@ pub struct LoadedCenters {
 pub enum Error {
     #[error("load_centers: key `path` is required (the centroid CSV)")]
     NoPath,
+    #[error("load_centers: path: no such file {}", path.display())]
+    NoFile { path: PathBuf },
     #[error("load_centers: cannot read {path}: {source}")]
     Io {
         path: PathBuf,

@@ -98,11 +98,9 @@ pub fn run(dirs: &[PathBuf], out: &Path) -> Result<(), PipelineError> {
         x: "pair separation (arcsec)",
         y: "std of separation residual (mas)",
     };
-    lines::write(&out.join("compare"), &series, &labels).map_err(|message| {
-        PipelineError::Invalid {
-            path: out.to_path_buf(),
-            message,
-        }
+    lines::write(&out.join("compare"), &series, &labels).map_err(|e| PipelineError::Invalid {
+        path: out.to_path_buf(),
+        message: e.to_string(),
     })?;
     println!(
         "compare: {} runs -> {}",

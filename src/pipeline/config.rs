@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::PipelineError;
+use super::error::StageError;
 
 /// A whole pipeline description file.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
@@ -223,25 +224,24 @@ impl Stage {
     }
 
     /// Range checks of the stage's own parameters.
-    pub fn validate(&self, file: &PipelineFile) -> Result<(), String> {
+    pub fn validate(&self, file: &PipelineFile) -> Result<(), StageError> {
         match self {
-            Stage::Simulate(p) => p.resolve().map(|_| ()).map_err(|e| e.to_string()),
-            Stage::Detect(p) => p.validate().map_err(|e| e.to_string()),
-            Stage::Center(p) => p.validate().map_err(|e| e.to_string()),
+            Stage::Simulate(p) => p.resolve().map(|_| ())?,
+            Stage::Detect(p) => p.validate()?,
+            Stage::Center(p) => p.validate()?,
             Stage::LoadCenters(p) => {
                 let path = file.resolve(&p.path);
                 if p.path.as_os_str().is_empty() {
-                    Err("key `path` (the centroid CSV) is required".into())
+                    return Err(crate::load_centers::Error::NoPath.into());
                 } else if !path.is_file() {
-                    Err(format!("path: no such file {}", path.display()))
-                } else {
-                    Ok(())
+                    return Err(crate::load_centers::Error::NoFile { path }.into());
                 }
             }
-            Stage::Match(p) => p.validate().map_err(|e| e.to_string()),
-            Stage::Plate(p) => p.validate().map_err(|e| e.to_string()),
-            Stage::Premium(p) => p.validate(),
+            Stage::Match(p) => p.validate()?,
+            Stage::Plate(p) => p.validate()?,
+            Stage::Premium(p) => p.validate()?,
         }
+        Ok(())
     }
 }
 

@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use super::context::FrameContext;
+use super::error::StageError;
 use super::frames::FrameInput;
 use super::log::FrameLog;
 use super::plan::Plan;
@@ -27,11 +28,11 @@ pub struct FrameResult {
     pub epoch_jyear: Option<f64>,
 }
 
-fn fail(frame: &FrameInput, stage: &str, message: impl std::fmt::Display) -> PipelineError {
+fn fail(frame: &FrameInput, stage: &str, source: impl Into<StageError>) -> PipelineError {
     PipelineError::Frame {
         frame: frame.name.clone(),
         stage: stage.to_string(),
-        message: message.to_string(),
+        source: Box::new(source.into()),
     }
 }
 
@@ -110,8 +111,10 @@ pub fn process(
     }
     if let Some(field) = &measured.epsf {
         let dir = plan.parts_dir.join(&frame.name);
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| fail(frame, "center", format!("{}: {e}", dir.display())))?;
+        std::fs::create_dir_all(&dir).map_err(|source| {
+            let path = dir.clone();
+            fail(frame, "center", StageError::Io { path, source })
+        })?;
         center::epsf::products::write_products(&dir, center::Method::Epsf.name(), field)
             .map_err(|e| fail(frame, "center", e))?;
     }
@@ -207,9 +210,10 @@ fn solve(
         log_match(&matched, log);
         if let Some(pp) = plan.plate {
             for (k, &(label, centers)) in stars.methods.iter().enumerate() {
-                let p = matched
-                    .plate(centers, pp)
-                    .map_err(|e| fail(frame, "plate", format!("method {label}: {e}")))?;
+                let p = matched.plate(centers, pp).map_err(|source| {
+                    let method = label.to_string();
+                    fail(frame, "plate", StageError::MethodPlate { method, source })
+                })?;
                 log_plate(label, &p.solution, log);
                 result
                     .plates

@@ -6,6 +6,7 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use super::config::{OnFrameError, Stage};
+use super::error::{StageError, one_line};
 use super::frames::{self, FrameInput};
 use super::job::{self, FrameResult};
 use super::log::{FrameLog, RunLog};
@@ -35,21 +36,20 @@ pub fn run(file: &PipelineFile, out: &Path, threads: Option<usize>) -> Result<()
     if let Some(n) = threads {
         builder = builder.num_threads(n.max(1));
     }
-    let pool = builder.build().map_err(|e| PipelineError::Stage {
-        stage: "run".into(),
-        message: format!("cannot start {threads:?} threads: {e}"),
-    })?;
+    let pool = builder
+        .build()
+        .map_err(|source| stage_err("run", StageError::Threads { threads, source }))?;
     let result = pool.install(|| execute(file, out, &log));
     if let Err(e) = &result {
-        let _ = log.line(format!("failed: {e}"));
+        let _ = log.line(format!("failed: {}", one_line(e)));
     }
     result
 }
 
-fn stage_err(stage: &str, e: impl std::fmt::Display) -> PipelineError {
+fn stage_err(stage: &str, source: impl Into<StageError>) -> PipelineError {
     PipelineError::Stage {
         stage: stage.into(),
-        message: e.to_string(),
+        source: Box::new(source.into()),
     }
 }
 
@@ -176,8 +176,9 @@ fn run_frames(
         match r {
             Ok(res) => results.push(Some(res)),
             Err(e) => {
-                log.warn(format!("failed: {e}"))?;
-                failures.push(e.to_string());
+                let text = one_line(&e);
+                log.warn(format!("failed: {text}"))?;
+                failures.push(text);
                 results.push(None);
             }
         }
@@ -213,14 +214,14 @@ fn run_premium(
     params: &premium::Params,
     log: &RunLog,
 ) -> Result<(), PipelineError> {
-    let catalog = catalog.ok_or_else(|| stage_err("premium", "no catalogue"))?;
+    let catalog = catalog.ok_or_else(|| stage_err("premium", premium::Error::NoCatalogue))?;
     let epochs: Vec<f64> = results
         .iter()
         .flatten()
         .filter_map(|r| r.epoch_jyear)
         .collect();
     if epochs.is_empty() {
-        return Err(stage_err("premium", "no frame has an observation epoch"));
+        return Err(stage_err("premium", premium::Error::NoEpoch));
     }
     let mean_epoch = epochs.iter().sum::<f64>() / epochs.len() as f64;
     let stars = premium::catalogue_at_epoch(&catalog.stars, mean_epoch);

@@ -1,5 +1,6 @@
 //! Checks that run before anything else: stage order, required inputs, paths and ranges.
 
+use super::error::one_line;
 use super::{PipelineError, PipelineFile};
 
 /// What a stage makes that a later stage may need.
@@ -97,7 +98,7 @@ pub fn validate(file: &PipelineFile) -> Result<(), PipelineError> {
     for stage in &file.stages {
         stage
             .validate(file)
-            .map_err(|m| invalid(format!("stage `{}`: {m}", stage.name())))?;
+            .map_err(|e| invalid(format!("stage `{}`: {}", stage.name(), one_line(&e))))?;
     }
     if let Some(cat) = &file.input.catalog {
         let p = file.resolve(cat);

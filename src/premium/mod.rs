@@ -48,18 +48,31 @@ impl Params {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Error> {
         if self.bin_width_arcsec.is_nan() || self.bin_width_arcsec <= 0.0 {
-            return Err(format!(
-                "bin_width_arcsec must be > 0, got {}",
-                self.bin_width_arcsec
-            ));
+            return Err(Error::InvalidParam {
+                key: "bin_width_arcsec",
+                reason: format!("must be > 0, got {}", self.bin_width_arcsec),
+            });
         }
         if self.min_pairs_per_bin == 0 {
-            return Err("min_pairs_per_bin must be >= 1".into());
+            return Err(Error::InvalidParam {
+                key: "min_pairs_per_bin",
+                reason: "must be >= 1".into(),
+            });
         }
         Ok(())
     }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("{key} {reason}")]
+    InvalidParam { key: &'static str, reason: String },
+    #[error("no catalogue")]
+    NoCatalogue,
+    #[error("no frame has an observation epoch")]
+    NoEpoch,
 }
 
 /// The result for one centering method over one run.

@@ -51,13 +51,17 @@ fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
 
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
+    path: &Path,
     series: &[Series],
     labels: &Labels,
-) -> Result<(), String>
+) -> Result<(), super::Error>
 where
     DB::ErrorType: 'static,
 {
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| super::Error::Draw {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
     root.fill(&WHITE).map_err(e)?;
     let (x0, x1, y0, y1) = bounds(series);
     let mut chart = ChartBuilder::on(&root)
@@ -102,22 +106,22 @@ where
 }
 
 /// Writes the plot as PNG (800 x 560) and SVG at `stem`.png / `stem`.svg.
-pub fn write(stem: &Path, series: &[Series], labels: &Labels) -> Result<(), String> {
+pub fn write(stem: &Path, series: &[Series], labels: &Labels) -> Result<(), super::Error> {
     super::font::ensure_registered();
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
     draw(
         BitMapBackend::new(&png, (800, 560)).into_drawing_area(),
+        &png,
         series,
         labels,
-    )
-    .map_err(|m| format!("{}: {m}", png.display()))?;
+    )?;
     draw(
         SVGBackend::new(&svg, (800, 560)).into_drawing_area(),
+        &svg,
         series,
         labels,
-    )
-    .map_err(|m| format!("{}: {m}", svg.display()))?;
+    )?;
     Ok(())
 }
 

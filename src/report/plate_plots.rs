@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 
+use super::Error;
 use super::font::{self, FAMILY};
 
 /// One star of a check plot: 0-based pixel, magnitude, O-C in mas, and whether the fit kept it.
@@ -18,13 +19,6 @@ pub struct PlotStar {
     pub used: bool,
 }
 
-#[derive(Debug, thiserror::Error)]
-#[error("plate plot {path}: {message}")]
-pub struct PlotError {
-    pub path: PathBuf,
-    pub message: String,
-}
-
 /// Writes `<prefix>_vectors.png` and `<prefix>_mag.png`; returns their paths.
 pub fn check_plots(
     prefix: &Path,
@@ -32,7 +26,7 @@ pub fn check_plots(
     stars: &[PlotStar],
     width_px: f64,
     height_px: f64,
-) -> Result<Vec<PathBuf>, PlotError> {
+) -> Result<Vec<PathBuf>, Error> {
     let with_suffix = |s: &str| {
         let mut name = prefix
             .file_name()
@@ -44,14 +38,8 @@ pub fn check_plots(
     let vec_path = with_suffix("_vectors.png");
     let mag_path = with_suffix("_mag.png");
     font::ensure_registered();
-    vectors(&vec_path, title, stars, width_px, height_px).map_err(|message| PlotError {
-        path: vec_path.clone(),
-        message,
-    })?;
-    versus_mag(&mag_path, title, stars).map_err(|message| PlotError {
-        path: mag_path.clone(),
-        message,
-    })?;
+    vectors(&vec_path, title, stars, width_px, height_px)?;
+    versus_mag(&mag_path, title, stars)?;
     Ok(vec![vec_path, mag_path])
 }
 
@@ -64,8 +52,8 @@ fn rms(v: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { 0.0 } else { (s / n as f64).sqrt() }
 }
 
-fn vectors(path: &Path, title: &str, stars: &[PlotStar], w: f64, h: f64) -> Result<(), String> {
-    let e = |x: &dyn std::fmt::Display| x.to_string();
+fn vectors(path: &Path, title: &str, stars: &[PlotStar], w: f64, h: f64) -> Result<(), Error> {
+    let e = |x: &dyn std::fmt::Display| plot_error(path, x);
     let root = BitMapBackend::new(path, (900, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let used: Vec<&PlotStar> = stars.iter().filter(|s| s.used).collect();
@@ -126,8 +114,15 @@ fn vectors(path: &Path, title: &str, stars: &[PlotStar], w: f64, h: f64) -> Resu
     root.present().map_err(|x| e(&x))
 }
 
-fn versus_mag(path: &Path, title: &str, stars: &[PlotStar]) -> Result<(), String> {
-    let e = |x: &dyn std::fmt::Display| x.to_string();
+fn plot_error(path: &Path, x: &dyn std::fmt::Display) -> Error {
+    Error::PlatePlot {
+        path: path.to_path_buf(),
+        message: x.to_string(),
+    }
+}
+
+fn versus_mag(path: &Path, title: &str, stars: &[PlotStar]) -> Result<(), Error> {
+    let e = |x: &dyn std::fmt::Display| plot_error(path, x);
     let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let finite: Vec<&PlotStar> = stars.iter().filter(|s| s.mag.is_finite()).collect();

@@ -39,6 +39,27 @@ fn truncated_fits_is_one_line_naming_the_frame() {
 }
 
 #[test]
+fn a_failed_frame_prints_its_whole_cause_on_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = vec![b' '; 2880];
+    bytes[..30].copy_from_slice(b"SIMPLE  =                    T");
+    std::fs::write(dir.path().join("cut.fits"), &bytes[..1000]).unwrap();
+    let o = detect_pipeline(dir.path(), "cut.fits");
+    // The frame, the stage, then the image module's error with cfitsio's reason.
+    let cause = "frame cut.fits: stage `read`: cut.fits: ";
+    assert_run_failure(&o, &[cause, "truncated or corrupt FITS file (opening: "]);
+    let log = std::fs::read_to_string(dir.path().join("out/run.log")).unwrap();
+    let failed = log
+        .lines()
+        .find(|l| l.starts_with("warning: failed: "))
+        .unwrap();
+    assert!(
+        failed.contains(cause) && failed.contains("truncated"),
+        "{log}"
+    );
+}
+
+#[test]
 fn not_a_fits_file_is_one_line_naming_the_frame() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("text.fits"), "hello").unwrap();
