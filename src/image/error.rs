@@ -55,7 +55,20 @@ pub enum Error {
     #[error("{}: WCS: {reason}", path.display())]
     BadWcs { path: PathBuf, reason: String },
 
+    /// A date, time, angle, WCS or card that cannot be used, found before the file and keyword it
+    /// came from are known: the header reader turns it into `BadKeyword` or `BadWcs`.
+    #[error("{reason}")]
+    Value { reason: String },
+
     /// Something the caller asked the writer to do that cannot be written as asked.
     #[error("{}: cannot write: {reason}", path.display())]
     BadWrite { path: PathBuf, reason: String },
+}
+
+impl Error {
+    pub(crate) fn value(reason: impl Into<String>) -> Self {
+        Error::Value {
+            reason: reason.into(),
+        }
+    }
 }

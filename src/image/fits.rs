@@ -142,7 +142,7 @@ pub fn write_image_with(
         ));
     }
     for c in cards {
-        check_card(c).map_err(&bad)?;
+        check_card(c).map_err(|e| bad(e.to_string()))?;
     }
     let masked = |k: usize| (!image.mask.is_empty() && image.mask[k]) || !image.data[k].is_finite();
     let any_masked = (0..n).any(masked);
@@ -187,32 +187,34 @@ pub fn write_image_with(
     result
 }
 
-fn check_card(c: &Card) -> Result<(), String> {
+fn check_card(c: &Card) -> Result<(), Error> {
     let key = c.key.as_str();
     if key.is_empty()
         || !key
             .bytes()
             .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit() || b == b'-' || b == b'_')
     {
-        return Err(format!(
+        return Err(Error::value(format!(
             "keyword {key:?}: only A-Z, 0-9, '-' and '_' are allowed"
-        ));
+        )));
     }
     // Longer keys are written with the HIERARCH convention, as cfitsio and astropy read them.
     if key.len() > 60 {
-        return Err(format!("keyword {key:?} is too long for a card"));
+        return Err(Error::value(format!(
+            "keyword {key:?} is too long for a card"
+        )));
     }
     if is_structural(key) || matches!(key, "COMMENT" | "HISTORY" | "CONTINUE") {
-        return Err(format!(
+        return Err(Error::value(format!(
             "keyword {key} is structural or commentary; the writer handles it"
-        ));
+        )));
     }
     match &c.value {
-        CardValue::Float(v) if !v.is_finite() => {
-            Err(format!("keyword {key}: {v} cannot be written in FITS"))
-        }
-        CardValue::Str(s) if !s.bytes().all(|b| (32..127).contains(&b)) => Err(format!(
-            "keyword {key}: string value has non-printable or non-ASCII characters"
+        CardValue::Float(v) if !v.is_finite() => Err(Error::value(format!(
+            "keyword {key}: {v} cannot be written in FITS"
+        ))),
+        CardValue::Str(s) if !s.bytes().all(|b| (32..127).contains(&b)) => Err(Error::value(
+            format!("keyword {key}: string value has non-printable or non-ASCII characters"),
         )),
         _ => Ok(()),
     }

@@ -116,7 +116,7 @@ impl FrameMeta {
         let epoch_tt_jyear = mid_tt.map(|t| time::julian_epoch(time::julian_date(t)));
         let wcs = Wcs::from_header(h).map_err(|reason| Error::BadWcs {
             path: path.to_path_buf(),
-            reason,
+            reason: reason.to_string(),
         })?;
         let centre = wcs
             .as_ref()
@@ -237,7 +237,7 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
     let time_of_day = |date: chrono::NaiveDate| -> Result<NaiveDateTime, KeyErr> {
         for key in ["TIME-OBS", "UT", "UTSTART"] {
             if let Some(v) = h.get_str(key) {
-                let t = time::parse_time_of_day(v).map_err(|e| err(key, v, e))?;
+                let t = time::parse_time_of_day(v).map_err(|e| err(key, v, e.to_string()))?;
                 return Ok(date.and_time(t));
             }
         }
@@ -249,7 +249,7 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
             return Err(err("DATE-OBS", &value_text(v), "not a string".into()));
         };
         Some(
-            match time::parse_fits_date(s).map_err(|e| err("DATE-OBS", s, e))? {
+            match time::parse_fits_date(s).map_err(|e| err("DATE-OBS", s, e.to_string()))? {
                 FitsDate::DateTime(t) => t,
                 FitsDate::Date(d) => time_of_day(d)?,
             },
@@ -265,7 +265,7 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
                 .ok_or_else(|| err("MJD-OBS", &value_text(v), "not an MJD".into()))?,
         )
     } else if let Some(v) = h.get_str("UT_DATE") {
-        let d = time::parse_yymmdd(v).map_err(|e| err("UT_DATE", v, e))?;
+        let d = time::parse_yymmdd(v).map_err(|e| err("UT_DATE", v, e.to_string()))?;
         Some(time_of_day(d)?)
     } else {
         None
@@ -302,8 +302,9 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
 fn header_pointing(h: &Header) -> Result<(Option<f64>, Option<f64>), KeyErr> {
     for (rk, dk) in [("RA", "DEC"), ("OBJCTRA", "OBJCTDEC")] {
         if let (Some(r), Some(d)) = (h.get(rk), h.get(dk)) {
-            let ra = angle(r, true).map_err(|e| (rk.to_string(), value_text(r), e))?;
-            let dec = angle(d, false).map_err(|e| (dk.to_string(), value_text(d), e))?;
+            let ra = angle(r, true).map_err(|e| (rk.to_string(), value_text(r), e.to_string()))?;
+            let dec =
+                angle(d, false).map_err(|e| (dk.to_string(), value_text(d), e.to_string()))?;
             if !(0.0..360.0).contains(&ra) {
                 return Err((rk.into(), value_text(r), "RA outside [0, 360) deg".into()));
             }
@@ -318,31 +319,31 @@ fn header_pointing(h: &Header) -> Result<(Option<f64>, Option<f64>), KeyErr> {
 
 /// Degrees from a number (degrees) or a string: `hh:mm:ss.s` / `hh mm ss.s` (RA, hours),
 /// `[+-]dd:mm:ss.s` (Dec, degrees), or a plain decimal string (degrees).
-pub fn angle(v: &CardValue, is_ra: bool) -> Result<f64, String> {
+pub fn angle(v: &CardValue, is_ra: bool) -> Result<f64, Error> {
     match v {
         CardValue::Float(x) => Ok(*x),
         CardValue::Int(i) => Ok(*i as f64),
-        CardValue::Bool(_) => Err("not an angle".into()),
+        CardValue::Bool(_) => Err(Error::value("not an angle")),
         CardValue::Str(s) => parse_sexagesimal(s, is_ra),
     }
 }
 
-pub fn parse_sexagesimal(s: &str, is_ra: bool) -> Result<f64, String> {
+pub fn parse_sexagesimal(s: &str, is_ra: bool) -> Result<f64, Error> {
     let t = s.trim();
     let fields: Vec<&str> = t
         .split(|c: char| c == ':' || c.is_whitespace() || "hmsd'\"".contains(c))
         .filter(|f| !f.is_empty())
         .collect();
     if fields.is_empty() {
-        return Err("empty angle".into());
+        return Err(Error::value("empty angle"));
     }
     if fields.len() == 1 {
         return fields[0]
             .parse::<f64>()
-            .map_err(|_| "not an angle".to_string());
+            .map_err(|_| Error::value("not an angle"));
     }
     if fields.len() > 3 {
-        return Err("expected at most three fields".into());
+        return Err(Error::value("expected at most three fields"));
     }
     // The sign belongs to the whole angle: '-00:30:00' is minus half a degree.
     let negative = t.starts_with('-');
@@ -351,9 +352,9 @@ pub fn parse_sexagesimal(s: &str, is_ra: bool) -> Result<f64, String> {
         let x: f64 = f
             .trim_start_matches(['+', '-'])
             .parse()
-            .map_err(|_| format!("{f:?} is not a number"))?;
+            .map_err(|_| Error::value(format!("{f:?} is not a number")))?;
         if k > 0 && !(0.0..60.0).contains(&x) {
-            return Err(format!("{f:?} is not below 60"));
+            return Err(Error::value(format!("{f:?} is not below 60")));
         }
         value += x / 60f64.powi(k as i32);
     }

@@ -5,6 +5,7 @@
 
 use std::sync::OnceLock;
 
+use super::error::Error;
 use chrono::{Duration, NaiveDate, NaiveDateTime, NaiveTime, Timelike};
 
 /// TT - TAI, exactly (IAU 1991 definition of TT).
@@ -123,38 +124,38 @@ pub enum FitsDate {
 /// `YYYY-MM-DD`, `YYYY-MM-DDThh:mm:ss[.fff...]` (also with a blank instead of `T`, with or
 /// without seconds, with a trailing `Z`), the pre-2000 FITS form `DD/MM/YY` (19YY, FITS
 /// standard 4.0 section 9.1.1) and `DD/MM/YYYY`.
-pub fn parse_fits_date(value: &str) -> Result<FitsDate, String> {
+pub fn parse_fits_date(value: &str) -> Result<FitsDate, Error> {
     let v = value.trim();
     let v = v.strip_suffix('Z').unwrap_or(v);
     if v.is_empty() {
-        return Err("empty date".into());
+        return Err(Error::value("empty date"));
     }
     if v.contains('/') {
         let parts: Vec<&str> = v.split('/').collect();
         if parts.len() != 3 {
-            return Err("expected DD/MM/YY or DD/MM/YYYY".into());
+            return Err(Error::value("expected DD/MM/YY or DD/MM/YYYY"));
         }
         let num = |s: &str| {
             s.trim()
                 .parse::<u32>()
-                .map_err(|_| format!("{s:?} is not a number"))
+                .map_err(|_| Error::value(format!("{s:?} is not a number")))
         };
         let (d, m, y) = (num(parts[0])?, num(parts[1])?, num(parts[2])?);
         let year = match parts[2].trim().len() {
             2 => 1900 + y as i32,
             4 => y as i32,
-            _ => return Err("the year must have 2 or 4 digits".into()),
+            _ => return Err(Error::value("the year must have 2 or 4 digits")),
         };
         return NaiveDate::from_ymd_opt(year, m, d)
             .map(FitsDate::Date)
-            .ok_or_else(|| format!("no such date {d}/{m}/{year}"));
+            .ok_or_else(|| Error::value(format!("no such date {d}/{m}/{year}")));
     }
     let (date_part, time_part) = match v.find(['T', ' ']) {
         Some(k) => (&v[..k], Some(v[k + 1..].trim())),
         None => (v, None),
     };
     let date = NaiveDate::parse_from_str(date_part, "%Y-%m-%d")
-        .map_err(|e| format!("date {date_part:?}: {e}"))?;
+        .map_err(|e| Error::value(format!("date {date_part:?}: {e}")))?;
     match time_part {
         None | Some("") => Ok(FitsDate::Date(date)),
         Some(t) => Ok(FitsDate::DateTime(date.and_time(parse_time_of_day(t)?))),
@@ -194,7 +195,7 @@ pub fn parse_epoch(s: &str) -> Result<EpochText, EpochError> {
             Err(err("neither a Julian year (1900-2100) nor a JD".into()))
         };
     }
-    Ok(match parse_fits_date(s).map_err(err)? {
+    Ok(match parse_fits_date(s).map_err(|e| err(e.to_string()))? {
         FitsDate::DateTime(t) => EpochText::Utc(t),
         FitsDate::Date(d) => EpochText::Utc(d.and_hms_opt(0, 0, 0).unwrap_or_default()),
     })
@@ -220,18 +221,18 @@ impl EpochText {
 }
 
 /// Parses `hh:mm[:ss[.fff...]]` (TIME-OBS, UT, UTSTART). Fractions are kept to the nanosecond.
-pub fn parse_time_of_day(value: &str) -> Result<NaiveTime, String> {
+pub fn parse_time_of_day(value: &str) -> Result<NaiveTime, Error> {
     let v = value.trim();
     let fields: Vec<&str> = v.split(':').collect();
     if fields.len() < 2 || fields.len() > 3 {
-        return Err(format!("time {v:?}: expected hh:mm:ss"));
+        return Err(Error::value(format!("time {v:?}: expected hh:mm:ss")));
     }
-    let int = |s: &str, what: &str| -> Result<u32, String> {
+    let int = |s: &str, what: &str| -> Result<u32, Error> {
         if s.is_empty() || !s.bytes().all(|b| b.is_ascii_digit()) {
-            return Err(format!("time {v:?}: bad {what} {s:?}"));
+            return Err(Error::value(format!("time {v:?}: bad {what} {s:?}")));
         }
         s.parse::<u32>()
-            .map_err(|_| format!("time {v:?}: bad {what} {s:?}"))
+            .map_err(|_| Error::value(format!("time {v:?}: bad {what} {s:?}")))
     };
     let h = int(fields[0], "hour")?;
     let m = int(fields[1], "minute")?;
@@ -247,7 +248,7 @@ pub fn parse_time_of_day(value: &str) -> Result<NaiveTime, String> {
                 0
             } else {
                 if !frac.bytes().all(|b| b.is_ascii_digit()) {
-                    return Err(format!("time {v:?}: bad fraction {frac:?}"));
+                    return Err(Error::value(format!("time {v:?}: bad fraction {frac:?}")));
                 }
                 let mut digits: String = frac.chars().take(9).collect();
                 while digits.len() < 9 {
@@ -259,7 +260,7 @@ pub fn parse_time_of_day(value: &str) -> Result<NaiveTime, String> {
         }
     };
     if h > 23 || m > 59 || s > 60 {
-        return Err(format!("time {v:?}: out of range"));
+        return Err(Error::value(format!("time {v:?}: out of range")));
     }
     // Second 60 (a leap second) is chrono's nanosecond >= 1e9 on second 59.
     let (s, ns) = if s == 60 {
@@ -267,19 +268,21 @@ pub fn parse_time_of_day(value: &str) -> Result<NaiveTime, String> {
     } else {
         (s, ns)
     };
-    NaiveTime::from_hms_nano_opt(h, m, s, ns).ok_or_else(|| format!("time {v:?}: out of range"))
+    NaiveTime::from_hms_nano_opt(h, m, s, ns)
+        .ok_or_else(|| Error::value(format!("time {v:?}: out of range")))
 }
 
 /// The 2MASS form `yymmdd` of UT_DATE/ORDATE; two-digit years 50-99 are 19xx, 00-49 20xx.
-pub fn parse_yymmdd(value: &str) -> Result<NaiveDate, String> {
+pub fn parse_yymmdd(value: &str) -> Result<NaiveDate, Error> {
     let v = value.trim();
     if v.len() != 6 || !v.bytes().all(|b| b.is_ascii_digit()) {
-        return Err("expected yymmdd".into());
+        return Err(Error::value("expected yymmdd"));
     }
     let n = |a: usize| v[a..a + 2].parse::<u32>().unwrap_or(0);
     let yy = n(0) as i32;
     let year = if yy >= 50 { 1900 + yy } else { 2000 + yy };
-    NaiveDate::from_ymd_opt(year, n(2), n(4)).ok_or_else(|| format!("no such date {v}"))
+    NaiveDate::from_ymd_opt(year, n(2), n(4))
+        .ok_or_else(|| Error::value(format!("no such date {v}")))
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 //! The public methods take and return 0-BASED pixel coordinates (pixel (i, j) has its centre at
 //! (i, j)); `crpix` is stored 1-based as written in the header and the conversion happens here.
 
+use super::error::Error;
 use super::header::{Card, Header};
 
 /// The celestial projection of the intermediate world coordinates.
@@ -78,7 +79,7 @@ impl Wcs {
 
     /// The celestial WCS of a header: `Ok(None)` when the header has none (no CTYPE1/CTYPE2
     /// naming RA/DEC), an error naming the keyword when it has one this module cannot use.
-    pub fn from_header(h: &Header) -> Result<Option<Wcs>, String> {
+    pub fn from_header(h: &Header) -> Result<Option<Wcs>, Error> {
         let (Some(c1), Some(c2)) = (h.get_str("CTYPE1"), h.get_str("CTYPE2")) else {
             return Ok(None);
         };
@@ -88,16 +89,18 @@ impl Wcs {
         );
         if !c1.starts_with("RA--") || !c2.starts_with("DEC-") {
             if c1.starts_with("DEC-") || c1.starts_with("GLON") || c1.starts_with("ELON") {
-                return Err(format!(
+                return Err(Error::value(format!(
                     "CTYPE1/CTYPE2 = {c1}/{c2}: only RA on axis 1 and Dec on axis 2 are supported"
-                ));
+                )));
             }
             return Ok(None);
         }
         let code1 = c1.get(5..).unwrap_or("").to_string();
         let code2 = c2.get(5..).unwrap_or("").to_string();
         if code1 != code2 {
-            return Err(format!("CTYPE1/CTYPE2 = {c1}/{c2}: projections differ"));
+            return Err(Error::value(format!(
+                "CTYPE1/CTYPE2 = {c1}/{c2}: projections differ"
+            )));
         }
         let (projection, want_sip, want_tpv) = match code1.as_str() {
             "TAN" => (Projection::Tan, false, false),
@@ -106,9 +109,9 @@ impl Wcs {
             "SIN" => (Projection::Sin, false, false),
             "SIN-SIP" => (Projection::Sin, true, false),
             other => {
-                return Err(format!(
+                return Err(Error::value(format!(
                     "CTYPE1 = {c1}: projection {other:?} not supported (TAN, SIN, TPV, TAN-SIP)"
-                ));
+                )));
             }
         };
         for ax in 1..=2 {
@@ -116,24 +119,29 @@ impl Wcs {
                 && !u.trim().eq_ignore_ascii_case("deg")
                 && !u.trim().is_empty()
             {
-                return Err(format!("CUNIT{ax} = {u:?}: only degrees are supported"));
+                return Err(Error::value(format!(
+                    "CUNIT{ax} = {u:?}: only degrees are supported"
+                )));
             }
         }
         let num = |k: &str| h.get_f64(k);
-        let need = |k: &str| num(k).ok_or_else(|| format!("{k} missing or not a number"));
+        let need =
+            |k: &str| num(k).ok_or_else(|| Error::value(format!("{k} missing or not a number")));
         let crval_deg = [need("CRVAL1")?, need("CRVAL2")?];
         let crpix = [need("CRPIX1")?, need("CRPIX2")?];
         let cd = linear_matrix(h)?;
         let det = cd[0][0] * cd[1][1] - cd[0][1] * cd[1][0];
         if !(det.is_finite() && det != 0.0) {
-            return Err(format!("the CD matrix {cd:?} is singular"));
+            return Err(Error::value(format!("the CD matrix {cd:?} is singular")));
         }
         if projection == Projection::Sin
             && [num("PV2_1"), num("PV2_2")]
                 .iter()
                 .any(|v| v.is_some_and(|v| v != 0.0))
         {
-            return Err("slant SIN (PV2_1/PV2_2 non-zero) is not supported".into());
+            return Err(Error::value(
+                "slant SIN (PV2_1/PV2_2 non-zero) is not supported",
+            ));
         }
         let lonpole_deg = num("LONPOLE").unwrap_or(180.0);
         let sip = if want_sip { Some(read_sip(h)?) } else { None };
@@ -429,7 +437,7 @@ fn tpv_poly(pv: &[f64], x: f64, y: f64) -> f64 {
 
 /// CD from CDi_j, or CDELTi * PCi_j, or CDELTi with CROTA2. wcslib's precedence: PC over CD over
 /// CROTA when a header carries more than one.
-fn linear_matrix(h: &Header) -> Result<[[f64; 2]; 2], String> {
+fn linear_matrix(h: &Header) -> Result<[[f64; 2]; 2], Error> {
     let key = |p: &str, i: usize, j: usize| format!("{p}{i}_{j}");
     let any = |p: &str| (1..=2).any(|i| (1..=2).any(|j| h.contains(&key(p, i, j))));
     let get =
@@ -437,8 +445,8 @@ fn linear_matrix(h: &Header) -> Result<[[f64; 2]; 2], String> {
     let cdelt = |i: usize| h.get_f64(&format!("CDELT{i}"));
     if any("PC") {
         let (c1, c2) = (
-            cdelt(1).ok_or("PCi_j given without CDELT1")?,
-            cdelt(2).ok_or("PCi_j given without CDELT2")?,
+            cdelt(1).ok_or_else(|| Error::value("PCi_j given without CDELT1"))?,
+            cdelt(2).ok_or_else(|| Error::value("PCi_j given without CDELT2"))?,
         );
         return Ok([
             [c1 * get("PC", 1, 1, 1.0), c1 * get("PC", 1, 2, 0.0)],
@@ -452,20 +460,22 @@ fn linear_matrix(h: &Header) -> Result<[[f64; 2]; 2], String> {
         ]);
     }
     let (c1, c2) = (
-        cdelt(1).ok_or("no CDi_j, PCi_j or CDELT1")?,
-        cdelt(2).ok_or("no CDi_j, PCi_j or CDELT2")?,
+        cdelt(1).ok_or_else(|| Error::value("no CDi_j, PCi_j or CDELT1"))?,
+        cdelt(2).ok_or_else(|| Error::value("no CDi_j, PCi_j or CDELT2"))?,
     );
     let rho = h.get_f64("CROTA2").unwrap_or(0.0) * D2R;
     let (s, c) = rho.sin_cos();
     Ok([[c1 * c, -c2 * s], [c1 * s, c2 * c]])
 }
 
-fn read_sip(h: &Header) -> Result<Sip, String> {
-    let order = |k: &str| -> Result<Option<usize>, String> {
+fn read_sip(h: &Header) -> Result<Sip, Error> {
+    let order = |k: &str| -> Result<Option<usize>, Error> {
         match h.get_i64(k) {
             None => Ok(None),
             Some(o) if (0..=9).contains(&o) => Ok(Some(o as usize)),
-            Some(o) => Err(format!("{k} = {o}: SIP orders 0..9 are supported")),
+            Some(o) => Err(Error::value(format!(
+                "{k} = {o}: SIP orders 0..9 are supported"
+            ))),
         }
     };
     let matrix = |name: &str, n: usize| -> Vec<Vec<f64>> {
@@ -483,8 +493,10 @@ fn read_sip(h: &Header) -> Result<Sip, String> {
             })
             .collect()
     };
-    let ao = order("A_ORDER")?.ok_or("CTYPE says SIP but A_ORDER is missing")?;
-    let bo = order("B_ORDER")?.ok_or("CTYPE says SIP but B_ORDER is missing")?;
+    let ao =
+        order("A_ORDER")?.ok_or_else(|| Error::value("CTYPE says SIP but A_ORDER is missing"))?;
+    let bo =
+        order("B_ORDER")?.ok_or_else(|| Error::value("CTYPE says SIP but B_ORDER is missing"))?;
     let n = ao.max(bo);
     let (apo, bpo) = (order("AP_ORDER")?, order("BP_ORDER")?);
     let (ap_order, ap, bp) = match (apo, bpo) {
@@ -493,7 +505,7 @@ fn read_sip(h: &Header) -> Result<Sip, String> {
             (m, matrix("AP", m), matrix("BP", m))
         }
         (None, None) => (0, Vec::new(), Vec::new()),
-        _ => return Err("only one of AP_ORDER and BP_ORDER is given".into()),
+        _ => return Err(Error::value("only one of AP_ORDER and BP_ORDER is given")),
     };
     Ok(Sip {
         a_order: n,
@@ -711,7 +723,12 @@ mod tests {
             Card::str("CTYPE1", "RA---ZPN", ""),
             Card::str("CTYPE2", "DEC--ZPN", ""),
         ]);
-        assert!(Wcs::from_header(&h).unwrap_err().contains("ZPN"));
+        assert!(
+            Wcs::from_header(&h)
+                .unwrap_err()
+                .to_string()
+                .contains("ZPN")
+        );
         let h = Header::from_cards(vec![
             Card::str("CTYPE1", "LINEAR", ""),
             Card::str("CTYPE2", "LINEAR", ""),

@@ -141,24 +141,24 @@ impl PipelineFile {
     pub fn instrument_pointing_deg(&self) -> Result<(Option<f64>, Option<f64>), PipelineError> {
         let ins = &self.instrument;
         Ok((
-            angle(&ins.ra_deg, true).map_err(|e| self.invalid(e))?,
-            angle(&ins.dec_deg, false).map_err(|e| self.invalid(e))?,
+            self.angle(&ins.ra_deg, true)?,
+            self.angle(&ins.dec_deg, false)?,
         ))
     }
-}
 
-/// An `[instrument]` angle in degrees: a number, or a sexagesimal string (hours for RA).
-fn angle(a: &Option<AngleKey>, hours: bool) -> Result<Option<f64>, String> {
-    match a {
-        None => Ok(None),
-        Some(AngleKey::Degrees(d)) => Ok(Some(*d)),
-        Some(AngleKey::Text(t)) => {
-            crate::image::parse_sexagesimal(t, hours)
-                .map(Some)
-                .map_err(|e| {
-                    let key = if hours { "ra_deg" } else { "dec_deg" };
-                    format!("[instrument] {key}: {e}")
-                })
+    /// An `[instrument]` angle in degrees: a number, or a sexagesimal string (hours for RA).
+    fn angle(&self, a: &Option<AngleKey>, hours: bool) -> Result<Option<f64>, PipelineError> {
+        match a {
+            None => Ok(None),
+            Some(AngleKey::Degrees(d)) => Ok(Some(*d)),
+            Some(AngleKey::Text(t)) => {
+                crate::image::parse_sexagesimal(t, hours)
+                    .map(Some)
+                    .map_err(|e| {
+                        let key = if hours { "ra_deg" } else { "dec_deg" };
+                        self.invalid(format!("[instrument] {key}: {e}"))
+                    })
+            }
         }
     }
 }
