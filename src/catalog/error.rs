@@ -1,6 +1,7 @@
 use std::path::PathBuf;
 
-/// Everything that can go wrong reading a reference catalogue. Every variant names the file.
+/// Everything that can go wrong reading a reference catalogue. Every variant names the file,
+/// except `KdTree`, which concerns the search structure built over any point set.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     #[error("catalogue {path}: {source}")]
@@ -48,4 +49,6 @@ pub enum Error {
     NoEpoch { path: PathBuf, at: String },
     #[error("catalogue {path}: invalid parameters: {message}")]
     Params { path: PathBuf, message: String },
+    #[error("k-d tree")]
+    KdTree(#[source] Box<dyn std::error::Error + Send + Sync>),
 }

@@ -19,7 +19,7 @@ pub struct Neighbour {
 
 impl KdTree {
     /// Builds the tree. Fails only for more than 2^32 points.
-    pub fn new(points: &[(f64, f64)]) -> Result<KdTree, String> {
+    pub fn new(points: &[(f64, f64)]) -> Result<KdTree, super::Error> {
         let mut pts = Vec::with_capacity(points.len());
         let mut index = Vec::with_capacity(points.len());
         for (i, &(x, y)) in points.iter().enumerate() {
@@ -33,7 +33,7 @@ impl KdTree {
         } else {
             Some(
                 ImmutableKdTree::<f64, 2>::new_from_slice(&pts)
-                    .map_err(|e| format!("k-d tree: {e}"))?,
+                    .map_err(|e| super::Error::KdTree(e.into()))?,
             )
         };
         Ok(KdTree { tree, index })

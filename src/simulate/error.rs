@@ -6,6 +6,9 @@ use std::path::PathBuf;
 pub enum Error {
     #[error("profile {spec}: {msg}")]
     Profile { spec: String, msg: String },
+    /// A profile shape that cannot be built, before the spec it belongs to is known.
+    #[error("{reason}")]
+    Shape { reason: String },
     #[error("simulate: key `{key}`: {msg}")]
     Param { key: String, msg: String },
     #[error("{}: {source}", path.display())]

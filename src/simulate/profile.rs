@@ -5,6 +5,7 @@
 
 use std::sync::Arc;
 
+use super::Error;
 use crate::psf::{Epsf, PsfField, fiducial_weights};
 
 /// Standard normal CDF, Phi(z) = (1 + erf(z / sqrt 2)) / 2.
@@ -146,27 +147,30 @@ impl MoffatShape {
     }
 
     /// Why this shape cannot be built, if it cannot.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), Error> {
         let finite = [self.r0, self.beta, self.e, self.pa_deg]
             .iter()
             .all(|v| v.is_finite());
         if !finite || self.r0 <= 0.0 || self.beta <= 0.0 {
-            return Err(format!(
+            return Err(shape(format!(
                 "Moffat needs finite r0 > 0 and beta > 0 (r0 {}, beta {})",
                 self.r0, self.beta
-            ));
+            )));
         }
         if !(0.0..1.0).contains(&self.e) {
-            return Err(format!("Moffat ellipticity {} outside [0, 1)", self.e));
+            return Err(shape(format!(
+                "Moffat ellipticity {} outside [0, 1)",
+                self.e
+            )));
         }
         match self.trunc_px {
-            Some(t) if !(t.is_finite() && t >= 1.0) => {
-                Err(format!("Moffat truncation radius {t} must be >= 1 px"))
-            }
-            None if self.beta <= 1.0 => Err(format!(
+            Some(t) if !(t.is_finite() && t >= 1.0) => Err(shape(format!(
+                "Moffat truncation radius {t} must be >= 1 px"
+            ))),
+            None if self.beta <= 1.0 => Err(shape(format!(
                 "Moffat with beta {} <= 1 has infinite flux: give a truncation radius",
                 self.beta
-            )),
+            ))),
             _ => Ok(()),
         }
     }
@@ -863,4 +867,8 @@ mod tests {
         let s = sigma_p(centre.as_ref(), 4.05);
         assert!((s - 2.0).abs() < 0.03, "set 5 sigma_P {s}");
     }
+}
+
+fn shape(reason: String) -> Error {
+    Error::Shape { reason }
 }

@@ -82,7 +82,7 @@ impl ProfileSpec {
                     if sh.trunc_px.is_some() {
                         return Err(self.err("shape-field Moffats are untruncated".into()));
                     }
-                    sh.check().map_err(|m| self.err(m))?;
+                    sh.check().map_err(|e| self.err(e.to_string()))?;
                 }
                 Ok(Arc::new(MoffatShapeField::new(
                     w,
@@ -150,7 +150,7 @@ impl ProfileSpec {
                 Ok(Arc::new(PixelGaussian::new(*sigma)))
             }
             ProfileSpec::Moffat(shape) => {
-                shape.check().map_err(|m| self.err(m))?;
+                shape.check().map_err(|e| self.err(e.to_string()))?;
                 Ok(Arc::new(Moffat::new(*shape)))
             }
             ProfileSpec::Mixture { parts } => {
