@@ -4,7 +4,7 @@ use std::path::PathBuf;
 /// except `KdTree`, which concerns the search structure built over any point set.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    #[error("catalogue {path}: {source}")]
+    #[error("catalogue {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,

@@ -269,7 +269,7 @@ pub enum Error {
         limit: f64,
         min_matches: usize,
     },
-    #[error("match: plate fit failed: {0}")]
+    #[error("match: plate fit failed")]
     Plate(#[from] crate::plate::Error),
 }
 

@@ -7,7 +7,7 @@ pub enum Error {
     #[error("{}: file not found", path.display())]
     NotFound { path: PathBuf },
 
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         path: PathBuf,
         #[source]

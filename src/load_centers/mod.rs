@@ -155,12 +155,12 @@ pub enum Error {
     NoPath,
     #[error("load_centers: path: no such file {}", path.display())]
     NoFile { path: PathBuf },
-    #[error("load_centers: cannot read {path}: {source}")]
+    #[error("load_centers: cannot read {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("load_centers: {path}: {source}")]
+    #[error("load_centers: {path}")]
     Csv { path: PathBuf, source: csv::Error },
     #[error("load_centers: {path}: no column `{column}` (key `{key}`); the header has: {header}")]
     MissingColumn {

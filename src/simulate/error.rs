@@ -11,15 +11,22 @@ pub enum Error {
     Shape { reason: String },
     #[error("simulate: key `{key}`: {msg}")]
     Param { key: String, msg: String },
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("catalogue {}: {msg}", path.display())]
-    Catalog { path: PathBuf, msg: String },
-    #[error("writing {}: {msg}", path.display())]
-    Write { path: PathBuf, msg: String },
+    #[error("catalogue {}", path.display())]
+    Catalog {
+        path: PathBuf,
+        source: crate::catalog::Error,
+    },
+    /// The source is the image or catalogue writer's error.
+    #[error("writing {}", path.display())]
+    Write {
+        path: PathBuf,
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     #[error("simulate: thread pool: {0}")]
     Threads(String),
 }

@@ -71,6 +71,6 @@ pub fn write_truth(path: &Path, rows: &[TruthRow]) -> Result<(), Error> {
 pub fn write_frame(path: &Path, image: &Image, cards: &[Card]) -> Result<(), Error> {
     write_image(path, image, cards).map_err(|e| Error::Write {
         path: path.to_path_buf(),
-        msg: e.to_string(),
+        source: e.into(),
     })
 }

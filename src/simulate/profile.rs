@@ -176,6 +176,10 @@ impl MoffatShape {
     }
 }
 
+fn shape(reason: String) -> Error {
+    Error::Shape { reason }
+}
+
 /// r0 of a Moffat of the given FWHM and beta.
 pub fn moffat_r0(fwhm_px: f64, beta: f64) -> f64 {
     fwhm_px / (2.0 * (2f64.powf(1.0 / beta) - 1.0).sqrt())
@@ -867,8 +871,4 @@ mod tests {
         let s = sigma_p(centre.as_ref(), 4.05);
         assert!((s - 2.0).abs() < 0.03, "set 5 sigma_P {s}");
     }
-}
-
-fn shape(reason: String) -> Error {
-    Error::Shape { reason }
 }

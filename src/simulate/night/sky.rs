@@ -169,9 +169,9 @@ pub fn read(path: &Path) -> Result<(Vec<SkyStar>, f64), Error> {
         five_or_six_param_only: false,
         ..Default::default()
     };
-    let cat = catalog::read(path, &params).map_err(|e| Error::Catalog {
+    let cat = catalog::read(path, &params).map_err(|source| Error::Catalog {
         path: path.to_path_buf(),
-        msg: e.to_string(),
+        source,
     })?;
     let epoch = cat
         .ref_epoch_jyear
@@ -237,7 +237,7 @@ pub fn write_gaia_csv(
         catalog::Error::Io { path, source } => Error::Io { path, source },
         other => Error::Write {
             path: path.to_path_buf(),
-            msg: other.to_string(),
+            source: other.into(),
         },
     })
 }
