@@ -7,7 +7,7 @@ use std::path::Path;
 
 use super::csv_reader::read_delimited;
 use super::table::{ColumnInfo, Kind, read_text};
-use super::{CatalogStar, Error, Params, ReadStats};
+use super::{CatalogStar, Error, Params, ReadStats, Syntax};
 
 /// One entry of the `datatype` list.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -31,7 +31,7 @@ pub(crate) fn read_ecsv(
     let (header, body_offset, header_lines) =
         split_header(&text).map_err(|message| Error::Format {
             path: path.to_path_buf(),
-            message,
+            message: message.0,
         })?;
     let header = parse_header(&header).map_err(|message| Error::Format {
         path: path.to_path_buf(),
@@ -58,7 +58,7 @@ pub(crate) fn read_ecsv(
 }
 
 /// The YAML text (prefix removed), the byte offset of the first non-header line and the header's line count.
-fn split_header(text: &str) -> Result<(String, usize, usize), String> {
+fn split_header(text: &str) -> Result<(String, usize, usize), Syntax> {
     let mut yaml = String::new();
     let mut offset = 0;
     let mut lines = 0;
@@ -68,7 +68,7 @@ fn split_header(text: &str) -> Result<(String, usize, usize), String> {
             break;
         }
         if lines == 0 && !l.starts_with("# %ECSV") {
-            return Err("first line is not '# %ECSV <version>'".into());
+            return Err(Syntax::new("first line is not '# %ECSV <version>'"));
         }
         if lines > 0 {
             let body = l
@@ -81,7 +81,7 @@ fn split_header(text: &str) -> Result<(String, usize, usize), String> {
         lines += 1;
     }
     if lines == 0 {
-        return Err("no '# %ECSV' header".into());
+        return Err(Syntax::new("no '# %ECSV' header"));
     }
     Ok((yaml, offset, lines))
 }
@@ -143,7 +143,7 @@ fn set_key(col: &mut EcsvColumn, k: &str, v: &str) {
     }
 }
 
-pub(crate) fn parse_header(yaml: &str) -> Result<EcsvHeader, String> {
+pub(crate) fn parse_header(yaml: &str) -> Result<EcsvHeader, Syntax> {
     let mut delimiter = b' ';
     let mut columns: Vec<EcsvColumn> = Vec::new();
     let mut in_datatype = false;
@@ -166,7 +166,10 @@ pub(crate) fn parse_header(yaml: &str) -> Result<EcsvHeader, String> {
                             "," => b',',
                             " " => b' ',
                             _ => {
-                                return Err(format!("line {}: unsupported delimiter '{d}'", n + 2));
+                                return Err(Syntax::new(format!(
+                                    "line {}: unsupported delimiter '{d}'",
+                                    n + 2
+                                )));
                             }
                         };
                     }
@@ -184,9 +187,9 @@ pub(crate) fn parse_header(yaml: &str) -> Result<EcsvHeader, String> {
             let mut col = EcsvColumn::default();
             item_key_indent = None;
             if let Some(body) = rest.strip_prefix('{') {
-                let body = body
-                    .strip_suffix('}')
-                    .ok_or_else(|| format!("line {}: unterminated flow mapping", n + 2))?;
+                let body = body.strip_suffix('}').ok_or_else(|| {
+                    Syntax::new(format!("line {}: unterminated flow mapping", n + 2))
+                })?;
                 for part in split_flow(body) {
                     if let Some((k, v)) = key_value(part) {
                         set_key(&mut col, k, v);
@@ -212,10 +215,10 @@ pub(crate) fn parse_header(yaml: &str) -> Result<EcsvHeader, String> {
         }
     }
     if columns.is_empty() {
-        return Err("no 'datatype' column list".into());
+        return Err(Syntax::new("no 'datatype' column list"));
     }
     if let Some((i, _)) = columns.iter().enumerate().find(|(_, c)| c.name.is_empty()) {
-        return Err(format!("datatype entry {} has no name", i + 1));
+        return Err(Syntax::new(format!("datatype entry {} has no name", i + 1)));
     }
     Ok(EcsvHeader { delimiter, columns })
 }

@@ -52,3 +52,15 @@ pub enum Error {
     #[error("k-d tree")]
     KdTree(#[source] Box<dyn std::error::Error + Send + Sync>),
 }
+
+/// A syntax error of the XML tokenizer, a VOTable stream or an ECSV header, found before the
+/// file is known: the reader reports it as `Error::Format` with the path.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub(crate) struct Syntax(pub(crate) String);
+
+impl Syntax {
+    pub(crate) fn new(message: impl Into<String>) -> Self {
+        Syntax(message.into())
+    }
+}

@@ -29,6 +29,7 @@ mod xml;
 use std::path::{Path, PathBuf};
 
 pub use error::Error;
+pub(crate) use error::Syntax;
 pub use kdtree::{KdTree, Neighbour};
 pub use params::{ColumnMap, DataRelease, Format, NoPmPolicy, Params};
 pub use table::ReadStats;

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use super::params::{ColumnMap, DataRelease, NoPmPolicy, Params};
-use super::{CatalogStar, Error};
+use super::{CatalogStar, Error, Syntax};
 
 /// The whole file as text, for the text formats; an I/O error names the file.
 pub(crate) fn read_text(path: &Path) -> Result<String, Error> {
@@ -333,7 +333,7 @@ fn is_null_text(s: &str) -> bool {
 }
 
 impl Cell<'_> {
-    fn as_f64(&self) -> Result<Option<f64>, String> {
+    fn as_f64(&self) -> Result<Option<f64>, Syntax> {
         match *self {
             Cell::Null => Ok(None),
             Cell::Float(v) => Ok(if v.is_finite() { Some(v) } else { None }),
@@ -342,12 +342,12 @@ impl Cell<'_> {
             Cell::Text(s) => match s.trim().parse::<f64>() {
                 Ok(v) if v.is_finite() => Ok(Some(v)),
                 Ok(_) => Ok(None),
-                Err(_) => Err(format!("'{s}' is not a number")),
+                Err(_) => Err(Syntax::new(format!("'{s}' is not a number"))),
             },
         }
     }
 
-    fn as_i64(&self) -> Result<Option<i64>, String> {
+    fn as_i64(&self) -> Result<Option<i64>, Syntax> {
         match *self {
             Cell::Null => Ok(None),
             Cell::Int(v) => Ok(Some(v)),
@@ -356,13 +356,13 @@ impl Cell<'_> {
             Cell::Float(v) if v.fract() == 0.0 && v.abs() < 9.007_199_254_740_992e15 => {
                 Ok(Some(v as i64))
             }
-            Cell::Float(v) => Err(format!("{v} is not an exact integer")),
+            Cell::Float(v) => Err(Syntax::new(format!("{v} is not an exact integer"))),
             Cell::Text(s) if is_null_text(s) => Ok(None),
             Cell::Text(s) => s
                 .trim()
                 .parse::<i64>()
                 .map(Some)
-                .map_err(|_| format!("'{s}' is not an integer")),
+                .map_err(|_| Syntax::new(format!("'{s}' is not an integer"))),
         }
     }
 }
@@ -476,12 +476,12 @@ impl<'p> Builder<'p> {
                 Some(_) => cells[f.index()]
                     .as_f64()
                     .map(|v| v.map(|x| x * self.layout.scale[f.index()]))
-                    .map_err(|message| self.value_error(f, at(), message)),
+                    .map_err(|e| self.value_error(f, at(), e.0)),
             }
         };
         let source_id = cells[Field::SourceId.index()]
             .as_i64()
-            .map_err(|m| self.value_error(Field::SourceId, at(), m))?
+            .map_err(|e| self.value_error(Field::SourceId, at(), e.0))?
             .ok_or_else(|| self.value_error(Field::SourceId, at(), "null source_id".into()))?;
         let ra_deg = f64_of(Field::Ra)?
             .ok_or_else(|| self.value_error(Field::Ra, at(), "null position".into()))?;

@@ -8,7 +8,7 @@ use std::path::Path;
 use super::params::DataRelease;
 use super::table::{self, Builder, Cell, ColumnInfo, Kind, Layout, N_FIELDS};
 use super::xml::{Event, Tokenizer};
-use super::{CatalogStar, Error, Params, ReadStats};
+use super::{CatalogStar, Error, Params, ReadStats, Syntax};
 
 #[derive(Debug, Clone, Default)]
 struct VoField {
@@ -87,7 +87,7 @@ pub(crate) fn read_votable(
     let mut result: Option<(Vec<CatalogStar>, ReadStats)> = None;
     let mut builder: Option<Builder<'_>> = None;
 
-    while let Some(ev) = tok.next_event().map_err(fmt)? {
+    while let Some(ev) = tok.next_event().map_err(|e| fmt(e.0))? {
         let (name, attrs, is_start) = match &ev {
             Event::Start { name, attrs } => (*name, attrs.as_slice(), true),
             Event::Empty { name, attrs } => (*name, attrs.as_slice(), false),
@@ -171,7 +171,7 @@ pub(crate) fn read_votable(
                 let b = builder
                     .as_mut()
                     .ok_or_else(|| fmt(format!("{name} outside DATA")))?;
-                let bytes = read_stream(&mut tok, name).map_err(fmt)?;
+                let bytes = read_stream(&mut tok, name).map_err(|e| fmt(e.0))?;
                 read_binary(path, &bytes, &fields, name == "BINARY2", b)?;
             }
             "FITS" if in_table => {
@@ -231,7 +231,7 @@ fn read_tabledata(
     let mut row_line = 0usize;
     let mut td = 0usize;
     let mut in_td = false;
-    while let Some(ev) = tok.next_event().map_err(fmt)? {
+    while let Some(ev) = tok.next_event().map_err(|e| fmt(e.0))? {
         match ev {
             Event::Start { name: "TR", .. } => {
                 row += 1;
@@ -282,7 +282,7 @@ fn read_tabledata(
 }
 
 /// Decodes the base64 STREAM of a BINARY/BINARY2 element.
-fn read_stream(tok: &mut Tokenizer<'_>, parent: &str) -> Result<Vec<u8>, String> {
+fn read_stream(tok: &mut Tokenizer<'_>, parent: &str) -> Result<Vec<u8>, Syntax> {
     let mut text = String::new();
     let mut in_stream = false;
     while let Some(ev) = tok.next_event()? {
@@ -296,13 +296,15 @@ fn read_stream(tok: &mut Tokenizer<'_>, parent: &str) -> Result<Vec<u8>, String>
                 attrs,
             } => {
                 if attr(&attrs, "href").is_some() {
-                    return Err("STREAM with href (external data) is not supported".into());
+                    return Err(Syntax::new(
+                        "STREAM with href (external data) is not supported",
+                    ));
                 }
                 let enc = attr(&attrs, "encoding").unwrap_or("none");
                 if !enc.eq_ignore_ascii_case("base64") {
-                    return Err(format!(
+                    return Err(Syntax::new(format!(
                         "STREAM encoding '{enc}' is not supported (base64 only)"
-                    ));
+                    )));
                 }
                 in_stream = true;
             }
@@ -312,11 +314,11 @@ fn read_stream(tok: &mut Tokenizer<'_>, parent: &str) -> Result<Vec<u8>, String>
             _ => {}
         }
     }
-    Err(format!("{parent} is not closed"))
+    Err(Syntax::new(format!("{parent} is not closed")))
 }
 
 /// Standard base64 (RFC 4648), whitespace ignored, '=' padding optional.
-pub(crate) fn decode_base64(s: &str) -> Result<Vec<u8>, String> {
+pub(crate) fn decode_base64(s: &str) -> Result<Vec<u8>, Syntax> {
     let mut out = Vec::with_capacity(s.len() * 3 / 4);
     let (mut acc, mut bits) = (0u32, 0u32);
     let mut padding = false;
@@ -332,10 +334,15 @@ pub(crate) fn decode_base64(s: &str) -> Result<Vec<u8>, String> {
                 continue;
             }
             c if c.is_ascii_whitespace() => continue,
-            c => return Err(format!("invalid base64 character '{}'", c as char)),
+            c => {
+                return Err(Syntax::new(format!(
+                    "invalid base64 character '{}'",
+                    c as char
+                )));
+            }
         };
         if padding {
-            return Err("base64 data after '=' padding".into());
+            return Err(Syntax::new("base64 data after '=' padding"));
         }
         acc = (acc << 6) | v as u32;
         bits += 6;

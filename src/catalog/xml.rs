@@ -1,6 +1,8 @@
 //! A small XML tokenizer, enough for VOTable: elements, attributes, text, CDATA, comments, processing
 //! instructions and the predefined and numeric character references. No DTD entities, no validation.
 
+use super::Syntax;
+
 /// One token. Names have any namespace prefix removed (`vot:TABLE` -> `TABLE`).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Event<'a> {
@@ -30,7 +32,7 @@ fn local(name: &str) -> &str {
 }
 
 /// Replaces `&lt;` `&gt;` `&amp;` `&quot;` `&apos;` `&#N;` `&#xN;`.
-pub(crate) fn unescape(s: &str) -> Result<String, String> {
+pub(crate) fn unescape(s: &str) -> Result<String, Syntax> {
     if !s.contains('&') {
         return Ok(s.to_string());
     }
@@ -41,7 +43,7 @@ pub(crate) fn unescape(s: &str) -> Result<String, String> {
         let after = &rest[i + 1..];
         let end = after
             .find(';')
-            .ok_or_else(|| "unterminated character reference".to_string())?;
+            .ok_or_else(|| Syntax::new("unterminated character reference"))?;
         let ent = &after[..end];
         let c = match ent {
             "lt" => '<',
@@ -59,7 +61,7 @@ pub(crate) fn unescape(s: &str) -> Result<String, String> {
                         None
                     };
                 code.and_then(char::from_u32)
-                    .ok_or_else(|| format!("unknown character reference '&{ent};'"))?
+                    .ok_or_else(|| Syntax::new(format!("unknown character reference '&{ent};'")))?
             }
         };
         out.push(c);
@@ -91,18 +93,18 @@ impl<'a> Tokenizer<'a> {
     }
 
     /// Skips to just past `pat`; error if absent.
-    fn skip_past(&mut self, pat: &str, what: &str) -> Result<&'a str, String> {
+    fn skip_past(&mut self, pat: &str, what: &str) -> Result<&'a str, Syntax> {
         let rest = &self.src[self.pos..];
         let i = rest
             .find(pat)
-            .ok_or_else(|| format!("line {}: unterminated {what}", self.line))?;
+            .ok_or_else(|| Syntax::new(format!("line {}: unterminated {what}", self.line)))?;
         let inner = &rest[..i];
         self.advance(i + pat.len());
         Ok(inner)
     }
 
     /// The next event, or None at the end of the input.
-    pub(crate) fn next_event(&mut self) -> Result<Option<Event<'a>>, String> {
+    pub(crate) fn next_event(&mut self) -> Result<Option<Event<'a>>, Syntax> {
         loop {
             let rest = &self.src[self.pos..];
             if rest.is_empty() {
@@ -111,7 +113,8 @@ impl<'a> Tokenizer<'a> {
             if !rest.starts_with('<') {
                 let n = rest.find('<').unwrap_or(rest.len());
                 let line = self.line;
-                let text = unescape(&rest[..n]).map_err(|e| format!("line {line}: {e}"))?;
+                let text =
+                    unescape(&rest[..n]).map_err(|e| Syntax::new(format!("line {line}: {e}")))?;
                 self.advance(n);
                 return Ok(Some(Event::Text(text)));
             }
@@ -148,10 +151,10 @@ impl<'a> Tokenizer<'a> {
             let name_end = body.find(|c: char| c.is_whitespace()).unwrap_or(body.len());
             let name = local(&body[..name_end]);
             if name.is_empty() {
-                return Err(format!("line {line}: empty tag name"));
+                return Err(Syntax::new(format!("line {line}: empty tag name")));
             }
             let attrs = parse_attrs(&body[name_end..])
-                .map_err(|e| format!("line {line}: <{name}>: {e}"))?;
+                .map_err(|e| Syntax::new(format!("line {line}: <{name}>: {e}")))?;
             return Ok(Some(if empty {
                 Event::Empty { name, attrs }
             } else {
@@ -161,7 +164,7 @@ impl<'a> Tokenizer<'a> {
     }
 
     /// Text up to the closing '>' of a tag, skipping '>' inside quoted attribute values.
-    fn tag_body(&mut self) -> Result<&'a str, String> {
+    fn tag_body(&mut self) -> Result<&'a str, Syntax> {
         let rest = &self.src[self.pos..];
         let mut quote = None;
         for (i, c) in rest.char_indices() {
@@ -177,11 +180,11 @@ impl<'a> Tokenizer<'a> {
                 _ => {}
             }
         }
-        Err(format!("line {}: unterminated tag", self.line))
+        Err(Syntax::new(format!("line {}: unterminated tag", self.line)))
     }
 }
 
-fn parse_attrs(mut s: &str) -> Result<Vec<(&str, String)>, String> {
+fn parse_attrs(mut s: &str) -> Result<Vec<(&str, String)>, Syntax> {
     let mut out = Vec::new();
     loop {
         s = s.trim_start();
@@ -190,14 +193,14 @@ fn parse_attrs(mut s: &str) -> Result<Vec<(&str, String)>, String> {
         }
         let eq = s
             .find('=')
-            .ok_or_else(|| format!("attribute without value near '{s}'"))?;
+            .ok_or_else(|| Syntax::new(format!("attribute without value near '{s}'")))?;
         let name = local(s[..eq].trim());
         let after = s[eq + 1..].trim_start();
         let q = after.chars().next().filter(|c| *c == '"' || *c == '\'');
-        let q = q.ok_or_else(|| format!("attribute '{name}' value is not quoted"))?;
+        let q = q.ok_or_else(|| Syntax::new(format!("attribute '{name}' value is not quoted")))?;
         let end = after[1..]
             .find(q)
-            .ok_or_else(|| format!("attribute '{name}' value is not terminated"))?;
+            .ok_or_else(|| Syntax::new(format!("attribute '{name}' value is not terminated")))?;
         out.push((name, unescape(&after[1..1 + end])?));
         s = &after[end + 2..];
     }
