@@ -29,7 +29,7 @@ fn leap_seconds() -> &'static [(i32, u32, f64)] {
 }
 
 /// Parses `year month seconds` lines; `#` starts a comment.
-fn parse_leap_seconds(text: &str) -> Result<Vec<(i32, u32, f64)>, String> {
+fn parse_leap_seconds(text: &str) -> Result<Vec<(i32, u32, f64)>, Error> {
     let mut table = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.split('#').next().unwrap_or("").trim();
@@ -38,10 +38,10 @@ fn parse_leap_seconds(text: &str) -> Result<Vec<(i32, u32, f64)>, String> {
         }
         let f: Vec<&str> = line.split_whitespace().collect();
         let bad = || {
-            format!(
+            Error::value(format!(
                 "line {}: expected `year month seconds`, got {line:?}",
                 n + 1
-            )
+            ))
         };
         if f.len() != 3 {
             return Err(bad());
@@ -58,7 +58,7 @@ fn parse_leap_seconds(text: &str) -> Result<Vec<(i32, u32, f64)>, String> {
         .windows(2)
         .all(|w| (w[0].0, w[0].1) < (w[1].0, w[1].1))
     {
-        return Err("steps are not in date order".into());
+        return Err(Error::value("steps are not in date order"));
     }
     Ok(table)
 }

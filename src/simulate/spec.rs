@@ -291,6 +291,17 @@ impl fmt::Display for ProfileSpec {
     }
 }
 
+/// Why a profile spec does not parse; `from_str` names the spec around it.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct Syntax(String);
+
+impl Syntax {
+    fn new(message: impl Into<String>) -> Self {
+        Syntax(message.into())
+    }
+}
+
 /// A parsed call `name(key=number, ..., child, ...)`.
 struct Node {
     name: String,
@@ -304,7 +315,7 @@ struct Parser<'a> {
 }
 
 impl Parser<'_> {
-    fn ident(&mut self) -> Result<String, String> {
+    fn ident(&mut self) -> Result<String, Syntax> {
         let start = self.pos;
         while self.pos < self.s.len()
             && (self.s[self.pos].is_ascii_alphanumeric() || self.s[self.pos] == b'_')
@@ -312,21 +323,24 @@ impl Parser<'_> {
             self.pos += 1;
         }
         if start == self.pos {
-            return Err(format!("name expected at byte {start}"));
+            return Err(Syntax::new(format!("name expected at byte {start}")));
         }
         Ok(String::from_utf8_lossy(&self.s[start..self.pos]).into_owned())
     }
 
-    fn expect(&mut self, c: u8) -> Result<(), String> {
+    fn expect(&mut self, c: u8) -> Result<(), Syntax> {
         if self.s.get(self.pos) == Some(&c) {
             self.pos += 1;
             Ok(())
         } else {
-            Err(format!("'{}' expected at byte {}", c as char, self.pos))
+            Err(Syntax::new(format!(
+                "'{}' expected at byte {}",
+                c as char, self.pos
+            )))
         }
     }
 
-    fn node(&mut self) -> Result<Node, String> {
+    fn node(&mut self) -> Result<Node, Syntax> {
         let name = self.ident()?;
         self.expect(b'(')?;
         let mut n = Node {
@@ -351,7 +365,7 @@ impl Parser<'_> {
                 let v: f64 = txt
                     .trim()
                     .parse()
-                    .map_err(|_| format!("bad number '{txt}' for {id}"))?;
+                    .map_err(|_| Syntax::new(format!("bad number '{txt}' for {id}")))?;
                 n.keys.push((id, v));
             } else {
                 self.pos = save;
@@ -363,7 +377,12 @@ impl Parser<'_> {
                     self.pos += 1;
                     return Ok(n);
                 }
-                _ => return Err(format!("',' or ')' expected at byte {}", self.pos)),
+                _ => {
+                    return Err(Syntax::new(format!(
+                        "',' or ')' expected at byte {}",
+                        self.pos
+                    )));
+                }
             }
         }
     }
@@ -375,20 +394,20 @@ impl Node {
         Some(self.keys.remove(i).1)
     }
 
-    fn need(&mut self, key: &str) -> Result<f64, String> {
+    fn need(&mut self, key: &str) -> Result<f64, Syntax> {
         self.take(key)
-            .ok_or_else(|| format!("{}() needs {key}=", self.name))
+            .ok_or_else(|| Syntax::new(format!("{}() needs {key}=", self.name)))
     }
 
-    fn finish(&self) -> Result<(), String> {
+    fn finish(&self) -> Result<(), Syntax> {
         match self.keys.first() {
-            Some((k, _)) => Err(format!("{}() has unknown key {k}", self.name)),
+            Some((k, _)) => Err(Syntax::new(format!("{}() has unknown key {k}", self.name))),
             None => Ok(()),
         }
     }
 
     /// A field's `w`, `h`, `nx` and `ny`, in that order.
-    fn grid_keys(&mut self) -> Result<[usize; 4], String> {
+    fn grid_keys(&mut self) -> Result<[usize; 4], Syntax> {
         let mut g = [0; 4];
         for (v, key) in g.iter_mut().zip(["w", "h", "nx", "ny"]) {
             *v = Self::count(self.need(key)?, key)?;
@@ -396,15 +415,15 @@ impl Node {
         Ok(g)
     }
 
-    fn count(v: f64, key: &str) -> Result<usize, String> {
+    fn count(v: f64, key: &str) -> Result<usize, Syntax> {
         if v >= 0.0 && v.fract() == 0.0 && v < 1e9 {
             Ok(v as usize)
         } else {
-            Err(format!("{key}={v} must be a whole number"))
+            Err(Syntax::new(format!("{key}={v} must be a whole number")))
         }
     }
 
-    fn into_spec(mut self) -> Result<ProfileSpec, String> {
+    fn into_spec(mut self) -> Result<ProfileSpec, Syntax> {
         let spec = match self.name.as_str() {
             "gauss" => ProfileSpec::Gaussian {
                 sigma: self.need("sigma")?,
@@ -420,21 +439,22 @@ impl Node {
                 let mut parts = Vec::new();
                 for mut c in std::mem::take(&mut self.children) {
                     if c.name != "part" {
-                        return Err(format!("mix() holds part(), not {}()", c.name));
+                        return Err(Syntax::new(format!("mix() holds part(), not {}()", c.name)));
                     }
                     let weight = c.need("w")?;
                     let dx = c.take("dx").unwrap_or(0.0);
                     let dy = c.take("dy").unwrap_or(0.0);
                     c.finish()?;
                     if c.children.len() != 1 {
-                        return Err("part() holds exactly one profile".into());
+                        return Err(Syntax::new("part() holds exactly one profile"));
                     }
                     let profile = c.children.pop().map(Node::into_spec).transpose()?;
                     parts.push(Part {
                         weight,
                         dx,
                         dy,
-                        profile: profile.ok_or("part() holds exactly one profile")?,
+                        profile: profile
+                            .ok_or_else(|| Syntax::new("part() holds exactly one profile"))?,
                     });
                 }
                 ProfileSpec::Mixture { parts }
@@ -463,16 +483,21 @@ impl Node {
                         .into_iter()
                         .map(|c| match c.into_spec()? {
                             ProfileSpec::Moffat(s) => Ok(s),
-                            other => Err(format!("sfid() holds moffat() shapes, not {other}")),
+                            other => Err(Syntax::new(format!(
+                                "sfid() holds moffat() shapes, not {other}"
+                            ))),
                         })
-                        .collect::<Result<_, String>>()?,
+                        .collect::<Result<_, Syntax>>()?,
                 }
             }
-            other => return Err(format!("unknown profile {other}()")),
+            other => return Err(Syntax::new(format!("unknown profile {other}()"))),
         };
         self.finish()?;
         if !self.children.is_empty() {
-            return Err(format!("{}() takes no nested profile", self.name));
+            return Err(Syntax::new(format!(
+                "{}() takes no nested profile",
+                self.name
+            )));
         }
         Ok(spec)
     }
@@ -489,14 +514,14 @@ impl std::str::FromStr for ProfileSpec {
         };
         let parsed = p.node().and_then(|n| {
             if p.pos != p.s.len() {
-                Err(format!("trailing text at byte {}", p.pos))
+                Err(Syntax::new(format!("trailing text at byte {}", p.pos)))
             } else {
                 n.into_spec()
             }
         });
-        parsed.map_err(|msg| Error::Profile {
+        parsed.map_err(|e| Error::Profile {
             spec: s.to_string(),
-            msg,
+            msg: e.0,
         })
     }
 }
