@@ -27,6 +27,4 @@ pub enum Error {
         path: PathBuf,
         source: Box<dyn std::error::Error + Send + Sync>,
     },
-    #[error("simulate: thread pool: {0}")]
-    Threads(String),
 }
