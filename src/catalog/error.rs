@@ -1,9 +1,10 @@
 use std::path::PathBuf;
 
-/// Everything that can go wrong reading a reference catalogue. Every variant names the file.
+/// Everything that can go wrong reading a reference catalogue. Every variant names the file,
+/// except `KdTree`, which concerns the search structure built over any point set.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    #[error("catalogue {path}: {source}")]
+    #[error("catalogue {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,
@@ -48,4 +49,18 @@ pub enum Error {
     NoEpoch { path: PathBuf, at: String },
     #[error("catalogue {path}: invalid parameters: {message}")]
     Params { path: PathBuf, message: String },
+    #[error("k-d tree")]
+    KdTree(#[source] Box<dyn std::error::Error + Send + Sync>),
+}
+
+/// A syntax error of the XML tokenizer, a VOTable stream or an ECSV header, found before the
+/// file is known: the reader reports it as `Error::Format` with the path.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub(crate) struct Syntax(pub(crate) String);
+
+impl Syntax {
+    pub(crate) fn new(message: impl Into<String>) -> Self {
+        Syntax(message.into())
+    }
 }

@@ -3,11 +3,11 @@
 use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
-pub enum ImageError {
+pub enum Error {
     #[error("{}: file not found", path.display())]
     NotFound { path: PathBuf },
 
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         path: PathBuf,
         #[source]
@@ -55,7 +55,20 @@ pub enum ImageError {
     #[error("{}: WCS: {reason}", path.display())]
     BadWcs { path: PathBuf, reason: String },
 
+    /// A date, time, angle, WCS or card that cannot be used, found before the file and keyword it
+    /// came from are known: the header reader turns it into `BadKeyword` or `BadWcs`.
+    #[error("{reason}")]
+    Value { reason: String },
+
     /// Something the caller asked the writer to do that cannot be written as asked.
     #[error("{}: cannot write: {reason}", path.display())]
     BadWrite { path: PathBuf, reason: String },
+}
+
+impl Error {
+    pub(crate) fn value(reason: impl Into<String>) -> Self {
+        Error::Value {
+            reason: reason.into(),
+        }
+    }
 }

@@ -153,12 +153,14 @@ pub struct LoadedCenters {
 pub enum Error {
     #[error("load_centers: key `path` is required (the centroid CSV)")]
     NoPath,
-    #[error("load_centers: cannot read {path}: {source}")]
+    #[error("load_centers: path: no such file {}", path.display())]
+    NoFile { path: PathBuf },
+    #[error("load_centers: cannot read {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("load_centers: {path}: {source}")]
+    #[error("load_centers: {path}")]
     Csv { path: PathBuf, source: csv::Error },
     #[error("load_centers: {path}: no column `{column}` (key `{key}`); the header has: {header}")]
     MissingColumn {
