@@ -120,8 +120,9 @@ fn main() {
         t[2].push(w);
         t[3].push(c);
         let sigma = out.fwhm_px / astroplate::psf::FWHM_PER_SIGMA;
-        let (cs, w, c) =
-            timed(|| center::run(&img, &out.detections, sigma, &noise, &cparams).expect("center"));
+        let (cs, w, c) = timed(|| {
+            center::run_analytic(&img, &out.detections, sigma, &noise, &cparams).expect("center")
+        });
         t[4].push(w);
         t[5].push(c);
         last = Some((out, cs));

@@ -44,7 +44,7 @@ pub struct MethodReport {
     pub warnings: Vec<String>,
 }
 
-/// What [`run_frame`] measured.
+/// What [`run`] measured.
 pub struct FrameCenters {
     pub centers: Centers,
     /// Per method, in method order.
@@ -56,7 +56,7 @@ pub struct FrameCenters {
 /// Centres every detection by every method of `params`, in method order. The ePSF methods start
 /// from the Gaussian fit, or the detection where it failed (docs/method); the Gaussian fit is
 /// made for them when `gauss` is not asked.
-pub fn run_frame(
+pub fn run(
     image: &Image,
     det: &DetectOutput,
     frame: &FrameNoise,
@@ -73,7 +73,7 @@ pub fn run_frame(
             methods: vec![m],
             ..params.clone()
         };
-        super::run(image, &det.detections, sigma, &noise, &one)
+        super::run_analytic(image, &det.detections, sigma, &noise, &one)
     };
     let wants_epsf = params.methods.iter().any(|m| m.is_epsf());
     let own_gauss = match wants_epsf && !params.methods.contains(&Method::Gauss) {

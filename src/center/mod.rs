@@ -3,7 +3,7 @@
 //! Every method starts from the same detections and builds its own window S around its own
 //! centre (docs/method/centering.md#fitting-window). `gauss` and `wgauss` fit a sampled circular Gaussian plus baseline
 //! (unit and 1/max(M, 1) weights, docs/method/centering.md#gauss-and-wgauss); `moffat` fits a circular Moffat with free beta
-//! plus baseline (1/M weights). `epsf` and `true_epsf` live in `center::epsf`; [`run_frame`] measures
+//! plus baseline (1/M weights). `epsf` and `true_epsf` live in `center::epsf`; [`run`] measures
 //! every method on a frame's detections, the ePSF ones included.
 
 pub mod bound;
@@ -19,7 +19,7 @@ mod tests_real;
 mod tests_set1;
 
 pub use bound::{NoiseModel, cramer_rao, merline_howell_snr, predicted_snr};
-pub use frame::{FrameCenters, FrameNoise, MethodReport, run_frame};
+pub use frame::{FrameCenters, FrameNoise, MethodReport, run};
 pub use truth::SimulatedTruth;
 
 use crate::detect::Detection;
@@ -58,7 +58,7 @@ impl Method {
     }
 
     /// Fits an ePSF (built, or the generating one), so needs the frame's detections and a
-    /// Gaussian start: [`run_frame`], not [`run`].
+    /// Gaussian start: [`run`], not [`run_analytic`].
     pub fn is_epsf(self) -> bool {
         matches!(self, Method::Epsf | Method::TrueEpsf)
     }
@@ -74,7 +74,7 @@ impl Method {
 
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    #[error("centering method `{0}` needs the frame's detections and ePSF: use center::run_frame")]
+    #[error("centering method `{0}` needs the frame's detections and ePSF: use center::run")]
     MethodUnavailable(&'static str),
     #[error("center parameter `{key}`: {reason}")]
     InvalidParam { key: &'static str, reason: String },
@@ -268,7 +268,7 @@ impl Centers {
 /// Centres every detection by every method of `params`. `frame_sigma_px` is the frame's PSF sigma
 /// (FWHM / 2.35482 from detection, or sigma_P on synthetic sets). Deterministic and free of
 /// shared state, so frames can run in parallel; one pair of pixel buffers serves all stars.
-pub fn run(
+pub fn run_analytic(
     image: &Image,
     detections: &[Detection],
     frame_sigma_px: f64,

@@ -128,7 +128,7 @@ fn item6_set2_sigma_p3_g_and_wg() {
         // 52 px apart: the R_s = 25 px truncation discs do not overlap.
         let (img, truth) = grid_frame(&psf, 2e6, 1.0, 15, 52.0, 600 + f, true);
         let det = detect::run(&img, None, &dparams).expect("detection");
-        let centers = run(&img, &det.detections, sp, &noise, &cparams).expect("center");
+        let centers = run_analytic(&img, &det.detections, sp, &noise, &cparams).expect("center");
         let n = det.detections.len();
         assert_eq!(n, truth.len(), "every star detected once");
         for (k, d) in det.detections.iter().enumerate() {
@@ -265,7 +265,7 @@ fn run_reports_unavailable_methods_and_bad_params() {
         ..Default::default()
     };
     assert!(matches!(
-        run(&img, std::slice::from_ref(&det), 1.5, &noise, &p),
+        run_analytic(&img, std::slice::from_ref(&det), 1.5, &noise, &p),
         Err(Error::MethodUnavailable("epsf"))
     ));
     let p = Params {
@@ -273,14 +273,14 @@ fn run_reports_unavailable_methods_and_bad_params() {
         ..Default::default()
     };
     assert!(matches!(
-        run(&img, std::slice::from_ref(&det), 1.5, &noise, &p),
+        run_analytic(&img, std::slice::from_ref(&det), 1.5, &noise, &p),
         Err(Error::InvalidParam {
             key: "fit_radius_sigma",
             ..
         })
     ));
     assert!(
-        run(
+        run_analytic(
             &img,
             std::slice::from_ref(&det),
             f64::NAN,
@@ -290,7 +290,7 @@ fn run_reports_unavailable_methods_and_bad_params() {
         .is_err()
     );
     // A flat frame has no star: the fit fails with a flag, never a panic.
-    let c = run(&img, &[det], 1.5, &noise, &Params::default()).expect("runs");
+    let c = run_analytic(&img, &[det], 1.5, &noise, &Params::default()).expect("runs");
     assert!(
         c.iter()
             .all(|c| c.flags & flags::FIT_FAILED != 0 && c.x.is_nan())

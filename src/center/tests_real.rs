@@ -20,7 +20,7 @@ fn tile_stars(path: &std::path::Path) -> Vec<(f64, f64, f64)> {
         methods: vec![Method::Gauss],
         ..Default::default()
     };
-    let cs = run(
+    let cs = run_analytic(
         &img,
         &out.detections,
         sigma,

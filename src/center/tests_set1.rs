@@ -43,7 +43,8 @@ pub(super) fn run_level(flux: f64, sigma_b: f64, rf_sigma: f64, frames: usize, s
             truth.len(),
             "F {flux} sigma_B {sigma_b}: every star detected once"
         );
-        let centers = run(&img, &det.detections, SIGMA_P, &noise, &cparams).expect("center runs");
+        let centers =
+            run_analytic(&img, &det.detections, SIGMA_P, &noise, &cparams).expect("center runs");
         let n = det.detections.len();
         for (k, d) in det.detections.iter().enumerate() {
             let (cg, cw) = (&centers[k], &centers[n + k]);
@@ -175,7 +176,8 @@ fn set1_model_weights_reach_the_variance_weighted_column() {
             let (img, truth) =
                 grid_frame(&psf, f, 1.0, 15, 44.0, 7000 + 10 * row as u64 + fr, true);
             let det = detect::run(&img, None, &dparams).expect("detect");
-            for c in run(&img, &det.detections, SIGMA_P, &noise, &cparams).expect("center") {
+            for c in run_analytic(&img, &det.detections, SIGMA_P, &noise, &cparams).expect("center")
+            {
                 if c.flags & flags::FIT_FAILED == 0 {
                     let t = truth[nearest(&truth, c.x, c.y, 2.0).expect("matched")];
                     dx.push(c.x - t.0);

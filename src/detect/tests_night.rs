@@ -115,7 +115,8 @@ fn ynao_1m_m35_completeness_false_rate_and_gauss_against_bound() {
             methods: vec![Method::Gauss],
             ..Default::default()
         };
-        let cs = center::run(&fr.image, &out.detections, sigma, &noise, &cparams).expect("center");
+        let cs = center::run_analytic(&fr.image, &out.detections, sigma, &noise, &cparams)
+            .expect("center");
         for (d, c) in out.detections.iter().zip(&cs) {
             if c.flags != 0 || c.snr <= 100.0 {
                 continue;

@@ -93,8 +93,7 @@ pub fn process(
         read_noise_e: ctx.read_noise_e,
         truth: Some(&truth),
     };
-    let measured =
-        center::run_frame(&image, &det, &noise, cp).map_err(|e| fail(frame, "center", e))?;
+    let measured = center::run(&image, &det, &noise, cp).map_err(|e| fail(frame, "center", e))?;
     for r in &measured.reports {
         for w in &r.warnings {
             log.warn("center", format!("epsf: {w}"));

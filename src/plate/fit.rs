@@ -158,7 +158,9 @@ pub fn fit(
 
     let norm = Normalisation::for_frame(width_px, height_px);
     let mag_ref = if params.magnitude_term {
-        median(stars.iter().map(|s| s.mag).collect())
+        // Magnitudes were checked finite above, so the median exists; 0 keeps an empty fit defined.
+        let m = crate::stats::median(&stars.iter().map(|s| s.mag).collect::<Vec<_>>());
+        if m.is_nan() { 0.0 } else { m }
     } else {
         0.0
     };
@@ -276,20 +278,6 @@ fn solve(
     }
     let x = lstsq_qr(a, b, RANK_TOL).map_err(|_| Error::Singular)?;
     Ok((x.column(0).to_vec(), x.column(1).to_vec()))
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    let m = v.len() / 2;
-    if v.len() % 2 == 1 {
-        v[m]
-    } else {
-        0.5 * (v[m - 1] + v[m])
-    }
 }
 
 #[cfg(test)]

@@ -5,10 +5,14 @@
 //! are compared by value instead:
 //! - the four top-level tables (`centers.csv`, `astrometry.csv`, `plates.csv`, `premium.csv`):
 //!   text columns exactly, numbers to 1e-9 relative, because a change of linear-algebra backend
-//!   may move the last digits of a least-squares solution;
+//!   may move the last digits of a least-squares solution. "Relative" is to the larger of the
+//!   value and the column's largest magnitude: an O-C residual near zero is the difference of
+//!   numbers far larger than itself and inherits their last-place rounding (faer against
+//!   nalgebra moves such values by up to 2.5e-7 of themselves, a few 1e-9 mas);
 //! - each `frames/<frame>/<table>.csv`: it must hold exactly that frame's rows of the top-level
 //!   table of this run (so it follows the same rule);
-//! - `frames/<frame>/<method>.wcs.fits`: its header cards, numbers to 1e-9 relative.
+//! - `frames/<frame>/<method>.wcs.fits`: its header cards, numbers to 1e-9 relative (to the larger
+//!   of the value and 1: the SIP terms are corrections to terms of order 1).
 //!
 //! `run.log` is compared with the run's output folder replaced by `OUT`.
 //!
@@ -183,11 +187,27 @@ impl Products {
 fn compare_tables(name: &str, golden: &str, now: &str) {
     let (g, n): (Vec<&str>, Vec<&str>) = (golden.lines().collect(), now.lines().collect());
     assert_eq!(g.len(), n.len(), "{name}: row count");
+    let rows = |lines: &[&str]| -> Vec<Vec<String>> {
+        lines
+            .iter()
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect()
+    };
+    let (g, n) = (rows(&g), rows(&n));
+    let mut scale = vec![0.0f64; g.first().map_or(0, Vec::len)];
+    for row in &g {
+        for (s, v) in scale.iter_mut().zip(row) {
+            if let Ok(x) = v.parse::<f64>()
+                && x.is_finite()
+            {
+                *s = s.max(x.abs());
+            }
+        }
+    }
     for (k, (a, b)) in g.iter().zip(&n).enumerate() {
-        let (fa, fb): (Vec<&str>, Vec<&str>) = (a.split(',').collect(), b.split(',').collect());
-        assert_eq!(fa.len(), fb.len(), "{name} line {}: field count", k + 1);
-        for (x, y) in fa.iter().zip(&fb) {
-            assert!(same_value(x, y), "{name} line {}: {x} vs {y}", k + 1);
+        assert_eq!(a.len(), b.len(), "{name} line {}: field count", k + 1);
+        for ((x, y), s) in a.iter().zip(b).zip(&scale) {
+            assert!(same_value(x, y, *s), "{name} line {}: {x} vs {y}", k + 1);
         }
     }
 }
@@ -200,18 +220,23 @@ fn compare_cards(name: &str, golden: &str, now: &str) {
         let (kb, vb) = b.split_at(b.len().min(10));
         assert_eq!(ka, kb, "{name}: card order");
         let value = |v: &str| v.split('/').next().unwrap_or("").trim().to_string();
-        assert!(same_value(&value(va), &value(vb)), "{name}: {a} vs {b}");
+        assert!(
+            same_value(&value(va), &value(vb), 1.0),
+            "{name}: {a} vs {b}"
+        );
     }
 }
 
-/// Equal text, or numbers equal to the relative tolerance.
-fn same_value(a: &str, b: &str) -> bool {
+/// Equal text, or numbers equal to the relative tolerance of the larger of their magnitude and
+/// `scale`.
+fn same_value(a: &str, b: &str, scale: f64) -> bool {
     if a == b {
         return true;
     }
     match (a.trim().parse::<f64>(), b.trim().parse::<f64>()) {
         (Ok(x), Ok(y)) => {
-            (x - y).abs() <= RELATIVE_TOLERANCE * x.abs().max(y.abs()) || (x.is_nan() && y.is_nan())
+            (x - y).abs() <= RELATIVE_TOLERANCE * x.abs().max(y.abs()).max(scale)
+                || (x.is_nan() && y.is_nan())
         }
         _ => false,
     }

@@ -68,7 +68,8 @@ fn set1_level(
     for f in 0..frames {
         let (img, truth) = grid_frame(&psf, flux, sigma_b, 15, 44.0, seed + f as u64, true);
         let det = detect::run(&img, None, &dparams).expect("detection");
-        let g = center::run(&img, &det.detections, sigma, &noise, &cparams).expect("gauss");
+        let g =
+            center::run_analytic(&img, &det.detections, sigma, &noise, &cparams).expect("gauss");
         let starts: Vec<FitStar> = g
             .iter()
             .zip(&det.detections)
@@ -312,7 +313,7 @@ fn item8_set5_variable_psf() {
         methods: vec![Method::Gauss],
         ..Default::default()
     };
-    let g = center::run(&img, &det.detections, sigma_p, &noise, &cparams).expect("gauss");
+    let g = center::run_analytic(&img, &det.detections, sigma_p, &noise, &cparams).expect("gauss");
     let cands: Vec<Candidate> = g
         .iter()
         .zip(&det.detections)

@@ -123,7 +123,7 @@ fn irac() -> Irac {
         methods: vec![Method::Gauss],
         ..Default::default()
     };
-    let g = center::run(&img, &det.detections, sigma, &noise, &cp).expect("gauss");
+    let g = center::run_analytic(&img, &det.detections, sigma, &noise, &cp).expect("gauss");
     let cands: Vec<Candidate> = g
         .iter()
         .zip(&det.detections)

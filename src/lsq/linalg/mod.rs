@@ -3,12 +3,9 @@
 //! - Systems whose size is known only at run time (the plate fit's design matrix, one row per
 //!   star; the least-squares fit of the SIP inverse) go to [`lstsq_qr`] and [`lstsq_svd`].
 //!   Both are written twice, on nalgebra (`dense_nalgebra`) and on faer (`dense_faer`), with
-//!   the same contract; the `pub use` below picks one for the whole crate. It picks nalgebra for
-//!   now: the products recorded from the shipped pipelines hold O-C residuals and SIP-inverse
-//!   terms that are small differences of much larger numbers, and faer's different (equally
-//!   accurate) rounding moves them by a few units in the last place of those numbers, beyond
-//!   the 1e-9 relative tolerance the golden test applies to them. See docs/architecture.md,
-//!   "Linear algebra".
+//!   the same contract; the `pub use` below picks faer for the whole crate, as the design names
+//!   it for the dynamic-size solves (and the night-wide solutions to come); nalgebra stays as
+//!   the reference the tests hold faer to. See docs/architecture.md, "Linear algebra".
 //! - The per-star systems of the Levenberg-Marquardt fits (3 to 6 parameters, thousands per
 //!   frame) and the small Fisher matrices of the Cramer-Rao bound use a Cholesky written out on
 //!   fixed-size arrays (`small`): faer's general routines take 2 to 4 times as long per solve
@@ -26,7 +23,7 @@ mod small;
 #[cfg(test)]
 mod tests;
 
-pub use dense_nalgebra::{lstsq_qr, lstsq_svd};
+pub use dense_faer::{lstsq_qr, lstsq_svd};
 pub use elimination::{gauss_jordan_in_place, gaussian_elimination_in_place};
 pub use small::{cholesky_solve, spd_inverse};
 
