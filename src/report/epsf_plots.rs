@@ -22,7 +22,7 @@ pub trait NodeTable {
 }
 
 /// Contours of log10(psi / peak) at -0.5, -1, ..., -4 over a grey-scale image of the table.
-pub fn contour_png(path: &Path, g: &dyn NodeTable, title: &str) -> Result<(), String> {
+pub fn contour_png(path: &Path, g: &dyn NodeTable, title: &str) -> Result<(), super::Error> {
     font::ensure_registered();
     let n = g.size();
     let vals = g.values();
@@ -32,7 +32,10 @@ pub fn contour_png(path: &Path, g: &dyn NodeTable, title: &str) -> Result<(), St
         .fold(f64::MIN, f64::max)
         .max(f64::MIN_POSITIVE);
     let r = g.half_size_px() as f64;
-    let e = |x: DrawingAreaErrorKind<_>| x.to_string();
+    let e = |x: DrawingAreaErrorKind<_>| super::Error::Draw {
+        path: path.to_path_buf(),
+        message: x.to_string(),
+    };
     let root = BitMapBackend::new(path, (640, 640)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
     let mut chart = ChartBuilder::on(&root)

@@ -50,8 +50,20 @@ pub enum Error {
     InvalidParam { key: &'static str, reason: String },
     #[error("epsf build: {0}")]
     Build(#[from] BuildError),
-    #[error("epsf products: {0}")]
-    Products(String),
+    #[error("epsf products: {}", path.display())]
+    ProductFile {
+        path: std::path::PathBuf,
+        #[source]
+        source: crate::image::Error,
+    },
+    #[error("epsf products: {}", path.display())]
+    ProductLog {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("epsf products")]
+    ProductPlot(#[from] crate::report::Error),
 }
 
 /// The fiducial grid, written "NXxNY" in the pipeline file ("1x1": one ePSF per frame; "3x3").
@@ -62,12 +74,15 @@ pub struct FiducialGrid {
     pub fiducials_y: usize,
 }
 
+/// A `grid` value that is not NXxNY with positive integers.
+#[derive(Debug, thiserror::Error)]
+#[error("grid `{0}`: expected NXxNY with positive integers, e.g. \"1x1\" or \"3x3\"")]
+pub struct GridSpecError(String);
+
 impl TryFrom<String> for FiducialGrid {
-    type Error = String;
-    fn try_from(s: String) -> Result<Self, String> {
-        let bad = || {
-            format!("grid `{s}`: expected NXxNY with positive integers, e.g. \"1x1\" or \"3x3\"")
-        };
+    type Error = GridSpecError;
+    fn try_from(s: String) -> Result<Self, GridSpecError> {
+        let bad = || GridSpecError(s.clone());
         let (a, b) = s.split_once(['x', 'X']).ok_or_else(bad)?;
         let nx: usize = a.trim().parse().map_err(|_| bad())?;
         let ny: usize = b.trim().parse().map_err(|_| bad())?;

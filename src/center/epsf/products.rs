@@ -77,7 +77,10 @@ fn cards(b: &BuiltEpsf, fiducial: Option<(usize, usize, usize)>) -> Vec<Card> {
 /// Writes `{stem}_epsf[_k].fits`, `{stem}_epsf_counts[_k].fits`, `{stem}_epsf[_k].png` for each
 /// table and `{stem}_epsf.log`; returns the paths written.
 pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<PathBuf>, Error> {
-    let err = |p: &Path, e: String| Error::Products(format!("{}: {e}", p.display()));
+    let file = |p: &Path| {
+        let path = p.to_path_buf();
+        move |source| Error::ProductFile { path, source }
+    };
     let mut out = Vec::new();
     let tables = epsf.tables();
     let grid_shape = match epsf {
@@ -100,7 +103,7 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
             mask: Vec::new(),
         };
         let p = dir.join(format!("{stem}_epsf{suffix}.fits"));
-        write_image(&p, &table, &cards(b, fid)).map_err(|e| Error::Products(e.to_string()))?;
+        write_image(&p, &table, &cards(b, fid)).map_err(file(&p))?;
         out.push(p);
         let counts = Image {
             width: n,
@@ -111,12 +114,11 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
         let p = dir.join(format!("{stem}_epsf_counts{suffix}.fits"));
         let mut cc = cards(b, fid);
         cc.push(Card::str("CONTENT", "samples per node (last pass)", ""));
-        write_image(&p, &counts, &cc).map_err(|e| Error::Products(e.to_string()))?;
+        write_image(&p, &counts, &cc).map_err(file(&p))?;
         out.push(p);
         let p = dir.join(format!("{stem}_epsf{suffix}.png"));
         let title = format!("{stem} ePSF{suffix} (contours every 0.5 dex below the peak)");
-        crate::report::epsf_plots::contour_png(&p, b.grid.as_ref(), &title)
-            .map_err(|e| err(&p, e))?;
+        crate::report::epsf_plots::contour_png(&p, b.grid.as_ref(), &title)?;
         out.push(p);
         if let Some((k, _, _)) = fid {
             log.push_str(&format!("# fiducial {k}\n"));
@@ -124,7 +126,10 @@ pub fn write_products(dir: &Path, stem: &str, epsf: &FrameEpsf) -> Result<Vec<Pa
         log.push_str(&b.log_text());
     }
     let p = dir.join(format!("{stem}_epsf.log"));
-    std::fs::write(&p, log).map_err(|e| Error::Products(e.to_string()))?;
+    std::fs::write(&p, log).map_err(|source| Error::ProductLog {
+        path: p.clone(),
+        source,
+    })?;
     out.push(p);
     Ok(out)
 }
