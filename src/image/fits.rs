@@ -313,58 +313,52 @@ fn write_to(
     // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
     unsafe { sys::ffpscl(fp, 1.0, 0.0, &mut status) };
     f.check(status, "switching off scaling")?;
-    let nl = n as sys::LONGLONG;
-    // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
+    // SAFETY: `fp` is the open handle of `f`; each buffer holds the `n` stored values.
     unsafe {
         match opts.bitpix {
-            Bitpix::U8 => {
-                let mut b: Vec<u8> = stored.iter().map(|&v| v as u8).collect();
-                sys::ffppr(
-                    fp,
-                    sys::TBYTE as c_int,
-                    1,
-                    nl,
-                    b.as_mut_ptr().cast(),
-                    &mut status,
-                )
-            }
-            Bitpix::I16 => {
-                let mut b: Vec<i16> = stored.iter().map(|&v| v as i16).collect();
-                sys::ffppr(
-                    fp,
-                    sys::TSHORT as c_int,
-                    1,
-                    nl,
-                    b.as_mut_ptr().cast(),
-                    &mut status,
-                )
-            }
+            Bitpix::U8 => write_pixels(fp, sys::TBYTE, narrowed(&stored, |v| v as u8), &mut status),
+            Bitpix::I16 => write_pixels(
+                fp,
+                sys::TSHORT,
+                narrowed(&stored, |v| v as i16),
+                &mut status,
+            ),
             Bitpix::I32 => {
-                let mut b: Vec<i32> = stored.iter().map(|&v| v as i32).collect();
-                sys::ffppr(
-                    fp,
-                    sys::TINT as c_int,
-                    1,
-                    nl,
-                    b.as_mut_ptr().cast(),
-                    &mut status,
-                )
+                write_pixels(fp, sys::TINT, narrowed(&stored, |v| v as i32), &mut status)
             }
-            _ => {
-                let mut b = stored;
-                sys::ffppr(
-                    fp,
-                    sys::TLONGLONG as c_int,
-                    1,
-                    nl,
-                    b.as_mut_ptr().cast(),
-                    &mut status,
-                )
-            }
+            _ => write_pixels(fp, sys::TLONGLONG, stored, &mut status),
         }
     };
     f.check(status, "writing pixels")?;
     f.close()
+}
+
+fn narrowed<T>(stored: &[i64], to: fn(i64) -> T) -> Vec<T> {
+    stored.iter().map(|&v| to(v)).collect()
+}
+
+/// Writes all of `pixels` into the current image HDU; `datatype` is cfitsio's code for `T`.
+///
+/// # Safety
+/// `fp` is an open handle whose current HDU holds exactly `pixels.len()` values.
+unsafe fn write_pixels<T>(
+    fp: *mut sys::fitsfile,
+    datatype: u32,
+    mut pixels: Vec<T>,
+    status: &mut c_int,
+) -> c_int {
+    let n = pixels.len() as sys::LONGLONG;
+    // SAFETY: the caller's contract; `pixels` outlives the call.
+    unsafe {
+        sys::ffppr(
+            fp,
+            datatype as c_int,
+            1,
+            n,
+            pixels.as_mut_ptr().cast(),
+            status,
+        )
+    }
 }
 
 /// The stored integers of an integer image: round((v - BZERO) / BSCALE), BLANK where masked.
