@@ -467,30 +467,31 @@ fn fill_missing(m: &mut [f64], nx: usize, ny: usize) {
 /// Mesh value with point reflection beyond the edges (m[-k] = 2 m[0] - m[k]), which keeps a linear
 /// trend linear, so the median filter does not bend a gradient at the frame edges.
 fn reflected(m: &[f64], nx: usize, ny: usize, x: i64, y: i64) -> f64 {
-    let (nxi, nyi) = (nx as i64, ny as i64);
-    if x < 0 || x >= nxi {
-        let (e, mirror) = if x < 0 {
-            (0, -x)
-        } else {
-            (nxi - 1, 2 * (nxi - 1) - x)
-        };
-        if nx == 1 || mirror < 0 || mirror >= nxi {
-            return reflected(m, nx, ny, e, y);
-        }
-        return 2.0 * reflected(m, nx, ny, e, y) - reflected(m, nx, ny, mirror, y);
+    if let Some(v) = reflect_axis(x, nx, |x| reflected(m, nx, ny, x, y)) {
+        return v;
     }
-    if y < 0 || y >= nyi {
-        let (e, mirror) = if y < 0 {
-            (0, -y)
-        } else {
-            (nyi - 1, 2 * (nyi - 1) - y)
-        };
-        if ny == 1 || mirror < 0 || mirror >= nyi {
-            return reflected(m, nx, ny, x, e);
-        }
-        return 2.0 * reflected(m, nx, ny, x, e) - reflected(m, nx, ny, x, mirror);
+    if let Some(v) = reflect_axis(y, ny, |y| reflected(m, nx, ny, x, y)) {
+        return v;
     }
     m[y as usize * nx + x as usize]
+}
+
+/// `reflected` along one axis: `None` inside [0, n), else the reflection through the edge cell
+/// of `at`, the mesh along that axis (the edge value itself when there is no mirror cell).
+fn reflect_axis(k: i64, n: usize, at: impl Fn(i64) -> f64) -> Option<f64> {
+    let ni = n as i64;
+    if (0..ni).contains(&k) {
+        return None;
+    }
+    let (e, mirror) = if k < 0 {
+        (0, -k)
+    } else {
+        (ni - 1, 2 * (ni - 1) - k)
+    };
+    if n == 1 || mirror < 0 || mirror >= ni {
+        return Some(at(e));
+    }
+    Some(2.0 * at(e) - at(mirror))
 }
 
 /// size x size median filter of the mesh, reflected at the edges.
