@@ -26,7 +26,7 @@ use crate::detect::Detection;
 use crate::flags;
 use crate::image::Image;
 use crate::lsq::models::{Gaussian, Moffat, VarianceModel, moffat_fwhm};
-use crate::lsq::{self, LsqError, Options, Scratch, Weighting, WindowInfo};
+use crate::lsq::{self, LsqError, Model, Options, Scratch, Weighting, WindowFit, WindowInfo};
 use crate::psf::{Epsf, FWHM_PER_SIGMA};
 use bound::{SampledGaussian, SampledMoffat};
 
@@ -405,6 +405,24 @@ impl FitSetup<'_> {
     fn amp0(&self) -> f64 {
         self.det.peak.max(1.0)
     }
+
+    fn fit<const N: usize, M: Model<N>>(
+        &self,
+        model: &M,
+        p0: [f64; N],
+        scratch: &mut Scratch,
+    ) -> Result<WindowFit<N>, LsqError> {
+        lsq::fit_in_window(
+            model,
+            self.image,
+            p0,
+            self.radius,
+            self.weighting,
+            &self.opts,
+            self.max_rebuilds,
+            scratch,
+        )
+    }
 }
 
 /// Fits the sampled circular Gaussian plus baseline (docs/method/centering.md#gauss-and-wgauss)
@@ -426,17 +444,7 @@ fn fit_gaussian(
         setup.frame_sigma_px,
         det.background,
     ];
-    lsq::fit_in_window(
-        &model,
-        setup.image,
-        p0,
-        setup.radius,
-        setup.weighting,
-        &setup.opts,
-        setup.max_rebuilds,
-        scratch,
-    )
-    .map(|f| {
+    setup.fit(&model, p0, scratch).map(|f| {
         let p = f.solution.params;
         let s = p[3].abs();
         c.sigma_px = Some(s);
@@ -471,17 +479,7 @@ fn fit_moffat(
     let beta0 = 2.5;
     let r0 = FWHM_PER_SIGMA * setup.frame_sigma_px / moffat_fwhm(1.0, beta0);
     let p0 = [det.x, det.y, setup.amp0(), r0, beta0, det.background];
-    lsq::fit_in_window(
-        &model,
-        setup.image,
-        p0,
-        setup.radius,
-        setup.weighting,
-        &setup.opts,
-        setup.max_rebuilds,
-        scratch,
-    )
-    .map(|f| {
+    setup.fit(&model, p0, scratch).map(|f| {
         let p = f.solution.params;
         c.beta = Some(p[4]);
         // The total flux of a Moffat diverges for beta <= 1.
