@@ -53,30 +53,14 @@ pub fn describe(file: &PipelineFile) -> Result<String, PipelineError> {
     };
     let mut out = String::new();
     let _ = writeln!(out, "{}: valid", file.source.display());
-    section(
-        &mut out,
-        "[run]",
-        "run",
-        &toml::Value::try_from(&file.run).map_err(err)?,
-    );
-    section(
-        &mut out,
-        "[input]",
-        "input",
-        &toml::Value::try_from(&file.input).map_err(err)?,
-    );
-    section(
-        &mut out,
-        "[instrument]",
-        "instrument",
-        &toml::Value::try_from(&file.instrument).map_err(err)?,
-    );
-    section(
-        &mut out,
-        "[catalog]",
-        "catalog",
-        &toml::Value::try_from(&file.catalog).map_err(err)?,
-    );
+    for (key, value) in [
+        ("run", toml::Value::try_from(&file.run)),
+        ("input", toml::Value::try_from(&file.input)),
+        ("instrument", toml::Value::try_from(&file.instrument)),
+        ("catalog", toml::Value::try_from(&file.catalog)),
+    ] {
+        section(&mut out, &format!("[{key}]"), key, &value.map_err(err)?);
+    }
     for (k, stage) in file.stages.iter().enumerate() {
         let title = format!("[[stage]] {} = {}", k + 1, stage.name());
         section(

@@ -39,7 +39,17 @@ impl<'a> Plan<'a> {
         catalog: Option<&'a Catalog>,
         parts_dir: PathBuf,
     ) -> Result<Self, PipelineError> {
-        let find = |name: &str| file.stages.iter().find(|s| s.name() == name);
+        let (mut detect, mut center, mut matching, mut plate) = (None, None, None, None);
+        // Validation allows one stage of a kind; should a file hold two, the first counts.
+        for stage in &file.stages {
+            match stage {
+                Stage::Detect(p) => detect = detect.or(Some(p)),
+                Stage::Center(p) => center = center.or(Some(p)),
+                Stage::Match(p) => matching = matching.or(Some(p)),
+                Stage::Plate(p) => plate = plate.or(Some(p)),
+                _ => {}
+            }
+        }
         let ins = &file.instrument;
         Ok(Plan {
             hdu: file.input.hdu.as_ref().map(|h| h.selector()),
@@ -56,22 +66,10 @@ impl<'a> Plan<'a> {
             epoch: file.input_epoch()?,
             default_pointing_deg: catalog.and_then(|c| crate::catalog::centre_deg(&c.stars)),
             plots: file.output.plots,
-            detect: match find("detect") {
-                Some(Stage::Detect(p)) => Some(p),
-                _ => None,
-            },
-            center: match find("center") {
-                Some(Stage::Center(p)) => Some(p),
-                _ => None,
-            },
-            matching: match find("match") {
-                Some(Stage::Match(p)) => Some(p),
-                _ => None,
-            },
-            plate: match find("plate") {
-                Some(Stage::Plate(p)) => Some(p),
-                _ => None,
-            },
+            detect,
+            center,
+            matching,
+            plate,
             catalog,
             parts_dir,
         })
