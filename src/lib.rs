@@ -16,6 +16,7 @@ pub mod flags;
 pub mod image;
 pub mod load_centers;
 pub mod lsq;
+pub mod params_check;
 pub mod pipeline;
 pub mod plate;
 pub mod premium;

@@ -27,6 +27,7 @@ use crate::flags;
 use crate::image::Image;
 use crate::lsq::models::{Gaussian, Moffat, VarianceModel, moffat_fwhm};
 use crate::lsq::{self, LsqError, Model, Options, Scratch, Weighting, WindowFit, WindowInfo};
+use crate::params_check::{positive, positive_finite, require};
 use crate::psf::{Epsf, FWHM_PER_SIGMA};
 use bound::{SampledGaussian, SampledMoffat};
 
@@ -86,6 +87,8 @@ pub enum Error {
     SimulatedHeader { key: &'static str, reason: String },
 }
 
+crate::params_check::refusal_is_invalid_param!(Error);
+
 /// Parameters of the `center` stage (docs/method/centering.md#solver).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -130,24 +133,19 @@ impl Default for Params {
 
 impl Params {
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |key, reason: &str| {
-            Err(Error::InvalidParam {
-                key,
-                reason: reason.to_string(),
-            })
-        };
-        if !(self.fit_radius_sigma > 0.0 && self.fit_radius_sigma.is_finite()) {
-            return bad("fit_radius_sigma", "must be positive");
-        }
-        if self.max_iter == 0 {
-            return bad("max_iter", "must be at least 1");
-        }
-        if not_positive(self.max_shift_px) {
-            return bad("max_shift_px", "must be positive");
-        }
-        if !(self.sigma_range[0] < self.sigma_range[1] && self.sigma_range[0] >= 0.0) {
-            return bad("sigma_range", "needs 0 <= low < high");
-        }
+        positive_finite(
+            "fit_radius_sigma",
+            self.fit_radius_sigma,
+            "must be positive",
+        )?;
+        require(self.max_iter > 0, "max_iter", "must be at least 1")?;
+        positive("max_shift_px", self.max_shift_px, "must be positive")?;
+        let [low, high] = self.sigma_range;
+        require(
+            low < high && low >= 0.0,
+            "sigma_range",
+            "needs 0 <= low < high",
+        )?;
         Ok(())
     }
 
@@ -276,12 +274,11 @@ pub fn run(
     params: &Params,
 ) -> Result<Vec<Center>, Error> {
     params.validate()?;
-    if !(frame_sigma_px > 0.0 && frame_sigma_px.is_finite()) {
-        return Err(Error::InvalidParam {
-            key: "frame_sigma_px",
-            reason: format!("must be positive, got {frame_sigma_px}"),
-        });
-    }
+    positive_finite(
+        "frame_sigma_px",
+        frame_sigma_px,
+        format!("must be positive, got {frame_sigma_px}"),
+    )?;
     for &m in &params.methods {
         match m {
             Method::Gauss | Method::Wgauss | Method::Moffat => {}

@@ -16,6 +16,7 @@ use crate::flags;
 use crate::image::Image;
 use crate::lsq::models::Gaussian;
 use crate::lsq::{self, Options, Scratch, Weighting};
+use crate::params_check::{positive, require};
 use crate::psf::FWHM_PER_SIGMA;
 
 /// Frame-sized working buffers, kept per thread between frames: fresh ones cost a page fault per
@@ -42,6 +43,8 @@ pub enum Error {
     #[error("no background could be estimated: every mesh cell is (mostly) masked")]
     NoBackground,
 }
+
+crate::params_check::refusal_is_invalid_param!(Error);
 
 /// Parameters of the `detect` stage; defaults from docs/method/detection.md.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -111,29 +114,19 @@ impl Default for Params {
 
 impl Params {
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |key, reason: &str| {
-            Err(Error::InvalidParam {
-                key,
-                reason: reason.to_string(),
-            })
-        };
-        if self.mesh_px < 8 {
-            return bad("mesh_px", "must be at least 8");
-        }
-        if !(self.fwhm_px > 0.3 && self.fwhm_px < 100.0) {
-            return bad("fwhm_px", "must lie in (0.3, 100) px");
-        }
-        if not_positive(self.threshold_sigma) {
-            return bad("threshold_sigma", "must be positive");
-        }
-        if not_positive(self.clip_sigma) {
-            return bad("clip_sigma", "must be positive");
-        }
-        if not_positive(self.fit_radius_sigma) {
-            return bad("fit_radius_sigma", "must be positive");
-        }
-        if not_positive(self.saturation_fraction) {
-            return bad("saturation_fraction", "must be positive");
+        require(self.mesh_px >= 8, "mesh_px", "must be at least 8")?;
+        require(
+            self.fwhm_px > 0.3 && self.fwhm_px < 100.0,
+            "fwhm_px",
+            "must lie in (0.3, 100) px",
+        )?;
+        for (key, v) in [
+            ("threshold_sigma", self.threshold_sigma),
+            ("clip_sigma", self.clip_sigma),
+            ("fit_radius_sigma", self.fit_radius_sigma),
+            ("saturation_fraction", self.saturation_fraction),
+        ] {
+            positive(key, v, "must be positive")?;
         }
         Ok(())
     }
@@ -639,9 +632,4 @@ fn measure_fwhm(image: &Image, dets: &[Detection], sigma0: f64, params: &Params)
         0.5 * (sigmas[n / 2 - 1] + sigmas[n / 2])
     };
     (FWHM_PER_SIGMA * med, n)
-}
-
-/// True for zero, negative and NaN values.
-fn not_positive(v: f64) -> bool {
-    v.is_nan() || v <= 0.0
 }

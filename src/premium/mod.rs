@@ -7,6 +7,8 @@
 mod curve;
 mod pairs;
 
+use crate::params_check::{positive, require};
+
 pub use curve::{Curve, fit_curve};
 pub use pairs::{Bin, PairStat, Residual, StarInfo, bin_pairs, pair_statistics, separation_arcsec};
 
@@ -49,18 +51,16 @@ impl Params {
     }
 
     pub fn validate(&self) -> Result<(), Error> {
-        if self.bin_width_arcsec.is_nan() || self.bin_width_arcsec <= 0.0 {
-            return Err(Error::InvalidParam {
-                key: "bin_width_arcsec",
-                reason: format!("must be > 0, got {}", self.bin_width_arcsec),
-            });
-        }
-        if self.min_pairs_per_bin == 0 {
-            return Err(Error::InvalidParam {
-                key: "min_pairs_per_bin",
-                reason: "must be >= 1".into(),
-            });
-        }
+        positive(
+            "bin_width_arcsec",
+            self.bin_width_arcsec,
+            format!("must be > 0, got {}", self.bin_width_arcsec),
+        )?;
+        require(
+            self.min_pairs_per_bin > 0,
+            "min_pairs_per_bin",
+            "must be >= 1",
+        )?;
         Ok(())
     }
 }
@@ -74,6 +74,8 @@ pub enum Error {
     #[error("no frame has an observation epoch")]
     NoEpoch,
 }
+
+crate::params_check::refusal_is_invalid_param!(Error);
 
 /// The result for one centering method over one run.
 #[derive(Debug, Clone)]

@@ -42,6 +42,7 @@ use crate::center::bound::NoiseModel;
 use crate::flags;
 use crate::image::Image;
 use crate::lsq::Weighting;
+use crate::params_check::positive_finite;
 
 /// Errors of the ePSF method.
 #[derive(Debug, thiserror::Error)]
@@ -53,6 +54,8 @@ pub enum Error {
     #[error("epsf products: {0}")]
     Products(String),
 }
+
+crate::params_check::refusal_is_invalid_param!(Error);
 
 /// The fiducial grid, written "NXxNY" in the pipeline file ("1x1": one ePSF per frame; "3x3").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -185,9 +188,7 @@ impl Params {
             ("chi2_drop_factor", self.chi2_drop_factor),
             ("max_shift_px", self.max_shift_px),
         ] {
-            if v.is_nan() || v <= 0.0 || v.is_infinite() {
-                return bad(key, format!("must be positive and finite, got {v}"));
-            }
+            positive_finite(key, v, format!("must be positive and finite, got {v}"))?;
         }
         if self.min_stars < 3 {
             return bad(
