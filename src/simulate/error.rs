@@ -28,3 +28,12 @@ pub enum Error {
         source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
+
+impl From<crate::params_check::Refusal> for Error {
+    fn from(r: crate::params_check::Refusal) -> Self {
+        Error::Param {
+            key: r.key.into(),
+            msg: r.reason,
+        }
+    }
+}

@@ -9,6 +9,7 @@ use super::profile::{disc_sum, disc_sum_with, psi_max};
 use super::render::{Placed, add_star};
 use super::spec::ProfileSpec;
 use crate::image::Image;
+use crate::params_check::require;
 use crate::psf::{Epsf, PsfField};
 
 /// Where the sky's noise comes from.
@@ -98,22 +99,26 @@ impl PaperFrameSpec {
     }
 
     fn check(&self) -> Result<(), Error> {
-        let bad = |key: &str, msg: String| Error::Param {
-            key: key.into(),
-            msg,
-        };
-        if self.width == 0 || self.height == 0 {
-            return Err(bad("width", "frame size must be positive".into()));
-        }
-        if self.grid_x == 0 || self.grid_y == 0 {
-            return Err(bad("grid", "star grid must be at least 1 x 1".into()));
-        }
-        if !(self.flux.is_finite() && self.flux >= 0.0) {
-            return Err(bad("flux", format!("{} must be >= 0", self.flux)));
-        }
-        if !(self.sigma_b.is_finite() && self.sigma_b >= 0.0) {
-            return Err(bad("sigma_b", format!("{} must be >= 0", self.sigma_b)));
-        }
+        require(
+            self.width > 0 && self.height > 0,
+            "width",
+            "frame size must be positive",
+        )?;
+        require(
+            self.grid_x > 0 && self.grid_y > 0,
+            "grid",
+            "star grid must be at least 1 x 1",
+        )?;
+        require(
+            self.flux.is_finite() && self.flux >= 0.0,
+            "flux",
+            format!("{} must be >= 0", self.flux),
+        )?;
+        require(
+            self.sigma_b.is_finite() && self.sigma_b >= 0.0,
+            "sigma_b",
+            format!("{} must be >= 0", self.sigma_b),
+        )?;
         Ok(())
     }
 }

@@ -9,6 +9,7 @@ use super::paper::SkyNoise;
 use super::paper_run::PaperConfig;
 use super::profile::paper_set2;
 use super::spec::ProfileSpec;
+use crate::params_check::{positive_finite, require};
 
 /// Preset names (docs/pipeline-format.md#stage-simulate).
 pub const PRESETS: [&str; 7] = [
@@ -375,27 +376,19 @@ impl Params {
         if let Some(p) = &self.profile {
             c.profiles = vec![p.parse()?];
         }
-        let bad = |key: &str, msg: &str| {
-            Err(Error::Param {
-                key: key.into(),
-                msg: msg.into(),
-            })
-        };
-        if width < 8 || height < 8 {
-            return bad("width", "frame too small");
-        }
-        if c.grid[0] == 0 || c.grid[1] == 0 {
-            return bad("grid", "must be at least [1, 1]");
-        }
-        if c.sigma_b.iter().any(|s| !(s.is_finite() && *s >= 0.0)) || c.sigma_b.is_empty() {
-            return bad("sigma_b", "needs one or more values >= 0");
-        }
-        if c.profiles.is_empty() {
-            return bad("fwhm_px", "no profile left");
-        }
-        if !c.r_f_sigma.is_finite() || c.r_f_sigma <= 0.0 {
-            return bad("r_f_sigma", "must be > 0");
-        }
+        require(width >= 8 && height >= 8, "width", "frame too small")?;
+        require(
+            c.grid[0] > 0 && c.grid[1] > 0,
+            "grid",
+            "must be at least [1, 1]",
+        )?;
+        require(
+            !c.sigma_b.is_empty() && c.sigma_b.iter().all(|s| s.is_finite() && *s >= 0.0),
+            "sigma_b",
+            "needs one or more values >= 0",
+        )?;
+        require(!c.profiles.is_empty(), "fwhm_px", "no profile left")?;
+        positive_finite("r_f_sigma", c.r_f_sigma, "must be > 0")?;
         for p in &c.profiles {
             p.build()?;
         }

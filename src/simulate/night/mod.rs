@@ -10,6 +10,7 @@ use std::sync::Arc;
 
 use crate::catalog;
 use crate::image::{Card, Image};
+use crate::params_check::{positive_finite, require};
 use crate::simulate::Error;
 use crate::simulate::noise::{PixelNoise, normal, rng_for, uniform};
 use crate::simulate::output::TruthRow;
@@ -122,58 +123,61 @@ impl NightConfig {
     }
 
     pub fn check(&self) -> Result<(), Error> {
-        let bad = |key: &str, msg: String| {
-            Err(Error::Param {
-                key: key.into(),
-                msg,
-            })
-        };
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        if self.frames == 0 {
-            return bad("frames", "must be at least 1".into());
-        }
-        if self.width < 8 || self.height < 8 {
-            return bad("width", format!("{}x{} too small", self.width, self.height));
-        }
-        if !pos(self.scale_arcsec_per_px) {
-            return bad("scale_arcsec_per_px", "must be > 0".into());
-        }
-        if !(pos(self.fwhm_px[0]) && self.fwhm_px[1] >= self.fwhm_px[0]) {
-            return bad("fwhm_px", format!("{:?} is not a range > 0", self.fwhm_px));
-        }
-        if !(self.beta[0] > 1.0 && self.beta[1] >= self.beta[0]) {
-            return bad("beta", format!("{:?} is not a range > 1", self.beta));
-        }
-        if !(0.0..0.9).contains(&self.ellipticity_max) {
-            return bad("ellipticity_max", "must be in [0, 0.9)".into());
-        }
-        if !(0.0..1.0).contains(&self.psf_variation) {
-            return bad("psf_variation", "must be in [0, 1)".into());
-        }
-        if !pos(self.gain) {
-            return bad("gain", "must be > 0".into());
-        }
-        if !(self.sky_adu >= 0.0 && self.read_noise_e >= 0.0) {
-            return bad("sky_adu", "sky and read noise must be >= 0".into());
-        }
-        if !pos(self.saturation_adu) {
-            return bad("saturation_adu", "must be > 0".into());
-        }
-        if self.parity.abs() != 1.0 {
-            return bad("parity", "must be -1 or +1".into());
-        }
-        if time::parse_utc(&self.date).is_none() {
-            return bad(
-                "date",
-                format!("'{}' is not YYYY-MM-DDThh:mm:ss", self.date),
-            );
-        }
-        if !(self.exptime_s >= 0.0 && self.cadence_s >= 0.0) {
-            return bad("exptime_s", "times must be >= 0".into());
-        }
-        if !(self.dec_deg.abs() <= 90.0 && self.ra_deg.is_finite()) {
-            return bad("dec_deg", "pointing out of range".into());
-        }
+        require(self.frames > 0, "frames", "must be at least 1")?;
+        require(
+            self.width >= 8 && self.height >= 8,
+            "width",
+            format!("{}x{} too small", self.width, self.height),
+        )?;
+        positive_finite(
+            "scale_arcsec_per_px",
+            self.scale_arcsec_per_px,
+            "must be > 0",
+        )?;
+        let [fwhm_lo, fwhm_hi] = self.fwhm_px;
+        require(
+            fwhm_lo > 0.0 && fwhm_lo.is_finite() && fwhm_hi >= fwhm_lo,
+            "fwhm_px",
+            format!("{:?} is not a range > 0", self.fwhm_px),
+        )?;
+        require(
+            self.beta[0] > 1.0 && self.beta[1] >= self.beta[0],
+            "beta",
+            format!("{:?} is not a range > 1", self.beta),
+        )?;
+        require(
+            (0.0..0.9).contains(&self.ellipticity_max),
+            "ellipticity_max",
+            "must be in [0, 0.9)",
+        )?;
+        require(
+            (0.0..1.0).contains(&self.psf_variation),
+            "psf_variation",
+            "must be in [0, 1)",
+        )?;
+        positive_finite("gain", self.gain, "must be > 0")?;
+        require(
+            self.sky_adu >= 0.0 && self.read_noise_e >= 0.0,
+            "sky_adu",
+            "sky and read noise must be >= 0",
+        )?;
+        positive_finite("saturation_adu", self.saturation_adu, "must be > 0")?;
+        require(self.parity.abs() == 1.0, "parity", "must be -1 or +1")?;
+        require(
+            time::parse_utc(&self.date).is_some(),
+            "date",
+            format!("'{}' is not YYYY-MM-DDThh:mm:ss", self.date),
+        )?;
+        require(
+            self.exptime_s >= 0.0 && self.cadence_s >= 0.0,
+            "exptime_s",
+            "times must be >= 0",
+        )?;
+        require(
+            self.dec_deg.abs() <= 90.0 && self.ra_deg.is_finite(),
+            "dec_deg",
+            "pointing out of range",
+        )?;
         Ok(())
     }
 }
