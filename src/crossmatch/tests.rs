@@ -105,6 +105,35 @@ fn frame() -> FrameGeometry {
 }
 
 /// Every pair is a true one, and at least 97 % of the real (non-spurious) detections are matched.
+/// The similarity about the centre (1023.5, 1023.5) of the 2048 px frame: scale in "/px,
+/// rotation in deg, offset in arcsec.
+fn centred(scale_arcsec: f64, rot_deg: f64, parity: Parity, offset_arcsec: [f64; 2]) -> Similarity {
+    let [xi, eta] = offset_arcsec;
+    Similarity::new(
+        1023.5,
+        1023.5,
+        scale_arcsec * AS,
+        rot_deg.to_radians(),
+        parity,
+        [xi * AS, eta * AS],
+    )
+}
+
+/// `sky` matched under `hint` with the default parameters.
+fn matched(sky: &Sky, hint: &Hint) -> MatchResult {
+    run(&sky.dets, &sky.cat, &frame(), hint, &Params::default()).expect("match")
+}
+
+/// A hint of 0.58"/px at rotation 0 with the given parity.
+fn unrotated_hint(parity: Parity) -> Hint {
+    Hint {
+        scale_arcsec_per_px: 0.58,
+        rotation_deg: Some(0.0),
+        parity: Some(parity),
+        wcs: None,
+    }
+}
+
 fn check_pairs(sky: &Sky, res: &MatchResult) {
     for p in &res.pairs {
         assert_eq!(sky.truth[p.det], Some(p.cat), "wrong pair {p:?}");
@@ -120,22 +149,10 @@ fn check_pairs(sky: &Sky, res: &MatchResult) {
 
 #[test]
 fn known_orientation_solves_through_the_hint() {
-    let truth = Similarity::new(
-        1023.5,
-        1023.5,
-        0.58 * AS,
-        0.6f64.to_radians(),
-        Parity::Mirrored,
-        [12.0 * AS, -7.0 * AS],
-    );
+    let truth = centred(0.58, 0.6, Parity::Mirrored, [12.0, -7.0]);
     let sky = sky(&truth, 3000, 1);
-    let hint = Hint {
-        scale_arcsec_per_px: 0.58,
-        rotation_deg: Some(0.0),
-        parity: Some(Parity::Mirrored),
-        wcs: None,
-    };
-    let res = run(&sky.dets, &sky.cat, &frame(), &hint, &Params::default()).expect("match");
+    let hint = unrotated_hint(Parity::Mirrored);
+    let res = matched(&sky, &hint);
     assert_eq!(res.found, Found::OffsetVote);
     check_pairs(&sky, &res);
     assert_eq!(res.parity, Parity::Mirrored);
@@ -171,17 +188,10 @@ fn unknown_orientation_and_parity_are_found_by_the_pattern_match() {
     .into_iter()
     .enumerate()
     {
-        let truth = Similarity::new(
-            1023.5,
-            1023.5,
-            0.5797 * AS,
-            f64::to_radians(rot_deg),
-            parity,
-            [20.0 * AS, 30.0 * AS],
-        );
+        let truth = centred(0.5797, rot_deg, parity, [20.0, 30.0]);
         let sky = sky(&truth, 3000, 10 + k as u64);
         let hint = Hint::scale_only(0.58 * 1.08);
-        let res = run(&sky.dets, &sky.cat, &frame(), &hint, &Params::default()).expect("match");
+        let res = matched(&sky, &hint);
         assert_eq!(res.found, Found::Pattern);
         assert!(res.pattern.expect("report").votes >= 10);
         check_pairs(&sky, &res);
@@ -196,22 +206,10 @@ fn unknown_orientation_and_parity_are_found_by_the_pattern_match() {
 fn wrong_pointing_rotation_and_parity_still_solve() {
     // The frame centre is a quarter of the field (512 px = 297") from the assumed pointing,
     // the field is mirrored and rotated by 90 deg, and the hint claims direct, rotation 0.
-    let truth = Similarity::new(
-        1023.5,
-        1023.5,
-        0.58 * AS,
-        90f64.to_radians(),
-        Parity::Mirrored,
-        [512.0 * 0.58 * AS, -512.0 * 0.58 * AS],
-    );
+    let truth = centred(0.58, 90.0, Parity::Mirrored, [512.0 * 0.58, -512.0 * 0.58]);
     let sky = sky(&truth, 3000, 21);
-    let hint = Hint {
-        scale_arcsec_per_px: 0.58,
-        rotation_deg: Some(0.0),
-        parity: Some(Parity::Direct),
-        wcs: None,
-    };
-    let res = run(&sky.dets, &sky.cat, &frame(), &hint, &Params::default()).expect("match");
+    let hint = unrotated_hint(Parity::Direct);
+    let res = matched(&sky, &hint);
     assert_eq!(res.found, Found::Pattern);
     check_pairs(&sky, &res);
     assert_eq!(res.parity, Parity::Mirrored);
@@ -288,14 +286,7 @@ fn params_parse_with_defaults_and_reject_unknown_keys() {
 fn a_header_wcs_hint_is_used_directly() {
     // Truth: mirrored (RA increasing with x, as the M67 frames), 0.58"/px, rotated 0.6 deg, the
     // frame centre 40" from the tangent point of the catalogue's projection.
-    let truth = Similarity::new(
-        1023.5,
-        1023.5,
-        0.58 * AS,
-        0.6f64.to_radians(),
-        Parity::Mirrored,
-        [40.0 * AS, 10.0 * AS],
-    );
+    let truth = centred(0.58, 0.6, Parity::Mirrored, [40.0, 10.0]);
     let sky = sky(&truth, 3000, 41);
     let (a0, d0) = (132.8f64, 11.8f64);
     // The header WCS: CRVAL at the true frame centre, CD from the truth similarity.
@@ -317,7 +308,7 @@ fn a_header_wcs_hint_is_used_directly() {
     );
     let hint = Hint::from_wcs(&wcs, a0, d0, &frame()).expect("hint");
     assert!((hint.scale_arcsec_per_px - 0.58).abs() < 1e-4);
-    let res = run(&sky.dets, &sky.cat, &frame(), &hint, &Params::default()).expect("match");
+    let res = matched(&sky, &hint);
     assert!(
         matches!(res.found, Found::Hint | Found::OffsetVote),
         "{:?}",

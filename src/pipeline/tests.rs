@@ -8,6 +8,11 @@ fn parse(text: &str) -> Result<PipelineFile, PipelineError> {
     Ok(f)
 }
 
+/// The message `parse` refuses `text` with.
+fn refusal(text: &str) -> String {
+    parse(text).unwrap_err().to_string()
+}
+
 fn keys_of(v: &toml::Value, prefix: &str, out: &mut Vec<String>) {
     if let toml::Value::Table(t) = v {
         for (k, v) in t {
@@ -84,9 +89,7 @@ fn docs_page_has_the_current_key_tables() {
 
 #[test]
 fn unknown_key_names_the_key_and_line() {
-    let e = parse("[run]\nname = \"x\"\nnmae = 3\n")
-        .unwrap_err()
-        .to_string();
+    let e = refusal("[run]\nname = \"x\"\nnmae = 3\n");
     assert!(
         e.contains("test.toml") && e.contains("nmae") && e.contains("line 3"),
         "{e}"
@@ -96,18 +99,14 @@ fn unknown_key_names_the_key_and_line() {
 
 #[test]
 fn unknown_stage_is_named() {
-    let e = parse("[[stage]]\nstage = \"centre\"\n")
-        .unwrap_err()
-        .to_string();
+    let e = refusal("[[stage]]\nstage = \"centre\"\n");
     assert!(e.contains("centre"), "{e}");
     assert!(!e.contains('\n'));
 }
 
 #[test]
 fn stage_out_of_order_says_what_to_do() {
-    let e = parse("[input]\nframes = [\"a.fits\"]\n[[stage]]\nstage = \"premium\"\n")
-        .unwrap_err()
-        .to_string();
+    let e = refusal("[input]\nframes = [\"a.fits\"]\n[[stage]]\nstage = \"premium\"\n");
     assert!(
         e.contains("`premium` needs plates: put `plate` before it"),
         "{e}"

@@ -36,15 +36,7 @@ fn m67_frame1_a_pointing_5_arcmin_off_or_none_gives_the_same_positions() {
         )
         .expect("offset pointing");
     assert!(moved.matched.pairs.len() as f64 >= 0.98 * n);
-    for (a, b) in moved.plates[0]
-        .sky_deg
-        .iter()
-        .zip(&base.plates[0].sky_deg)
-        .take(100)
-    {
-        let sep = sep_mas(*a, *b);
-        assert!(sep < 2.0, "offset pointing moved a star by {sep} mas");
-    }
+    assert_same_positions(&moved, &base, "offset pointing");
     // No pointing at all: the catalogue's centre (about 1' away) serves.
     let (rc, dc) = crate::catalog::centre_deg(&data.catalogue).expect("centre");
     assert!(
@@ -74,13 +66,18 @@ fn m67_frame1_a_turned_and_flipped_detector_gives_the_same_positions() {
         .expect("turned detector");
     assert_eq!(t.matched.matching.parity, Parity::Direct);
     assert!(t.matched.pairs.len() as f64 >= 0.98 * base.matched.pairs.len() as f64);
-    for (a, b) in t.plates[0]
+    assert_same_positions(&t, &base, "turned detector");
+}
+
+/// The first 100 stars of `got`'s first plate lie within 2 mas of `base`'s.
+fn assert_same_positions(got: &FrameSolution<'_>, base: &FrameSolution<'_>, what: &str) {
+    for (a, b) in got.plates[0]
         .sky_deg
         .iter()
         .zip(&base.plates[0].sky_deg)
         .take(100)
     {
         let sep = sep_mas(*a, *b);
-        assert!(sep < 2.0, "turned detector moved a star by {sep} mas");
+        assert!(sep < 2.0, "{what} moved a star by {sep} mas");
     }
 }
