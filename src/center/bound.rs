@@ -2,6 +2,7 @@
 //! (docs/method/bounds.md#cramer-rao-bound), so that every method's error can be read against the best possible one.
 
 use crate::lsq::linalg::spd_inverse;
+use crate::lsq::window::disc;
 use crate::psf::Epsf;
 
 /// Quantisation noise of an integer-valued pixel, 1/sqrt(12) ADU.
@@ -114,34 +115,18 @@ pub fn cramer_rao(
     let floor = noise.floor_adu2(sky_adu);
     let g = noise.gain_e_per_adu;
     let mut fisher = [[0.0; 4]; 4];
-    let r2 = radius_px * radius_px;
-    let (i0, i1) = (
-        (xc - radius_px).ceil() as i64,
-        (xc + radius_px).floor() as i64,
-    );
-    let (j0, j1) = (
-        (yc - radius_px).ceil() as i64,
-        (yc + radius_px).floor() as i64,
-    );
-    for j in j0..=j1 {
-        let dy = j as f64 - yc;
-        for i in i0..=i1 {
-            let dx = i as f64 - xc;
-            if dx * dx + dy * dy > r2 {
-                continue;
-            }
-            let (psi, gx, gy) = psf.value_grad(dx, dy);
-            let lambda = flux_adu * psi;
-            let v = lambda.max(0.0) / g + floor;
-            if v <= 0.0 {
-                continue;
-            }
-            // d lambda / d x_c = -f dpsi/ddx (psi is a function of i - x_c).
-            let d = [-flux_adu * gx, -flux_adu * gy, psi, 1.0];
-            for a in 0..4 {
-                for b in 0..4 {
-                    fisher[a][b] += d[a] * d[b] / v;
-                }
+    for (_, _, dx, dy) in disc(xc, yc, radius_px) {
+        let (psi, gx, gy) = psf.value_grad(dx, dy);
+        let lambda = flux_adu * psi;
+        let v = lambda.max(0.0) / g + floor;
+        if v <= 0.0 {
+            continue;
+        }
+        // d lambda / d x_c = -f dpsi/ddx (psi is a function of i - x_c).
+        let d = [-flux_adu * gx, -flux_adu * gy, psi, 1.0];
+        for a in 0..4 {
+            for b in 0..4 {
+                fisher[a][b] += d[a] * d[b] / v;
             }
         }
     }

@@ -38,42 +38,55 @@ pub fn gather(
 ) -> WindowInfo {
     out.clear();
     let mut info = WindowInfo::default();
-    let r2 = radius_px * radius_px;
     let (w, h) = (image.width as i64, image.height as i64);
-    let i0 = (xc - radius_px).ceil() as i64;
-    let i1 = (xc + radius_px).floor() as i64;
-    let j0 = (yc - radius_px).ceil() as i64;
-    let j1 = (yc + radius_px).floor() as i64;
-    for j in j0..=j1 {
-        let dy = j as f64 - yc;
-        for i in i0..=i1 {
-            let dx = i as f64 - xc;
-            if dx * dx + dy * dy > r2 {
-                continue;
-            }
-            if i < 0 || j < 0 || i >= w || j >= h {
-                info.leaves_frame = true;
-                continue;
-            }
-            let (iu, ju) = (i as usize, j as usize);
-            if image.is_masked(iu, ju) {
-                info.masked += 1;
-                continue;
-            }
-            let value = image.get(iu, ju);
-            let weight = match weighting {
-                Weighting::Unit | Weighting::Model => 1.0,
-                Weighting::Counts => 1.0 / value.max(1.0),
-            };
-            out.push(Pixel {
-                x: i as f64,
-                y: j as f64,
-                value,
-                weight,
-            });
+    for (i, j, _, _) in disc(xc, yc, radius_px) {
+        if i < 0 || j < 0 || i >= w || j >= h {
+            info.leaves_frame = true;
+            continue;
         }
+        let (iu, ju) = (i as usize, j as usize);
+        if image.is_masked(iu, ju) {
+            info.masked += 1;
+            continue;
+        }
+        let value = image.get(iu, ju);
+        let weight = match weighting {
+            Weighting::Unit | Weighting::Model => 1.0,
+            Weighting::Counts => 1.0 / value.max(1.0),
+        };
+        out.push(Pixel {
+            x: i as f64,
+            y: j as f64,
+            value,
+            weight,
+        });
     }
     info
+}
+
+/// The pixels (i, j) whose centres lie within `radius_px` of (xc, yc), row by row, each with its
+/// offset (dx, dy) from (xc, yc): the disc every fitting window and its bound sum over.
+pub fn disc(xc: f64, yc: f64, radius_px: f64) -> impl Iterator<Item = (i64, i64, f64, f64)> {
+    let r2 = radius_px * radius_px;
+    let (i0, i1) = (
+        (xc - radius_px).ceil() as i64,
+        (xc + radius_px).floor() as i64,
+    );
+    let (j0, j1) = (
+        (yc - radius_px).ceil() as i64,
+        (yc + radius_px).floor() as i64,
+    );
+    (j0..=j1).flat_map(move |j| {
+        let dy = j as f64 - yc;
+        (i0..=i1).filter_map(move |i| {
+            let dx = i as f64 - xc;
+            if dx * dx + dy * dy > r2 {
+                None
+            } else {
+                Some((i, j, dx, dy))
+            }
+        })
+    })
 }
 
 /// The set S changes when a pixel enters or leaves the disc; comparing the pixel lists is
