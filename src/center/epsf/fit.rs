@@ -117,54 +117,35 @@ fn variance(noise: &NoiseModel, model: f64, b: f64) -> f64 {
     (model - b).max(0.0) / noise.gain_e_per_adu + noise.floor_adu2(noise.sky_at(b))
 }
 
-struct FixedB<'a> {
+/// flux x ePSF + background over (x, y, flux) with the background held (N = 3), or over
+/// (x, y, flux, background) with it fitted (N = 4).
+struct EpsfModel<'a> {
     psf: &'a dyn Epsf,
-    b: f64,
+    /// The held background, and the start of a fitted one.
+    background: f64,
     weighting: Weighting,
     noise: NoiseModel,
 }
 
-impl Model<3> for FixedB<'_> {
+impl<const N: usize> Model<N> for EpsfModel<'_> {
     #[inline]
-    fn eval(&self, p: &[f64; 3], x: f64, y: f64, g: &mut [f64; 3]) -> f64 {
+    fn eval(&self, p: &[f64; N], x: f64, y: f64, g: &mut [f64; N]) -> f64 {
         let (v, gx, gy) = self.psf.value_grad(x - p[0], y - p[1]);
         g[0] = -p[2] * gx;
         g[1] = -p[2] * gy;
         g[2] = v;
-        p[2] * v + self.b
+        let b = if N == 4 {
+            g[3] = 1.0;
+            p[3]
+        } else {
+            self.background
+        };
+        p[2] * v + b
     }
     fn weight(&self, px: &Pixel, model: f64) -> f64 {
         match self.weighting {
-            Weighting::Model => 1.0 / variance(&self.noise, model, self.b).max(1e-12),
-            _ => px.weight,
-        }
-    }
-    fn model_weights(&self) -> bool {
-        self.weighting == Weighting::Model
-    }
-}
-
-struct FreeB<'a> {
-    psf: &'a dyn Epsf,
-    b0: f64,
-    weighting: Weighting,
-    noise: NoiseModel,
-}
-
-impl Model<4> for FreeB<'_> {
-    #[inline]
-    fn eval(&self, p: &[f64; 4], x: f64, y: f64, g: &mut [f64; 4]) -> f64 {
-        let (v, gx, gy) = self.psf.value_grad(x - p[0], y - p[1]);
-        g[0] = -p[2] * gx;
-        g[1] = -p[2] * gy;
-        g[2] = v;
-        g[3] = 1.0;
-        p[2] * v + p[3]
-    }
-    fn weight(&self, px: &Pixel, model: f64) -> f64 {
-        match self.weighting {
-            // The variance uses the starting background: the weight cannot see p[3].
-            Weighting::Model => 1.0 / variance(&self.noise, model, self.b0).max(1e-12),
+            // The variance uses the held or starting background: the weight cannot see p[3].
+            Weighting::Model => 1.0 / variance(&self.noise, model, self.background).max(1e-12),
             _ => px.weight,
         }
     }
@@ -222,15 +203,15 @@ pub fn fit_star(
     let mut windows = 0;
     let mut iterations = 0;
     let (mut cov, mut chi2r, mut converged);
+    let m = EpsfModel {
+        psf,
+        background,
+        weighting: params.weighting,
+        noise: params.noise,
+    };
     loop {
         windows += 1;
         if params.background_free {
-            let m = FreeB {
-                psf,
-                b0: background,
-                weighting: params.weighting,
-                noise: params.noise,
-            };
             let s = lsq::solve(&m, &pixels, p4, &params.lsq).map_err(lsq_err)?;
             p4 = s.params;
             cov = [s.error(0), s.error(1), s.error(2)];
@@ -238,12 +219,6 @@ pub fn fit_star(
             converged = s.converged;
             iterations += s.iterations;
         } else {
-            let m = FixedB {
-                psf,
-                b: background,
-                weighting: params.weighting,
-                noise: params.noise,
-            };
             let s = lsq::solve(&m, &pixels, [p4[0], p4[1], p4[2]], &params.lsq).map_err(lsq_err)?;
             p4 = [s.params[0], s.params[1], s.params[2], background];
             cov = [s.error(0), s.error(1), s.error(2)];
