@@ -364,15 +364,15 @@ pub fn center_one(
     let in_window: f64 = scratch
         .current
         .iter()
-        .map(|px| s.profile.value(px.x - s.xy[0], px.y - s.xy[1]))
+        .map(|px| s.shape.profile.value(px.x - s.xy[0], px.y - s.xy[1]))
         .sum::<f64>()
-        * s.total;
+        * s.shape.total;
     c.snr = predicted_snr(noise, in_window, s.npix, sky);
     c.crlb_px = cramer_rao(
-        &s.profile,
+        &s.shape.profile,
         s.xy[0],
         s.xy[1],
-        s.total,
+        s.shape.total,
         sky,
         noise,
         setup.radius,
@@ -445,20 +445,14 @@ fn fit_gaussian(
         let p = f.solution.params;
         let s = p[3].abs();
         c.sigma_px = Some(s);
-        Summary {
-            converged: f.solution.converged,
-            xy: [p[0], p[1]],
-            err: [f.solution.error(0), f.solution.error(1)],
+        let shape = Shape {
             total: 2.0 * std::f64::consts::PI * p[2] * s * s,
             baseline: p[4],
             amplitude: p[2],
             fwhm: FWHM_PER_SIGMA * s,
-            chi2_reduced: f.solution.reduced_chi2(),
-            iterations: f.iterations,
-            npix: f.npix,
-            info: f.info,
             profile: Profile::Gauss(SampledGaussian { sigma: s }),
-        }
+        };
+        Summary::new(f, shape)
     })
 }
 
@@ -485,23 +479,17 @@ fn fit_moffat(
         } else {
             f64::INFINITY
         };
-        Summary {
-            converged: f.solution.converged,
-            xy: [p[0], p[1]],
-            err: [f.solution.error(0), f.solution.error(1)],
+        let shape = Shape {
             total,
             baseline: p[5],
             amplitude: p[2],
             fwhm: moffat_fwhm(p[3], p[4]),
-            chi2_reduced: f.solution.reduced_chi2(),
-            iterations: f.iterations,
-            npix: f.npix,
-            info: f.info,
             profile: Profile::Moffat(SampledMoffat {
                 r0: p[3],
                 beta: p[4].max(1.0 + 1e-6),
             }),
-        }
+        };
+        Summary::new(f, shape)
     })
 }
 
@@ -528,10 +516,10 @@ fn record_fit(
     if (s.xy[0] - det.x).hypot(s.xy[1] - det.y) > params.max_shift_px {
         fail |= flags::FIT_MOVED;
     }
-    if not_positive(s.amplitude) || not_positive(s.total) {
+    if not_positive(s.shape.amplitude) || not_positive(s.shape.total) {
         fail |= flags::FIT_BAD_FLUX;
     }
-    let width_sigma = s.fwhm / FWHM_PER_SIGMA;
+    let width_sigma = s.shape.fwhm / FWHM_PER_SIGMA;
     if !(width_sigma >= params.sigma_range[0] * frame_sigma_px
         && width_sigma <= params.sigma_range[1] * frame_sigma_px)
     {
@@ -540,9 +528,9 @@ fn record_fit(
     c.iterations = s.iterations;
     c.npix = s.npix;
     c.chi2_reduced = s.chi2_reduced;
-    c.flux = s.total;
-    c.background = s.baseline;
-    c.fwhm_px = s.fwhm;
+    c.flux = s.shape.total;
+    c.background = s.shape.baseline;
+    c.fwhm_px = s.shape.fwhm;
     c.flags |= fail;
     fail == 0
 }
@@ -552,15 +540,37 @@ struct Summary {
     converged: bool,
     xy: [f64; 2],
     err: [f64; 2],
-    total: f64,
-    baseline: f64,
-    amplitude: f64,
-    fwhm: f64,
     chi2_reduced: f64,
     iterations: usize,
     npix: usize,
     info: WindowInfo,
+    shape: Shape,
+}
+
+/// What a model's fitted parameters say about the star; the rest of a `Summary` is the solver's
+/// and the same for every model.
+struct Shape {
+    total: f64,
+    baseline: f64,
+    amplitude: f64,
+    fwhm: f64,
     profile: Profile,
+}
+
+impl Summary {
+    fn new<const N: usize>(f: WindowFit<N>, shape: Shape) -> Self {
+        let p = f.solution.params;
+        Summary {
+            converged: f.solution.converged,
+            xy: [p[0], p[1]],
+            err: [f.solution.error(0), f.solution.error(1)],
+            chi2_reduced: f.solution.reduced_chi2(),
+            iterations: f.iterations,
+            npix: f.npix,
+            info: f.info,
+            shape,
+        }
+    }
 }
 
 /// The fitted profile as a unit-flux ePSF, for the in-aperture flux and the Cramer-Rao bound.
