@@ -77,12 +77,7 @@ pub fn write_night(config: &NightConfig, out_dir: &Path) -> Result<Summary, Erro
             Ok((path, f.truth))
         })
         .collect::<Result<_, Error>>()?;
-    let mut frames = Vec::with_capacity(results.len());
-    let mut rows = Vec::new();
-    for (p, r) in results {
-        frames.push(p);
-        rows.extend(r);
-    }
+    let (frames, rows) = output::paths_and_rows(results);
     let truth = out_dir.join("truth.csv");
     output::write_truth(&truth, &rows)?;
     let catalog = out_dir.join(CATALOG_FILE);

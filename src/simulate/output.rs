@@ -1,7 +1,7 @@
 //! What a simulation writes: FITS frames (through `crate::image`) and `truth.csv`.
 
 use std::io::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::Error;
 use crate::image::{Card, Image, write_image};
@@ -73,4 +73,15 @@ pub fn write_frame(path: &Path, image: &Image, cards: &[Card]) -> Result<(), Err
         path: path.to_path_buf(),
         source: e.into(),
     })
+}
+
+/// The frame paths in order and all their truth rows, from each frame's (path, rows).
+pub fn paths_and_rows(results: Vec<(PathBuf, Vec<TruthRow>)>) -> (Vec<PathBuf>, Vec<TruthRow>) {
+    let mut paths = Vec::with_capacity(results.len());
+    let mut rows = Vec::new();
+    for (p, r) in results {
+        paths.push(p);
+        rows.extend(r);
+    }
+    (paths, rows)
 }

@@ -185,13 +185,7 @@ impl PaperConfig {
                 Ok((path, truth_rows(&job.name, &stars)))
             })
             .collect::<Result<_, Error>>()?;
-        let mut paths = Vec::with_capacity(results.len());
-        let mut rows = Vec::new();
-        for (p, r) in results {
-            paths.push(p);
-            rows.extend(r);
-        }
-        Ok((paths, rows))
+        Ok(super::output::paths_and_rows(results))
     }
 
     fn cards(&self, job: &Job) -> Result<Vec<Card>, Error> {
