@@ -26,7 +26,8 @@ use crate::detect::Detection;
 use crate::flags;
 use crate::image::Image;
 use crate::lsq::models::{Gaussian, Moffat, VarianceModel, moffat_fwhm};
-use crate::lsq::{self, LsqError, Options, Scratch, Weighting, WindowInfo};
+use crate::lsq::{self, LsqError, Model, Options, Scratch, Weighting, WindowFit, WindowInfo};
+use crate::params_check::{positive, positive_finite, require};
 use crate::psf::{Epsf, FWHM_PER_SIGMA};
 use bound::{SampledGaussian, SampledMoffat};
 
@@ -86,6 +87,8 @@ pub enum Error {
     SimulatedHeader { key: &'static str, reason: String },
 }
 
+crate::params_check::refusal_is_invalid_param!(Error);
+
 /// Parameters of the `center` stage (docs/method/centering.md#solver).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -130,24 +133,19 @@ impl Default for Params {
 
 impl Params {
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |key, reason: &str| {
-            Err(Error::InvalidParam {
-                key,
-                reason: reason.to_string(),
-            })
-        };
-        if !(self.fit_radius_sigma > 0.0 && self.fit_radius_sigma.is_finite()) {
-            return bad("fit_radius_sigma", "must be positive");
-        }
-        if self.max_iter == 0 {
-            return bad("max_iter", "must be at least 1");
-        }
-        if not_positive(self.max_shift_px) {
-            return bad("max_shift_px", "must be positive");
-        }
-        if !(self.sigma_range[0] < self.sigma_range[1] && self.sigma_range[0] >= 0.0) {
-            return bad("sigma_range", "needs 0 <= low < high");
-        }
+        positive_finite(
+            "fit_radius_sigma",
+            self.fit_radius_sigma,
+            "must be positive",
+        )?;
+        require(self.max_iter > 0, "max_iter", "must be at least 1")?;
+        positive("max_shift_px", self.max_shift_px, "must be positive")?;
+        let [low, high] = self.sigma_range;
+        require(
+            low < high && low >= 0.0,
+            "sigma_range",
+            "needs 0 <= low < high",
+        )?;
         Ok(())
     }
 
@@ -276,12 +274,11 @@ pub fn run_analytic(
     params: &Params,
 ) -> Result<Vec<Center>, Error> {
     params.validate()?;
-    if !(frame_sigma_px > 0.0 && frame_sigma_px.is_finite()) {
-        return Err(Error::InvalidParam {
-            key: "frame_sigma_px",
-            reason: format!("must be positive, got {frame_sigma_px}"),
-        });
-    }
+    positive_finite(
+        "frame_sigma_px",
+        frame_sigma_px,
+        format!("must be positive, got {frame_sigma_px}"),
+    )?;
     for &m in &params.methods {
         match m {
             Method::Gauss | Method::Wgauss | Method::Moffat => {}
@@ -367,15 +364,15 @@ pub fn center_one(
     let in_window: f64 = scratch
         .current
         .iter()
-        .map(|px| s.profile.value(px.x - s.xy[0], px.y - s.xy[1]))
+        .map(|px| s.shape.profile.value(px.x - s.xy[0], px.y - s.xy[1]))
         .sum::<f64>()
-        * s.total;
+        * s.shape.total;
     c.snr = predicted_snr(noise, in_window, s.npix, sky);
     c.crlb_px = cramer_rao(
-        &s.profile,
+        &s.shape.profile,
         s.xy[0],
         s.xy[1],
-        s.total,
+        s.shape.total,
         sky,
         noise,
         setup.radius,
@@ -405,6 +402,24 @@ impl FitSetup<'_> {
     fn amp0(&self) -> f64 {
         self.det.peak.max(1.0)
     }
+
+    fn fit<const N: usize, M: Model<N>>(
+        &self,
+        model: &M,
+        p0: [f64; N],
+        scratch: &mut Scratch,
+    ) -> Result<WindowFit<N>, LsqError> {
+        lsq::fit_in_window(
+            model,
+            self.image,
+            p0,
+            self.radius,
+            self.weighting,
+            &self.opts,
+            self.max_rebuilds,
+            scratch,
+        )
+    }
 }
 
 /// Fits the sampled circular Gaussian plus baseline (docs/method/centering.md#gauss-and-wgauss)
@@ -426,34 +441,18 @@ fn fit_gaussian(
         setup.frame_sigma_px,
         det.background,
     ];
-    lsq::fit_in_window(
-        &model,
-        setup.image,
-        p0,
-        setup.radius,
-        setup.weighting,
-        &setup.opts,
-        setup.max_rebuilds,
-        scratch,
-    )
-    .map(|f| {
+    setup.fit(&model, p0, scratch).map(|f| {
         let p = f.solution.params;
         let s = p[3].abs();
         c.sigma_px = Some(s);
-        Summary {
-            converged: f.solution.converged,
-            xy: [p[0], p[1]],
-            err: [f.solution.error(0), f.solution.error(1)],
+        let shape = Shape {
             total: 2.0 * std::f64::consts::PI * p[2] * s * s,
             baseline: p[4],
             amplitude: p[2],
             fwhm: FWHM_PER_SIGMA * s,
-            chi2_reduced: f.solution.reduced_chi2(),
-            iterations: f.iterations,
-            npix: f.npix,
-            info: f.info,
             profile: Profile::Gauss(SampledGaussian { sigma: s }),
-        }
+        };
+        Summary::new(f, shape)
     })
 }
 
@@ -471,17 +470,7 @@ fn fit_moffat(
     let beta0 = 2.5;
     let r0 = FWHM_PER_SIGMA * setup.frame_sigma_px / moffat_fwhm(1.0, beta0);
     let p0 = [det.x, det.y, setup.amp0(), r0, beta0, det.background];
-    lsq::fit_in_window(
-        &model,
-        setup.image,
-        p0,
-        setup.radius,
-        setup.weighting,
-        &setup.opts,
-        setup.max_rebuilds,
-        scratch,
-    )
-    .map(|f| {
+    setup.fit(&model, p0, scratch).map(|f| {
         let p = f.solution.params;
         c.beta = Some(p[4]);
         // The total flux of a Moffat diverges for beta <= 1.
@@ -490,23 +479,17 @@ fn fit_moffat(
         } else {
             f64::INFINITY
         };
-        Summary {
-            converged: f.solution.converged,
-            xy: [p[0], p[1]],
-            err: [f.solution.error(0), f.solution.error(1)],
+        let shape = Shape {
             total,
             baseline: p[5],
             amplitude: p[2],
             fwhm: moffat_fwhm(p[3], p[4]),
-            chi2_reduced: f.solution.reduced_chi2(),
-            iterations: f.iterations,
-            npix: f.npix,
-            info: f.info,
             profile: Profile::Moffat(SampledMoffat {
                 r0: p[3],
                 beta: p[4].max(1.0 + 1e-6),
             }),
-        }
+        };
+        Summary::new(f, shape)
     })
 }
 
@@ -533,10 +516,10 @@ fn record_fit(
     if (s.xy[0] - det.x).hypot(s.xy[1] - det.y) > params.max_shift_px {
         fail |= flags::FIT_MOVED;
     }
-    if not_positive(s.amplitude) || not_positive(s.total) {
+    if not_positive(s.shape.amplitude) || not_positive(s.shape.total) {
         fail |= flags::FIT_BAD_FLUX;
     }
-    let width_sigma = s.fwhm / FWHM_PER_SIGMA;
+    let width_sigma = s.shape.fwhm / FWHM_PER_SIGMA;
     if !(width_sigma >= params.sigma_range[0] * frame_sigma_px
         && width_sigma <= params.sigma_range[1] * frame_sigma_px)
     {
@@ -545,9 +528,9 @@ fn record_fit(
     c.iterations = s.iterations;
     c.npix = s.npix;
     c.chi2_reduced = s.chi2_reduced;
-    c.flux = s.total;
-    c.background = s.baseline;
-    c.fwhm_px = s.fwhm;
+    c.flux = s.shape.total;
+    c.background = s.shape.baseline;
+    c.fwhm_px = s.shape.fwhm;
     c.flags |= fail;
     fail == 0
 }
@@ -557,15 +540,37 @@ struct Summary {
     converged: bool,
     xy: [f64; 2],
     err: [f64; 2],
-    total: f64,
-    baseline: f64,
-    amplitude: f64,
-    fwhm: f64,
     chi2_reduced: f64,
     iterations: usize,
     npix: usize,
     info: WindowInfo,
+    shape: Shape,
+}
+
+/// What a model's fitted parameters say about the star; the rest of a `Summary` is the solver's
+/// and the same for every model.
+struct Shape {
+    total: f64,
+    baseline: f64,
+    amplitude: f64,
+    fwhm: f64,
     profile: Profile,
+}
+
+impl Summary {
+    fn new<const N: usize>(f: WindowFit<N>, shape: Shape) -> Self {
+        let p = f.solution.params;
+        Summary {
+            converged: f.solution.converged,
+            xy: [p[0], p[1]],
+            err: [f.solution.error(0), f.solution.error(1)],
+            chi2_reduced: f.solution.reduced_chi2(),
+            iterations: f.iterations,
+            npix: f.npix,
+            info: f.info,
+            shape,
+        }
+    }
 }
 
 /// The fitted profile as a unit-flux ePSF, for the in-aperture flux and the Cramer-Rao bound.
