@@ -285,9 +285,6 @@ impl FrameMatch<'_> {
             let (a, d) = deproject(xi, eta, a0, d0);
             (a.to_degrees(), d.to_degrees())
         };
-        for (f, inp) in fitted.iter_mut().zip(&inputs) {
-            (f.ra_deg, f.dec_deg) = sky(inp.x, inp.y, inp.mag);
-        }
         // Each star with the magnitude the model was fitted on: with `gaia_g` that is its
         // match's G (an unmatched star has none, so no position when the term is on).
         let mut g_of_star = vec![f64::NAN; centers.len()];
@@ -314,7 +311,11 @@ impl FrameMatch<'_> {
                     (f64::NAN, f64::NAN)
                 }
             })
-            .collect();
+            .collect::<Vec<_>>();
+        // A fitted star is usable, so its position is the one just computed with the same magnitude.
+        for f in &mut fitted {
+            (f.ra_deg, f.dec_deg) = sky_deg[f.star];
+        }
         Ok(MethodPlate {
             solution,
             fitted,
