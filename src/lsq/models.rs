@@ -20,6 +20,15 @@ impl VarianceModel {
     }
 }
 
+/// A pixel's weight: from the model's variance when the fit weights by it, else the pixel's own
+/// (unit or 1/M) weight; both analytic models weight alike.
+fn weight_of(variance: Option<&VarianceModel>, pixel: &Pixel, model: f64) -> f64 {
+    match variance {
+        Some(v) => v.weight(model),
+        None => pixel.weight,
+    }
+}
+
 /// alpha * exp(-r^2 / (2 s^2)) + beta; parameters (x_c, y_c, alpha, s, beta).
 #[derive(Debug, Clone, Copy)]
 pub struct Gaussian {
@@ -43,10 +52,7 @@ impl Model<5> for Gaussian {
     }
 
     fn weight(&self, pixel: &Pixel, model: f64) -> f64 {
-        match &self.variance {
-            Some(v) => v.weight(model),
-            None => pixel.weight,
-        }
+        weight_of(self.variance.as_ref(), pixel, model)
     }
 
     fn model_weights(&self) -> bool {
@@ -90,10 +96,7 @@ impl Model<6> for Moffat {
     }
 
     fn weight(&self, pixel: &Pixel, model: f64) -> f64 {
-        match &self.variance {
-            Some(v) => v.weight(model),
-            None => pixel.weight,
-        }
+        weight_of(self.variance.as_ref(), pixel, model)
     }
 
     fn model_weights(&self) -> bool {
