@@ -75,10 +75,14 @@ pub fn run(
         };
         super::run_analytic(image, &det.detections, sigma, &noise, &one)
     };
-    let wants_epsf = params.methods.iter().any(|m| m.is_epsf());
-    let own_gauss = match wants_epsf && !params.methods.contains(&Method::Gauss) {
-        true => Some(analytic(Method::Gauss)?),
-        false => None,
+    // The ePSF methods need the Gaussian fit before them; when `gauss` is not asked, or is
+    // listed after an ePSF method, it is made here so that the method order changes nothing.
+    let first_epsf = params.methods.iter().position(|m| m.is_epsf());
+    let gauss_at = params.methods.iter().position(|&m| m == Method::Gauss);
+    let own_gauss = match (first_epsf, gauss_at) {
+        (Some(e), Some(g)) if g < e => None,
+        (Some(_), _) => Some(analytic(Method::Gauss)?),
+        (None, _) => None,
     };
     let mut out = FrameCenters {
         centers: Centers::default(),
@@ -224,5 +228,48 @@ fn to_center(
             f64::NAN
         },
         crlb_px: crlb,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect;
+    use crate::simulate::profile::PixelGaussian;
+    use crate::testkit::grid_frame;
+
+    /// The ePSF starts from the Gaussian fit whether `gauss` is listed before or after it.
+    #[test]
+    fn the_epsf_centres_do_not_depend_on_the_method_order() {
+        let sigma = 1.5;
+        let (img, _) = grid_frame(&PixelGaussian::new(sigma), 2e5, 5.0, 12, 30.0, 11, true);
+        let dparams = detect::Params {
+            fwhm_px: FWHM_PER_SIGMA * sigma,
+            ..Default::default()
+        };
+        let det = detect::run(&img, None, &dparams).expect("detect");
+        let noise = FrameNoise {
+            gain_e_per_adu: None,
+            read_noise_e: None,
+            truth: None,
+        };
+        let with = |methods: Vec<Method>| {
+            let p = Params {
+                methods,
+                ..Default::default()
+            };
+            run(&img, &det, &noise, &p).expect("center")
+        };
+        let before = with(vec![Method::Gauss, Method::Epsf]);
+        let after = with(vec![Method::Epsf, Method::Gauss]);
+        let (a, b) = (
+            before.centers.get(Method::Epsf).expect("epsf"),
+            after.centers.get(Method::Epsf).expect("epsf"),
+        );
+        assert!(a.iter().filter(|c| c.x.is_finite()).count() > 100);
+        for (p, q) in a.iter().zip(b) {
+            assert_eq!(p.x.to_bits(), q.x.to_bits(), "star {}", p.star);
+            assert_eq!(p.y.to_bits(), q.y.to_bits(), "star {}", p.star);
+        }
     }
 }
