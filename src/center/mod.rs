@@ -25,7 +25,7 @@ pub use truth::SimulatedTruth;
 use crate::detect::Detection;
 use crate::flags;
 use crate::image::Image;
-use crate::lsq::models::{Gaussian, Moffat, VarianceModel, moffat_fwhm};
+use crate::lsq::models::{Gaussian, Moffat, VarianceModel, moffat_fwhm_su, moffat_total_su};
 use crate::lsq::{self, LsqError, Model, Options, Scratch, Weighting, WindowFit, WindowInfo};
 use crate::params_check::{positive, positive_finite, require};
 use crate::psf::{Epsf, FWHM_PER_SIGMA};
@@ -456,8 +456,9 @@ fn fit_gaussian(
     })
 }
 
-/// Fits the circular Moffat with free beta plus baseline (docs/method/centering.md#moffat),
-/// started at beta 2.5 with r0 from the frame FWHM; records the fitted beta on `c`.
+/// Fits the circular Moffat with free beta plus baseline (docs/method/centering.md#moffat) in
+/// its (s, u = 1/beta) form, started at beta 2.5 with s giving the frame FWHM; records the
+/// fitted beta on `c` (infinite where the fit ends at the Gaussian limit u = 0).
 fn fit_moffat(
     setup: &FitSetup,
     c: &mut Center,
@@ -467,27 +468,29 @@ fn fit_moffat(
     let model = Moffat {
         variance: setup.variance,
     };
-    let beta0 = 2.5;
-    let r0 = FWHM_PER_SIGMA * setup.frame_sigma_px / moffat_fwhm(1.0, beta0);
-    let p0 = [det.x, det.y, setup.amp0(), r0, beta0, det.background];
+    let u0 = 1.0 / 2.5;
+    let s0 = setup.frame_sigma_px * moffat_fwhm_su(1.0, 0.0) / moffat_fwhm_su(1.0, u0);
+    let p0 = [det.x, det.y, setup.amp0(), s0, u0, det.background];
     setup.fit(&model, p0, scratch).map(|f| {
         let p = f.solution.params;
-        c.beta = Some(p[4]);
-        // The total flux of a Moffat diverges for beta <= 1.
-        let total = if p[4] > 1.0 {
-            std::f64::consts::PI * p[2] * p[3] * p[3] / (p[4] - 1.0)
+        let (s, u) = (p[3].abs(), p[4]);
+        c.beta = Some(1.0 / u);
+        // Below u = 1e-3 (beta > 1000) the profile differs from the Gaussian of sigma s by less
+        // than 1e-3 q^2 / 2 relative, and its r0 = s sqrt(2 beta) runs away.
+        let profile = if u < 1e-3 {
+            Profile::Gauss(SampledGaussian { sigma: s })
         } else {
-            f64::INFINITY
+            Profile::Moffat(SampledMoffat {
+                r0: s * (2.0 / u).sqrt(),
+                beta: (1.0 / u).max(1.0 + 1e-6),
+            })
         };
         let shape = Shape {
-            total,
+            total: moffat_total_su(p[2], s, u),
             baseline: p[5],
             amplitude: p[2],
-            fwhm: moffat_fwhm(p[3], p[4]),
-            profile: Profile::Moffat(SampledMoffat {
-                r0: p[3],
-                beta: p[4].max(1.0 + 1e-6),
-            }),
+            fwhm: moffat_fwhm_su(s, u),
+            profile,
         };
         Summary::new(f, shape)
     })

@@ -127,3 +127,63 @@ fn twomass_tiles_agree_through_their_wcs() {
         "scatter below the formal errors: {rms} vs {formal}"
     );
 }
+
+/// Per method, (fitted, eligible) over the unflagged detections with S/N > 20 of one tile, with
+/// the default parameters.
+fn tile_fit_counts(path: &std::path::Path, methods: &[Method]) -> Vec<(Method, usize, usize)> {
+    let (img, _) = read_image(path, None).expect("tile reads");
+    let det = detect::run(&img, None, &detect::Params::default()).expect("detect");
+    let params = Params {
+        methods: methods.to_vec(),
+        ..Default::default()
+    };
+    let out = run(&img, &det, &FrameNoise::default(), &params).expect("center");
+    let eligible: Vec<usize> = det
+        .detections
+        .iter()
+        .filter(|d| d.flags == 0 && d.snr > 20.0)
+        .map(|d| d.id)
+        .collect();
+    methods
+        .iter()
+        .map(|&m| {
+            let cs = out.centers.get(m).expect("method ran");
+            let fitted = eligible
+                .iter()
+                .filter(|&&i| cs[i].flags & crate::flags::FIT_FAILED == 0)
+                .count();
+            (m, fitted, eligible.len())
+        })
+        .collect()
+}
+
+/// Issue 10's acceptance: with the default solver settings every method fits >= 90 % of the
+/// unflagged stars with S/N > 20 on each 2MASS tile. Before the Moffat's (s, u = 1/beta) form
+/// and the bounded, Nielsen-damped solver (docs/method/centering.md#solver) moffat fitted 56 of
+/// the 1454 on the first tile, its beta creeping towards the old bound 50 for hundreds of
+/// iterations; measured now: gauss, wgauss 97-98 %, moffat 94-97 %, epsf >= 99.8 % per tile.
+#[test]
+fn every_method_fits_the_bright_stars_of_the_twomass_tiles() {
+    let dir = shared_real().join("2mass_m17_ks_tiles_astropy_data");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("tile folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().ends_with(".fits.gz"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 8);
+    let methods = [Method::Gauss, Method::Wgauss, Method::Moffat, Method::Epsf];
+    for f in &files {
+        let name = f.file_name().map(|n| n.to_string_lossy().into_owned());
+        for (m, fitted, n) in tile_fit_counts(f, &methods) {
+            let frac = fitted as f64 / n as f64;
+            eprintln!(
+                "{name:?} {}: {fitted} of {n} ({:.1} %)",
+                m.name(),
+                100.0 * frac
+            );
+            assert!(n > 1000, "{name:?}: only {n} eligible stars");
+            assert!(frac >= 0.90, "{name:?} {}: {fitted} of {n}", m.name());
+        }
+    }
+}

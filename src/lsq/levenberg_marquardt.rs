@@ -38,6 +38,14 @@ pub trait Model<const N: usize> {
     fn admissible(&self, _p: &[f64; N]) -> bool {
         true
     }
+
+    /// Closed bounds [low, high] per parameter. Unlike `admissible`, which only refuses a trial,
+    /// a bound holds a parameter whose optimum lies beyond it there while the others keep
+    /// converging (docs/method/centering.md#solver): a refused step near a bound makes the
+    /// solver creep towards it one damped step at a time.
+    fn bounds(&self) -> [(f64, f64); N] {
+        [(f64::NEG_INFINITY, f64::INFINITY); N]
+    }
 }
 
 /// Stopping rule (docs/method/centering.md#solver).
@@ -146,6 +154,94 @@ fn accumulate<const N: usize, M: Model<N>>(
 /// larger windows fall back to the heap.
 const STACK_WEIGHTS: usize = 2048;
 
+/// A damped step that respects the bounds, with the chi2 decrease the linearised model predicts.
+struct Step<const N: usize> {
+    trial: [f64; N],
+    /// trial - p.
+    delta: [f64; N],
+    /// 2 delta.g - delta.A.delta: the decrease of chi2 if the model were linear.
+    predicted: f64,
+}
+
+/// Solves (A + lambda diag A) d = g with the parameters on a bound held there
+/// (docs/method/centering.md#solver): a parameter on a bound is held when the step would take it
+/// out of the box, and the step is solved again without it; a free parameter that the step would
+/// carry across its bound shortens the whole step so that it lands on the bound, where the next
+/// iteration holds it. Clamping each parameter alone instead would leave the others with a step
+/// computed for a move the bound refuses, which is refused in turn, and the fit creeps.
+fn bounded_step<const N: usize>(
+    cur: &Normal<N>,
+    p: &[f64; N],
+    bounds: &[(f64, f64); N],
+    lambda: f64,
+) -> Option<Step<N>> {
+    let mut held = [false; N];
+    let d = loop {
+        let mut damped = cur.a;
+        let mut rhs = cur.g;
+        for k in 0..N {
+            damped[k][k] += lambda * cur.a[k][k].max(1e-300);
+        }
+        for k in (0..N).filter(|&k| held[k]) {
+            for l in 0..N {
+                damped[k][l] = 0.0;
+                damped[l][k] = 0.0;
+            }
+            damped[k][k] = 1.0;
+            rhs[k] = 0.0;
+        }
+        let d = cholesky_solve(&damped, &rhs)?;
+        let mut again = false;
+        for (k, &(lo, hi)) in bounds.iter().enumerate() {
+            if !held[k] && ((p[k] <= lo && d[k] < 0.0) || (p[k] >= hi && d[k] > 0.0)) {
+                held[k] = true;
+                again = true;
+            }
+        }
+        if !again {
+            break d;
+        }
+    };
+    let mut alpha = 1.0;
+    let mut lands = None;
+    for (k, &(lo, hi)) in bounds.iter().enumerate() {
+        let end = p[k] + d[k];
+        let limit = if end < lo {
+            lo
+        } else if end > hi {
+            hi
+        } else {
+            continue;
+        };
+        let a = (limit - p[k]) / d[k];
+        if a < alpha {
+            alpha = a;
+            lands = Some((k, limit));
+        }
+    }
+    let mut trial = *p;
+    for k in 0..N {
+        trial[k] = (p[k] + alpha * d[k]).clamp(bounds[k].0, bounds[k].1);
+    }
+    if let Some((k, limit)) = lands {
+        trial[k] = limit;
+    }
+    let mut delta = [0.0; N];
+    for k in 0..N {
+        delta[k] = trial[k] - p[k];
+    }
+    let mut predicted = 0.0;
+    for k in 0..N {
+        let ad: f64 = (0..N).map(|l| cur.a[k][l] * delta[l]).sum();
+        predicted += delta[k] * (2.0 * cur.g[k] - ad);
+    }
+    Some(Step {
+        trial,
+        delta,
+        predicted,
+    })
+}
+
 /// Fits `model` to `pixels` starting from `p0`.
 pub fn solve<const N: usize, M: Model<N>>(
     model: &M,
@@ -178,29 +274,30 @@ pub fn solve<const N: usize, M: Model<N>>(
         }
     };
 
+    let bounds = model.bounds();
     let mut p = p0;
+    for (v, &(lo, hi)) in p.iter_mut().zip(&bounds) {
+        *v = v.clamp(lo, hi);
+    }
     refresh(&p, weights);
     let mut cur = accumulate(model, pixels, &p, weights, true).ok_or(LsqError::NonFinite)?;
     let mut lambda = 1e-3;
+    // Nielsen's (1999) damping update: lambda follows the gain ratio of an accepted step, and a
+    // refused step raises it by a factor that doubles while steps keep failing. The former
+    // divide-by-10 / times-10 rule alternated between an overshooting and a crawling step.
+    let mut nu = 2.0;
     let mut converged = false;
     let mut iterations = 0;
     while iterations < opts.max_iter {
         iterations += 1;
-        let mut damped = cur.a;
-        for k in 0..N {
-            damped[k][k] += lambda * cur.a[k][k].max(1e-300);
-        }
-        let Some(d) = cholesky_solve(&damped, &cur.g) else {
-            lambda *= 10.0;
+        let Some(step) = bounded_step(&cur, &p, &bounds, lambda) else {
+            (lambda, nu) = (lambda * nu, nu * 2.0);
             if lambda > 1e12 {
                 break;
             }
             continue;
         };
-        let mut trial = p;
-        for k in 0..N {
-            trial[k] += d[k];
-        }
+        let trial = step.trial;
         let trial_chi2 = if model.admissible(&trial) {
             accumulate(model, pixels, &trial, weights, false).map(|n| n.chi2)
         } else {
@@ -209,12 +306,19 @@ pub fn solve<const N: usize, M: Model<N>>(
         match trial_chi2 {
             Some(c) if c <= cur.chi2 => {
                 let rel = (cur.chi2 - c) / cur.chi2.max(f64::MIN_POSITIVE);
+                let gain = if step.predicted > 0.0 {
+                    (cur.chi2 - c) / step.predicted
+                } else {
+                    1.0
+                };
+                lambda = (lambda * (1.0f64 / 3.0).max(1.0 - (2.0 * gain - 1.0).powi(3))).max(1e-12);
+                nu = 2.0;
                 p = trial;
-                lambda = (lambda / 10.0).max(1e-12);
                 if model.model_weights() {
                     refresh(&p, weights);
                 }
                 cur = accumulate(model, pixels, &p, weights, true).ok_or(LsqError::NonFinite)?;
+                let d = step.delta;
                 let small_step = d[0].abs() < opts.tol_position_px
                     && (N < 2 || d[1].abs() < opts.tol_position_px);
                 if small_step && rel < opts.tol_chi2_rel.max(1e-15) {
@@ -227,7 +331,7 @@ pub fn solve<const N: usize, M: Model<N>>(
                 }
             }
             _ => {
-                lambda *= 10.0;
+                (lambda, nu) = (lambda * nu, nu * 2.0);
                 // No downhill step exists at machine precision: this is the minimum.
                 if lambda > 1e12 {
                     converged = true;
