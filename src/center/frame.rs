@@ -42,6 +42,10 @@ pub struct MethodReport {
     pub failed: usize,
     /// The ePSF builder's warnings (`epsf` only).
     pub warnings: Vec<String>,
+    /// Why the method could not run on this frame (no ePSF could be built, no generating
+    /// profile): it has no centres in [`FrameCenters::centers`], and the other methods are
+    /// unaffected (docs/method/centering.md#failure-rules).
+    pub unavailable: Option<Error>,
 }
 
 /// What [`run`] measured.
@@ -55,7 +59,10 @@ pub struct FrameCenters {
 
 /// Centres every detection by every method of `params`, in method order. The ePSF methods start
 /// from the Gaussian fit, or the detection where it failed (docs/method); the Gaussian fit is
-/// made for them when `gauss` is not asked.
+/// made for them when `gauss` is not asked. A method that cannot run on this frame (too few
+/// sampling stars for an ePSF, no generating profile for `true_epsf`) fails alone: its report
+/// says why and it has no centres, the other methods' centres are kept
+/// (docs/method/centering.md#failure-rules). Errors are bad parameters only.
 pub fn run(
     image: &Image,
     det: &DetectOutput,
@@ -91,8 +98,8 @@ pub fn run(
     };
     for &m in &params.methods {
         let mut warnings = Vec::new();
-        let centers = match m {
-            Method::Gauss | Method::Wgauss | Method::Moffat => analytic(m)?,
+        let measured: Result<Vec<Center>, Error> = match m {
+            Method::Gauss | Method::Wgauss | Method::Moffat => Ok(analytic(m)?),
             Method::Epsf | Method::TrueEpsf => {
                 let g: &[Center] = match &own_gauss {
                     Some(own) => own,
@@ -100,8 +107,9 @@ pub fn run(
                 };
                 let candidates = candidates(det, g);
                 let ep = &params.epsf;
-                let (fits, psf): (Vec<EpsfFit>, Arc<dyn PsfField>) = if m == Method::Epsf {
-                    let (fits, field) = epsf::run_frame(
+                let fitted: Result<(Vec<EpsfFit>, Arc<dyn PsfField>), Error> = if m == Method::Epsf
+                {
+                    match epsf::run_frame(
                         image,
                         &candidates,
                         fwhm,
@@ -109,58 +117,80 @@ pub fn run(
                         det.background.sigma_bg,
                         &noise,
                         ep,
-                    )?;
-                    warnings = field.warnings();
-                    let field = Arc::new(field);
-                    out.epsf = Some(field.clone());
-                    (fits, field as Arc<dyn PsfField>)
-                } else {
-                    let profile = truth
-                        .and_then(|t| t.profile.clone())
-                        .ok_or(Error::NoTrueProfile)?;
-                    let fp = ep.fit_params(sigma, &noise);
-                    let stars: Vec<epsf::FitStar> = candidates
-                        .iter()
-                        .map(|c| epsf::FitStar {
-                            x: c.x,
-                            y: c.y,
-                            background: c.background,
-                        })
-                        .collect();
-                    let mut fits = epsf::fit_all(image, &stars, profile.as_ref(), &fp);
-                    for (f, c) in fits.iter_mut().zip(&candidates) {
-                        f.flags |= c.flags;
+                    ) {
+                        Ok((fits, field)) => {
+                            warnings = field.warnings();
+                            let field = Arc::new(field);
+                            out.epsf = Some(field.clone());
+                            Ok((fits, field as Arc<dyn PsfField>))
+                        }
+                        // The frame's stars cannot carry an ePSF: this method fails alone.
+                        Err(e @ epsf::Error::Build(_)) => Err(Error::Epsf(e)),
+                        Err(e) => return Err(e.into()),
                     }
-                    (fits, profile)
+                } else {
+                    match truth.and_then(|t| t.profile.clone()) {
+                        Some(profile) => {
+                            let fp = ep.fit_params(sigma, &noise);
+                            let stars: Vec<epsf::FitStar> = candidates
+                                .iter()
+                                .map(|c| epsf::FitStar {
+                                    x: c.x,
+                                    y: c.y,
+                                    background: c.background,
+                                })
+                                .collect();
+                            let mut fits = epsf::fit_all(image, &stars, profile.as_ref(), &fp);
+                            for (f, c) in fits.iter_mut().zip(&candidates) {
+                                f.flags |= c.flags;
+                            }
+                            Ok((fits, profile))
+                        }
+                        None => Err(Error::NoTrueProfile),
+                    }
                 };
                 let rf = ep.fit_radius_sigma * sigma;
-                fits.iter()
-                    .zip(&det.detections)
-                    .map(|(f, d)| {
-                        to_center(
-                            f,
-                            d.id,
-                            fwhm,
-                            rf,
-                            &noise,
-                            psf.as_ref(),
-                            params.crlb_background,
-                        )
-                    })
-                    .collect()
+                fitted.map(|(fits, psf)| {
+                    fits.iter()
+                        .zip(&det.detections)
+                        .map(|(f, d)| {
+                            to_center(
+                                f,
+                                d.id,
+                                fwhm,
+                                rf,
+                                &noise,
+                                psf.as_ref(),
+                                params.crlb_background,
+                            )
+                        })
+                        .collect()
+                })
             }
         };
-        let failed = centers
-            .iter()
-            .filter(|c| c.flags & flags::FIT_FAILED != 0)
-            .count();
-        out.reports.push(MethodReport {
-            method: m,
-            fitted: centers.len() - failed,
-            failed,
-            warnings,
-        });
-        out.centers.insert(m, centers);
+        match measured {
+            Ok(centers) => {
+                let failed = centers
+                    .iter()
+                    .filter(|c| c.flags & flags::FIT_FAILED != 0)
+                    .count();
+                out.reports.push(MethodReport {
+                    method: m,
+                    fitted: centers.len() - failed,
+                    failed,
+                    warnings,
+                    unavailable: None,
+                });
+                out.centers.insert(m, centers);
+            }
+            Err(e) => out.reports.push(MethodReport {
+                method: m,
+                fitted: 0,
+                failed: 0,
+                warnings,
+                unavailable: Some(e),
+            }),
+        }
     }
     Ok(out)
 }
@@ -237,6 +267,56 @@ mod tests {
     use crate::detect;
     use crate::simulate::profile::PixelGaussian;
     use crate::testkit::grid_frame;
+
+    /// Four stars cannot carry an ePSF (`min_stars` = 5) and the frame is not simulated: epsf and
+    /// true_epsf fail alone with their reasons, gauss keeps its centres, within 0.05 px of the
+    /// truth (S/N ~ 400 stars: formal errors ~ 0.005 px).
+    #[test]
+    fn a_method_that_cannot_run_fails_alone() {
+        let sigma = 1.5;
+        let (img, truth) = grid_frame(&PixelGaussian::new(sigma), 2e5, 5.0, 2, 30.0, 7, true);
+        let dparams = detect::Params {
+            fwhm_px: FWHM_PER_SIGMA * sigma,
+            ..Default::default()
+        };
+        let det = detect::run(&img, None, &dparams).expect("detect");
+        assert_eq!(det.detections.len(), 4);
+        let p = Params {
+            methods: vec![Method::Gauss, Method::Epsf, Method::TrueEpsf],
+            ..Default::default()
+        };
+        let out = run(&img, &det, &FrameNoise::default(), &p)
+            .expect("a frame too poor for an ePSF still runs");
+        let unavailable: Vec<(Method, String)> = out
+            .reports
+            .iter()
+            .filter_map(|r| r.unavailable.as_ref().map(|e| (r.method, e.to_string())))
+            .collect();
+        assert_eq!(unavailable.len(), 2, "{unavailable:?}");
+        assert_eq!(unavailable[0].0, Method::Epsf);
+        assert!(
+            unavailable[0].1.contains("4 sampling stars survive"),
+            "{}",
+            unavailable[0].1
+        );
+        assert_eq!(unavailable[1].0, Method::TrueEpsf);
+        assert!(matches!(
+            out.reports[2].unavailable,
+            Some(Error::NoTrueProfile)
+        ));
+        assert!(out.centers.get(Method::Epsf).is_none());
+        assert!(out.centers.get(Method::TrueEpsf).is_none());
+        assert!(out.epsf.is_none());
+        let g = out.centers.get(Method::Gauss).expect("gauss kept");
+        assert_eq!(out.reports[0].fitted, 4);
+        for c in g {
+            let d = truth
+                .iter()
+                .map(|t| (c.x - t.0).hypot(c.y - t.1))
+                .fold(f64::INFINITY, f64::min);
+            assert!(d < 0.05, "star {}: {d} px from the truth", c.star);
+        }
+    }
 
     /// The ePSF starts from the Gaussian fit whether `gauss` is listed before or after it.
     #[test]

@@ -83,6 +83,8 @@ pub enum Error {
     Epsf(#[from] epsf::Error),
     #[error("true_epsf needs a simulated frame (SIMPSF header keyword)")]
     NoTrueProfile,
+    #[error("no method measured a single centre of the {detections} detections ({methods})")]
+    NothingMeasured { detections: usize, methods: String },
     #[error("{key}: {reason}")]
     SimulatedHeader { key: &'static str, reason: String },
 }

@@ -5,11 +5,11 @@
 use std::path::Path;
 
 use super::context::FrameContext;
-use super::error::StageError;
+use super::error::{StageError, one_line};
 use super::frames::FrameInput;
 use super::log::FrameLog;
 use super::plan::Plan;
-use super::rows::{AstrometryRow, CenterRow, PlateRow, fits};
+use super::rows::{AstrometryRow, CenterRow, PlateRow, RADEC_PLATE, RADEC_WCS, fits};
 use super::{PipelineError, products};
 use crate::astrometry::{self, FrameInfo, FrameMatch, MethodPlate, Stars};
 use crate::center::{self, Center, SimulatedTruth};
@@ -26,6 +26,24 @@ pub struct FrameResult {
     pub astrometry: Vec<AstrometryRow>,
     pub plates: Vec<PlateRow>,
     pub epoch_jyear: Option<f64>,
+    /// What failed alone on this frame ("stage: reason"), each also a warning in its log: a
+    /// method that could not run, a match or a method's plate that failed. The frame's other
+    /// products are kept (docs/products.md#when-a-method-fails).
+    pub failed_alone: Vec<String>,
+}
+
+/// Logs and records a stage or method that failed alone on the frame.
+fn failed_alone(
+    stage: &str,
+    what: &str,
+    e: &(dyn std::error::Error + 'static),
+    kept: &str,
+    log: &mut FrameLog,
+    result: &mut FrameResult,
+) {
+    let why = one_line(e);
+    log.warn(stage, format!("{what}{why}; {kept}"));
+    result.failed_alone.push(format!("{stage}: {what}{why}"));
 }
 
 fn fail(frame: &FrameInput, stage: &str, source: impl Into<StageError>) -> PipelineError {
@@ -98,15 +116,39 @@ pub fn process(
         for w in &r.warnings {
             log.warn("center", format!("epsf: {w}"));
         }
-        log.info(
-            "center",
-            format!(
-                "{}: {} fitted, {} failed",
-                r.method.name(),
-                r.fitted,
-                r.failed
+        let name = r.method.name();
+        match &r.unavailable {
+            Some(e) => {
+                let what = format!("method {name} cannot run on this frame: ");
+                let kept = "the other methods' centres are kept";
+                failed_alone("center", &what, e, kept, log, &mut result);
+            }
+            None => log.info(
+                "center",
+                format!("{name}: {} fitted, {} failed", r.fitted, r.failed),
             ),
-        );
+        }
+    }
+    // The frame fails only when no method gave a single centre (docs/products.md).
+    let any_centre = measured
+        .centers
+        .iter()
+        .any(|(_, cs)| cs.iter().any(|c| c.flags & flags::FIT_FAILED == 0));
+    if !any_centre {
+        let methods = measured
+            .reports
+            .iter()
+            .map(|r| match &r.unavailable {
+                Some(e) => format!("{}: {}", r.method.name(), one_line(e)),
+                None => format!("{}: 0 of {} fitted", r.method.name(), r.failed),
+            })
+            .collect::<Vec<_>>()
+            .join("; ");
+        let e = center::Error::NothingMeasured {
+            detections: det.detections.len(),
+            methods,
+        };
+        return Err(fail(frame, "center", e));
     }
     if let Some(field) = &measured.epsf {
         let dir = plan.parts_dir.join(&frame.name);
@@ -204,23 +246,36 @@ fn solve(
             detected: stars.detected,
             reference,
         };
-        let matched = astrometry::match_frame(info, &input, &catalog.stars, mp)
-            .map_err(|e| fail(frame, e.stage(), e))?;
-        log_match(&matched, log);
-        if let Some(pp) = plan.plate {
-            for (k, &(label, centers)) in stars.methods.iter().enumerate() {
-                let p = matched.plate(centers, pp).map_err(|source| {
-                    let method = label.to_string();
-                    fail(frame, "plate", StageError::MethodPlate { method, source })
-                })?;
-                log_plate(label, &p.solution, log);
-                result
-                    .plates
-                    .push(plate_row(frame, label, &p, &matched, info, pp));
-                let rows = astrometry_rows(frame, label, centers, &p, &matched);
-                write_plate_products(plan, frame, label, &p, &matched, info, centers)?;
-                result.astrometry.extend(rows);
-                plates[k] = Some(p);
+        // A match or a plate that fails leaves the centres without plate RA/Dec (the header
+        // WCS gives them where the frame has one), not the frame without products.
+        let kept = match info.wcs {
+            Some(_) => "the centres are kept, RA/Dec from the header WCS",
+            None => "the centres are kept without RA/Dec (no header WCS)",
+        };
+        match astrometry::match_frame(info, &input, &catalog.stars, mp) {
+            Err(e) => failed_alone(e.stage(), "", &e, kept, log, result),
+            Ok(matched) => {
+                log_match(&matched, log);
+                if let Some(pp) = plan.plate {
+                    for (k, &(label, centers)) in stars.methods.iter().enumerate() {
+                        let p = match matched.plate(centers, pp) {
+                            Ok(p) => p,
+                            Err(e) => {
+                                let what = format!("{label}: ");
+                                failed_alone("plate", &what, &e, kept, log, result);
+                                continue;
+                            }
+                        };
+                        log_plate(label, &p.solution, log);
+                        result
+                            .plates
+                            .push(plate_row(frame, label, &p, &matched, info, pp));
+                        let rows = astrometry_rows(frame, label, centers, &p, &matched);
+                        write_plate_products(plan, frame, label, &p, &matched, info, centers)?;
+                        result.astrometry.extend(rows);
+                        plates[k] = Some(p);
+                    }
+                }
             }
         }
     }
@@ -229,13 +284,28 @@ fn solve(
             .centers
             .extend(centers.iter().enumerate().map(|(i, c)| {
                 let mut row = CenterRow::new(&frame.name, label, c);
-                if let Some(p) = plate {
-                    (row.ra, row.dec) = p.sky_deg[i];
-                }
+                sky_position(&mut row, c, plate.as_ref().map(|p| p.sky_deg[i]), info);
                 row
             }));
     }
     Ok(())
+}
+
+/// A centre's (ra, dec) and where it comes from: the method's plate, else the frame's header
+/// WCS (0-based pixels, as `Center` holds them), else none (docs/products.md).
+fn sky_position(row: &mut CenterRow, c: &Center, plate: Option<(f64, f64)>, info: &FrameInfo) {
+    if !(c.x.is_finite() && c.y.is_finite()) {
+        return;
+    }
+    let (sky, source) = match (plate, info.wcs) {
+        (Some(p), _) => (p, RADEC_PLATE),
+        (None, Some(w)) => (w.pixel_to_world(c.x, c.y), RADEC_WCS),
+        (None, None) => return,
+    };
+    if sky.0.is_finite() && sky.1.is_finite() {
+        (row.ra, row.dec) = sky;
+        row.radec_source = source.to_string();
+    }
 }
 
 fn log_match(m: &FrameMatch, log: &mut FrameLog) {
@@ -411,4 +481,98 @@ fn write_plate_products(
         .map_err(|e| fail(frame, "plate", e))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::pipeline::{PipelineFile, runner, validate};
+    use crate::psf::FWHM_PER_SIGMA;
+    use crate::simulate::profile::PixelGaussian;
+    use crate::testkit::grid_frame;
+
+    /// A frame of 4 stars (too few for an ePSF, `min_stars` = 5) and a catalogue of another part
+    /// of the sky: epsf and the match fail alone, with their reasons in run.log, and gauss's
+    /// centres are written, within 0.05 px of the truth, without RA/Dec (the frame has no WCS).
+    #[test]
+    fn a_failed_epsf_and_a_failed_match_keep_the_gauss_centres() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let sigma = 1.5;
+        let (img, truth) = grid_frame(&PixelGaussian::new(sigma), 2e5, 5.0, 2, 30.0, 7, true);
+        crate::image::write_image(&dir.path().join("f.fits"), &img, &[]).expect("frame");
+        let mut cat =
+            String::from("source_id,ref_epoch,ra,dec,pmra,pmdec,parallax,phot_g_mean_mag\n");
+        for k in 0..30 {
+            let (ra, dec) = (200.0 + 0.01 * (k % 6) as f64, -40.0 + 0.01 * (k / 6) as f64);
+            cat.push_str(&format!(
+                "{k},2016.0,{ra},{dec},0,0,0,{}\n",
+                12.0 + 0.1 * k as f64
+            ));
+        }
+        std::fs::write(dir.path().join("cat.csv"), cat).expect("catalogue");
+        let text = format!(
+            r#"
+[run]
+name = "alone"
+[input]
+frames = ["f.fits"]
+catalog = "cat.csv"
+epoch = "2020-01-01T00:00:00"
+[instrument]
+scale_arcsec_per_px = 0.5
+ra_deg = 10.0
+dec_deg = 20.0
+[[stage]]
+stage = "detect"
+fwhm_px = {}
+[[stage]]
+stage = "center"
+methods = ["gauss", "epsf"]
+[[stage]]
+stage = "match"
+[[stage]]
+stage = "plate"
+order = 1
+"#,
+            FWHM_PER_SIGMA * sigma
+        );
+        let toml = dir.path().join("p.toml");
+        std::fs::write(&toml, &text).expect("pipeline file");
+        let file = PipelineFile::parse(&text, &toml).expect("parses");
+        validate::validate(&file).expect("valid");
+        let out = dir.path().join("out");
+        runner::run(&file, &out, Some(1)).expect("the frame is reduced");
+        let log = std::fs::read_to_string(out.join("run.log")).expect("run.log");
+        assert!(
+            log.contains("center: warning: method epsf cannot run on this frame")
+                && log.contains("4 sampling stars survive"),
+            "{log}"
+        );
+        assert!(log.contains("match: warning: "), "{log}");
+        assert!(
+            log.contains("done: 1 frames reduced (1 without a method or stage that failed alone"),
+            "{log}"
+        );
+        assert!(!out.join("plates.csv").exists());
+        let mut r = csv::Reader::from_path(out.join("centers.csv")).expect("centers.csv");
+        let h = r.headers().expect("header").clone();
+        let col = |k: &str| h.iter().position(|c| c == k).expect(k);
+        let (m, x, y, src) = (col("method"), col("x"), col("y"), col("radec_source"));
+        let rows: Vec<csv::StringRecord> = r.records().map(|x| x.expect("row")).collect();
+        assert_eq!(rows.len(), 4, "gauss rows only");
+        for row in &rows {
+            assert_eq!(&row[m], "gauss");
+            assert_eq!(&row[src], "none");
+            // FITS 1-based in the file.
+            let (cx, cy) = (
+                row[x].parse::<f64>().expect("x") - 1.0,
+                row[y].parse::<f64>().expect("y") - 1.0,
+            );
+            let d = truth
+                .iter()
+                .map(|t| (cx - t.0).hypot(cy - t.1))
+                .fold(f64::INFINITY, f64::min);
+            assert!(d < 0.05, "{d} px from the truth");
+        }
+        assert!(out.join("frames/f.fits/centers.csv").exists());
+    }
 }

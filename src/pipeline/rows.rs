@@ -10,6 +10,11 @@ pub fn fits(v: f64) -> f64 {
     v + 1.0
 }
 
+/// `radec_source` values: the method's plate, the frame's header WCS, neither.
+pub const RADEC_PLATE: &str = "plate";
+pub const RADEC_WCS: &str = "wcs";
+pub const RADEC_NONE: &str = "none";
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CenterRow {
     pub frame: String,
@@ -26,9 +31,12 @@ pub struct CenterRow {
     pub chi2_reduced: f64,
     pub snr: f64,
     pub crlb_px: f64,
-    /// Measured position through the method's plate (NaN without one).
+    /// Measured position through the method's plate, else through the frame's header WCS (NaN
+    /// with neither, or without a centre).
     pub ra: f64,
     pub dec: f64,
+    /// Where `ra`, `dec` come from: `plate`, `wcs` or `none` (docs/products.md).
+    pub radec_source: String,
 }
 
 pub const CENTER_COLUMNS: &[&str] = &[
@@ -48,6 +56,7 @@ pub const CENTER_COLUMNS: &[&str] = &[
     "crlb_px",
     "ra",
     "dec",
+    "radec_source",
 ];
 
 impl CenterRow {
@@ -70,6 +79,7 @@ impl CenterRow {
             crlb_px: c.crlb_px,
             ra: f64::NAN,
             dec: f64::NAN,
+            radec_source: RADEC_NONE.to_string(),
         }
     }
 }

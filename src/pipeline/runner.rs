@@ -134,8 +134,19 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
         run_premium(out, &inputs, &results, catalog.as_ref(), p, log)?;
     }
     let failed = results.iter().filter(|r| r.is_none()).count();
+    // A frame on which a method, the match or a plate failed alone is reduced, with warnings
+    // (docs/products.md#when-a-method-fails); the summary counts them apart.
+    let partial = results
+        .iter()
+        .flatten()
+        .filter(|r| !r.failed_alone.is_empty())
+        .count();
+    let partial = match partial {
+        0 => String::new(),
+        n => format!(" ({n} without a method or stage that failed alone, see the warnings)"),
+    };
     log.line(format!(
-        "done: {} frames reduced, {failed} failed",
+        "done: {} frames reduced{partial}, {failed} failed",
         results.len() - failed
     ))?;
     Ok(())

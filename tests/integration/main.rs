@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod check;
+mod fail_alone;
 mod golden;
 mod pipelines;
 mod support;
