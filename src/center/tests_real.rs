@@ -161,7 +161,7 @@ fn tile_fit_counts(path: &std::path::Path, methods: &[Method]) -> Vec<(Method, u
 /// unflagged stars with S/N > 20 on each 2MASS tile. Before the Moffat's (s, u = 1/beta) form
 /// and the bounded, Nielsen-damped solver (docs/method/centering.md#solver) moffat fitted 56 of
 /// the 1454 on the first tile, its beta creeping towards the old bound 50 for hundreds of
-/// iterations; measured now: gauss, wgauss 97-98 %, moffat 94-97 %, epsf >= 99.8 % per tile.
+/// iterations; measured now: gauss, wgauss 96-99 %, moffat 94-97 %, epsf >= 99.8 % per tile.
 #[test]
 fn every_method_fits_the_bright_stars_of_the_twomass_tiles() {
     let dir = shared_real().join("2mass_m17_ks_tiles_astropy_data");
