@@ -3,19 +3,21 @@
 
 pub mod background;
 pub mod filter;
+pub mod fwhm;
 pub mod segment;
 
 #[cfg(test)]
 mod tests;
 #[cfg(test)]
 mod tests_night;
+#[cfg(test)]
+mod tests_real;
 
 pub use background::Background;
+pub use fwhm::FwhmSource;
 
 use crate::flags;
 use crate::image::Image;
-use crate::lsq::models::Gaussian;
-use crate::lsq::{self, Options, Scratch, Weighting};
 use crate::params_check::{positive, require};
 use crate::psf::FWHM_PER_SIGMA;
 
@@ -82,8 +84,12 @@ pub struct Params {
     /// halo_radius_rf x R_f (its wing tilts the baseline of the fainter star).
     pub halo_radius_rf: f64,
     pub halo_flux_ratio: f64,
-    /// Stars whose G fits give the frame FWHM.
+    /// Stars whose G fits give the frame FWHM (at most).
     pub fwhm_stars: usize,
+    /// Fewer G fits than this: the FWHM falls back to second moments, with a warning.
+    pub fwhm_min_stars: usize,
+    /// Only detections of at least this matched-filter S/N enter the FWHM.
+    pub fwhm_min_snr: f64,
     /// Measure the frame FWHM (false: report `fwhm_px`).
     pub measure_fwhm: bool,
 }
@@ -107,6 +113,8 @@ impl Default for Params {
             halo_radius_rf: 4.0,
             halo_flux_ratio: 10.0,
             fwhm_stars: 50,
+            fwhm_min_stars: 10,
+            fwhm_min_snr: 5.0,
             measure_fwhm: true,
         }
     }
@@ -115,6 +123,12 @@ impl Default for Params {
 impl Params {
     pub fn validate(&self) -> Result<(), Error> {
         require(self.mesh_px >= 8, "mesh_px", "must be at least 8")?;
+        require(self.fwhm_stars >= 1, "fwhm_stars", "must be at least 1")?;
+        require(
+            self.fwhm_min_stars >= 1,
+            "fwhm_min_stars",
+            "must be at least 1",
+        )?;
         require(
             self.fwhm_px > 0.3 && self.fwhm_px < 100.0,
             "fwhm_px",
@@ -125,6 +139,7 @@ impl Params {
             ("clip_sigma", self.clip_sigma),
             ("fit_radius_sigma", self.fit_radius_sigma),
             ("saturation_fraction", self.saturation_fraction),
+            ("fwhm_min_snr", self.fwhm_min_snr),
         ] {
             positive(key, v, "must be positive")?;
         }
@@ -160,11 +175,15 @@ pub struct Detection {
 pub struct DetectOutput {
     pub detections: Vec<Detection>,
     pub background: Background,
-    /// The frame FWHM (px): 2.35482 x the median fitted sigma of the brightest unflagged stars,
-    /// or `Params::fwhm_px` when none could be measured.
+    /// The frame FWHM (px): 2.35482 x the median fitted sigma of the most significant unflagged
+    /// stars, else of their second moments, else `Params::fwhm_px` (`fwhm_source` says which).
     pub fwhm_px: f64,
-    /// Stars whose fits gave `fwhm_px` (0: the expected value was kept).
+    /// Stars whose fits or moments gave `fwhm_px` (0: the expected value was kept).
     pub fwhm_stars: usize,
+    pub fwhm_source: FwhmSource,
+    /// What the run log must show: a FWHM resting on few stars, a detection redone with the
+    /// measured FWHM, nothing measured.
+    pub warnings: Vec<String>,
 }
 
 /// Detects the stars of `image`. `saturation_adu` is the level (typically SATURATE) at which the
@@ -191,14 +210,66 @@ pub fn run(
         params.flat_tolerance_sigma,
     )
     .ok_or(Error::NoBackground)?;
+    let mut buffers = BUFFERS.with(|b| std::mem::take(&mut *b.borrow_mut()));
+    let (mut dets, mut est) = detect_pass(image, &bg, saturation_adu, params, &mut buffers);
+    let measured = matches!(est.source, FwhmSource::GaussFits | FwhmSource::Moments);
+    let ratio = est.fwhm_px / params.fwhm_px;
+    // A FWHM far from the expected one leaves the matched filter, the peak radius, the centroid
+    // box and the flags sized for the wrong stars (a plate's 8 px stars split into several
+    // peaks at 3 px): detection is redone once with the measured value
+    // (docs/method/detection.md#frame-fwhm).
+    if params.measure_fwhm && measured && !(REDO_RATIO.0..=REDO_RATIO.1).contains(&ratio) {
+        let again = Params {
+            fwhm_px: est.fwhm_px,
+            ..params.clone()
+        };
+        let note = format!(
+            "expected FWHM {:.3} px, measured {:.3} px ({}, {} stars): detection redone with the measured FWHM",
+            params.fwhm_px,
+            est.fwhm_px,
+            est.source.describe(),
+            est.stars
+        );
+        let (dets2, mut est2) = detect_pass(image, &bg, saturation_adu, &again, &mut buffers);
+        if matches!(est2.source, FwhmSource::GaussFits | FwhmSource::Moments) {
+            est2.warnings.insert(0, note);
+            (dets, est) = (dets2, est2);
+        } else {
+            est.warnings.push(format!(
+                "{note}, which measured nothing: the first pass is kept"
+            ));
+        }
+    }
+    BUFFERS.with(|b| *b.borrow_mut() = buffers);
+    Ok(DetectOutput {
+        detections: dets,
+        background: bg,
+        fwhm_px: est.fwhm_px,
+        fwhm_stars: est.stars,
+        fwhm_source: est.source,
+        warnings: est.warnings,
+    })
+}
+
+/// A measured FWHM outside this ratio to the expected one makes detection run again with it.
+const REDO_RATIO: (f64, f64) = (0.8, 1.25);
+
+/// One pass of detection with the FWHM of `params`: filter, threshold, peaks, moments, flags
+/// and the FWHM estimate.
+fn detect_pass(
+    image: &Image,
+    bg: &Background,
+    saturation_adu: Option<f64>,
+    params: &Params,
+    buffers: &mut Buffers,
+) -> (Vec<Detection>, fwhm::FwhmEstimate) {
+    let (w, h) = (image.width, image.height);
     let frame = FrameView {
         image,
-        bg: &bg,
+        bg,
         masked: image.has_mask(),
         params,
     };
-
-    let mut buffers = BUFFERS.with(|b| std::mem::take(&mut *b.borrow_mut()));
     for v in [
         &mut buffers.residual,
         &mut buffers.smoothed,
@@ -212,7 +283,7 @@ pub fn run(
         smoothed,
         tmp,
         above,
-    } = &mut buffers;
+    } = buffers;
     let mut rows = MeshRows {
         level: vec![0.0; w],
         rms: vec![0.0; w],
@@ -227,14 +298,8 @@ pub fn run(
     let (peaks, comps) = segment::find_peaks(above, smoothed, w, h, params.min_area_px, &offsets);
     let mut dets = measure_peaks(&frame, residual, &peaks, &comps, Matched { sigma_k, nf });
     number_by_flux(&mut dets);
-    let (fwhm_px, fwhm_stars) = flag_and_measure_fwhm(image, &mut dets, saturation_adu, params);
-    BUFFERS.with(|b| *b.borrow_mut() = buffers);
-    Ok(DetectOutput {
-        detections: dets,
-        background: bg,
-        fwhm_px,
-        fwhm_stars,
-    })
+    let est = flag_and_measure_fwhm(image, &mut dets, saturation_adu, params);
+    (dets, est)
 }
 
 /// The frame and what every pass of detection reads about it; `masked` is computed once
@@ -457,34 +522,38 @@ fn number_by_flux(dets: &mut [Detection]) {
 
 /// The geometric flags depend on the FWHM, which is measured on stars those flags select: a
 /// first pass with the expected FWHM picks the FWHM stars, a second pass redoes the flags with
-/// the measured one (docs/method/detection.md#frame-fwhm). Returns the frame FWHM and the
-/// number of stars it rests on.
+/// the measured one (docs/method/detection.md#frame-fwhm).
 fn flag_and_measure_fwhm(
     image: &Image,
     dets: &mut [Detection],
     saturation_adu: Option<f64>,
     params: &Params,
-) -> (f64, usize) {
+) -> fwhm::FwhmEstimate {
     let base_flags: Vec<u32> = dets.iter().map(|d| d.flags).collect();
     let sat = saturation_adu.map(|s| s * params.saturation_fraction);
     let sigma0 = params.fwhm_px / FWHM_PER_SIGMA;
     set_geometric_flags(image, dets, &base_flags, sigma0, sat, params);
-    let (fwhm_px, fwhm_stars) = if params.measure_fwhm {
-        measure_fwhm(image, dets, sigma0, params)
+    let est = if params.measure_fwhm {
+        fwhm::estimate(image, dets, sigma0, sat, params)
     } else {
-        (params.fwhm_px, 0)
+        fwhm::FwhmEstimate {
+            fwhm_px: params.fwhm_px,
+            stars: 0,
+            source: FwhmSource::Configured,
+            warnings: Vec::new(),
+        }
     };
-    if fwhm_stars > 0 {
+    if est.stars > 0 {
         set_geometric_flags(
             image,
             dets,
             &base_flags,
-            fwhm_px / FWHM_PER_SIGMA,
+            est.fwhm_px / FWHM_PER_SIGMA,
             sat,
             params,
         );
     }
-    (fwhm_px, fwhm_stars)
+    est
 }
 
 /// A peak pixel c whose neighbours fall off, along the sharpest of the four directions, to a pair
@@ -589,47 +658,4 @@ fn set_geometric_flags(
             d.flags |= flags::BLENDED;
         }
     }
-}
-
-/// 2.35482 x the median sigma of unit-weight G fits to the brightest unflagged stars.
-fn measure_fwhm(image: &Image, dets: &[Detection], sigma0: f64, params: &Params) -> (f64, usize) {
-    let model = Gaussian { variance: None };
-    let opts = Options::default();
-    let mut scratch = Scratch::default();
-    let mut sigmas: Vec<f64> = Vec::new();
-    // `dets` is sorted by decreasing flux.
-    for d in dets.iter().filter(|d| d.flags == 0).take(params.fwhm_stars) {
-        let p0 = [d.x, d.y, d.peak.max(1.0), sigma0, d.background];
-        let radius = params.fit_radius_sigma * sigma0;
-        let Ok(f) = lsq::fit_in_window(
-            &model,
-            image,
-            p0,
-            radius,
-            Weighting::Unit,
-            &opts,
-            3,
-            &mut scratch,
-        ) else {
-            continue;
-        };
-        let p = f.solution.params;
-        let s = p[3].abs();
-        let moved = (p[0] - d.x).hypot(p[1] - d.y);
-        if f.solution.converged && p[2] > 0.0 && moved < 1.5 && s > 0.3 * sigma0 && s < 3.0 * sigma0
-        {
-            sigmas.push(s);
-        }
-    }
-    if sigmas.is_empty() {
-        return (params.fwhm_px, 0);
-    }
-    sigmas.sort_by(|a, b| a.total_cmp(b));
-    let n = sigmas.len();
-    let med = if n % 2 == 1 {
-        sigmas[n / 2]
-    } else {
-        0.5 * (sigmas[n / 2 - 1] + sigmas[n / 2])
-    };
-    (FWHM_PER_SIGMA * med, n)
 }

@@ -241,3 +241,70 @@ fn tiny_and_degenerate_frames_do_not_panic() {
         Err(Error::EmptyImage { .. })
     ));
 }
+
+/// A photographic-plate-like frame: 10 px FWHM stars (the presets and the default `fwhm_px` say
+/// 3), a third of them saturated with clipped flat tops, fluxes over three decades. Before the
+/// robust FWHM this gave "FWHM 3.000 px from 0 stars": no G fit can reach sigma > 3 x the
+/// expected one, so the second moments must carry the first pass.
+#[test]
+fn plate_like_frame_measures_its_wide_fwhm() {
+    let sigma = 10.0 / FWHM_PER_SIGMA;
+    let sat = 30_000.0;
+    let (mut img, truth) = field(7, 448, 56.0, sigma, (3e4, 3e7));
+    let mut clipped = 0;
+    for v in img.data.iter_mut() {
+        if *v >= sat {
+            *v = sat;
+            clipped += 1;
+        }
+    }
+    let n_sat = truth
+        .iter()
+        .filter(|t| t.flux / (2.0 * std::f64::consts::PI * sigma * sigma) > sat)
+        .count();
+    let out = run(&img, Some(sat), &Params::default()).unwrap();
+    let want = FWHM_PER_SIGMA * (sigma * sigma + 1.0 / 12.0).sqrt();
+    eprintln!(
+        "plate: {} stars ({n_sat} saturated, {clipped} clipped px), FWHM {:.3} px from {} of {} (truth {want:.3}); {:?}",
+        truth.len(),
+        out.fwhm_px,
+        out.fwhm_source.describe(),
+        out.fwhm_stars,
+        out.warnings
+    );
+    assert!(n_sat >= 15, "{n_sat} saturated stars");
+    assert!(
+        (out.fwhm_px / want - 1.0).abs() < 0.10,
+        "FWHM {} vs truth {want}",
+        out.fwhm_px
+    );
+    assert!(out.fwhm_stars >= 10, "{} stars", out.fwhm_stars);
+    assert!(matches!(
+        out.fwhm_source,
+        FwhmSource::GaussFits | FwhmSource::Moments
+    ));
+    assert!(
+        out.warnings
+            .iter()
+            .any(|w| w.contains("second moments") && w.contains("detection redone")),
+        "{:?}",
+        out.warnings
+    );
+}
+
+/// A frame of pure noise gives no FWHM: the configured value, said loudly, never silently.
+#[test]
+fn nothing_measurable_is_said() {
+    let (img, _) = field(3, 128, 200.0, 1.0, (1.0, 1.0));
+    let out = run(&img, None, &Params::default()).unwrap();
+    assert_eq!(out.fwhm_source, FwhmSource::Unmeasured);
+    assert_eq!(out.fwhm_stars, 0);
+    assert_eq!(out.fwhm_px, Params::default().fwhm_px);
+    assert!(
+        out.warnings
+            .iter()
+            .any(|w| w.contains("NOTHING") || w.contains("no star")),
+        "{:?}",
+        out.warnings
+    );
+}

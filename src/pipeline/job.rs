@@ -78,13 +78,17 @@ pub fn process(
     log.info(
         "detect",
         format!(
-            "{} stars ({n_flagged} flagged), FWHM {:.3} px from {} stars, background rms {:.3}",
+            "{} stars ({n_flagged} flagged), FWHM {:.3} px from {} of {} stars, background rms {:.3}",
             det.detections.len(),
             det.fwhm_px,
+            det.fwhm_source.describe(),
             det.fwhm_stars,
             det.background.sigma_bg
         ),
     );
+    for w in &det.warnings {
+        log.warn("detect", w.clone());
+    }
     let Some(cp) = plan.center else {
         return Ok(result);
     };
