@@ -24,7 +24,8 @@ pub struct FrameMeta {
     pub exptime_s: Option<f64>,
     /// Mid-exposure: DATE-OBS + EXPTIME/2 (DATE-OBS itself when the exposure time is unknown).
     pub mid_utc: Option<NaiveDateTime>,
-    /// `mid_utc` on the TT scale (TT = UTC + TAI-UTC + 32.184 s); `None` before 1972.
+    /// `mid_utc` on the TT scale (TT = UTC + TAI-UTC + 32.184 s from 1961, UT + Delta T before;
+    /// docs/method/catalogue.md#observation-epoch); `None` before 1800.
     pub mid_tt: Option<NaiveDateTime>,
     /// Julian epoch of `mid_tt`: J = 2000 + (JD_TT - 2451545) / 365.25.
     pub epoch_tt_jyear: Option<f64>,
@@ -59,6 +60,10 @@ pub struct MetaOverrides {
     pub filter: Option<String>,
     pub telescope: Option<String>,
     pub scale_arcsec_per_px: Option<f64>,
+    /// The header's date keys are not read (not a key of `[instrument]`): the run's `[input]
+    /// epoch` wins over any header date, even an unreadable one.
+    #[serde(skip)]
+    pub ignore_header_date: bool,
 }
 
 /// A frame as read: pixels, the full header and the typed metadata.
@@ -107,6 +112,7 @@ impl FrameMeta {
                 }
                 Err(e) => return Err(bad("date_obs_utc (override)", s.clone(), e.reason)),
             }),
+            None if o.ignore_header_date => None,
             None => header_date_utc(h).map_err(|(k, v, r)| bad(&k, v, r))?,
         };
         let exptime_s = pick(o.exptime_s, h, &["EXPTIME", "EXPOSURE"], 0.0, path)?;
@@ -235,7 +241,7 @@ type KeyErr = (String, String, String);
 fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
     let err = |k: &str, v: &str, r: String| (k.to_string(), v.to_string(), r);
     let time_of_day = |date: chrono::NaiveDate| -> Result<NaiveDateTime, KeyErr> {
-        for key in ["TIME-OBS", "UT", "UTSTART"] {
+        for key in ["TIME-OBS", "UT", "UTSTART", "UT-START"] {
             if let Some(v) = h.get_str(key) {
                 let t = time::parse_time_of_day(v).map_err(|e| err(key, v, e.to_string()))?;
                 return Ok(date.and_time(t));
@@ -280,13 +286,16 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
     // minute of a leap second).
     let to_utc = |offset_from_tai_s: f64| -> Result<NaiveDateTime, KeyErr> {
         let dat = time::tai_minus_utc_s(t)
-            .ok_or_else(|| err("TIMESYS", &sys, "no TAI-UTC before 1972".into()))?;
+            .ok_or_else(|| err("TIMESYS", &sys, "no TAI before 1961".into()))?;
         Ok(t - time::duration_from_s(dat + offset_from_tai_s))
     };
     match sys.as_str() {
-        "UTC" | "UT" | "UT1" | "" => Ok(Some(t)),
-        // TDB differs from TT by < 2 ms.
-        "TT" | "TDT" | "ET" | "TDB" => to_utc(time::TT_MINUS_TAI_S).map(Some),
+        "UTC" | "UT" | "UT1" | "GMT" | "" => Ok(Some(t)),
+        // TDB differs from TT by < 2 ms. Before 1961 TT - UT is Delta T (ET on old plates).
+        "TT" | "TDT" | "ET" | "TDB" => match time::tt_minus_utc_s(t) {
+            Some(d) if time::tai_minus_utc_s(t).is_none() => Ok(Some(t - time::duration_from_s(d))),
+            _ => to_utc(time::TT_MINUS_TAI_S).map(Some),
+        },
         "TAI" | "IAT" => to_utc(0.0).map(Some),
         "GPS" => to_utc(-19.0).map(Some),
         other => Err(err(
@@ -494,5 +503,65 @@ mod tests {
         assert!((parse_sexagesimal("-00:30:00", false).unwrap() + 0.5).abs() < 1e-12);
         assert!((parse_sexagesimal("120.5", true).unwrap() - 120.5).abs() < 1e-12);
         assert!(parse_sexagesimal("12:75:00", true).is_err());
+    }
+}
+
+#[cfg(test)]
+mod tests_epoch {
+    use super::*;
+    use crate::image::header::Card;
+
+    /// `[input] epoch` ignores the header's date keys: an unreadable DATE-OBS does not stop the
+    /// frame; without it the error names the file, the key and the value on one line.
+    #[test]
+    fn ignored_header_date_is_not_read() {
+        let h = Header::from_cards(vec![
+            Card::str("DATE-OBS", "31/02/51", ""),
+            Card::float("EXPTIME", 60.0, ""),
+        ]);
+        let path = Path::new("plates/p1.fits");
+        let e = FrameMeta::from_header(path, 10, 10, &h, &MetaOverrides::default()).unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.contains("p1.fits") && s.contains("DATE-OBS") && s.contains("31/02/51"),
+            "{s}"
+        );
+        assert!(!s.contains('\n'));
+        let o = MetaOverrides {
+            date_obs_utc: Some("1951-11-29T02:00:00".into()),
+            ignore_header_date: true,
+            ..Default::default()
+        };
+        let m = FrameMeta::from_header(path, 10, 10, &h, &o).unwrap();
+        let t = chrono::NaiveDate::from_ymd_opt(1951, 11, 29)
+            .unwrap()
+            .and_hms_opt(2, 0, 30)
+            .unwrap();
+        assert_eq!(m.mid_utc, Some(t));
+        // Delta T 29.82 s at 1951.875 (src/image/time.rs): TT = 02:00:59.82.
+        let tt = m.mid_tt.unwrap();
+        let dt = (tt - t).num_nanoseconds().unwrap() as f64 * 1e-9;
+        assert!((dt - 29.820_625).abs() < 1e-6, "{dt}");
+        let o = MetaOverrides {
+            ignore_header_date: true,
+            ..Default::default()
+        };
+        assert_eq!(
+            FrameMeta::from_header(path, 10, 10, &h, &o)
+                .unwrap()
+                .date_obs_utc,
+            None
+        );
+        // UT-START carries the time of a date-only DATE-OBS.
+        let h = Header::from_cards(vec![
+            Card::str("DATE-OBS", "29/11/51", ""),
+            Card::str("UT-START", "21:30:00", ""),
+        ]);
+        let m = FrameMeta::from_header(path, 10, 10, &h, &MetaOverrides::default()).unwrap();
+        assert_eq!(
+            m.date_obs_utc.unwrap().format("%F %T").to_string(),
+            "1951-11-29 21:30:00"
+        );
+        assert!((m.epoch_tt_jyear.unwrap() - 1951.910736).abs() < 1e-6);
     }
 }

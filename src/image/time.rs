@@ -6,7 +6,7 @@
 use std::sync::OnceLock;
 
 use super::error::Error;
-use chrono::{Duration, NaiveDate, NaiveDateTime, NaiveTime, Timelike};
+use chrono::{Datelike, Duration, NaiveDate, NaiveDateTime, NaiveTime, Timelike};
 
 /// TT - TAI, exactly (IAU 1991 definition of TT).
 pub const TT_MINUS_TAI_S: f64 = 32.184;
@@ -18,7 +18,7 @@ pub const JD_J2000: f64 = 2_451_545.0;
 const LEAP_SECONDS_TXT: &str = include_str!("../../data/leap-seconds/tai-utc.txt");
 
 /// The UTC dates (year, month; day 1, 00:00) from which TAI - UTC took each value, in seconds,
-/// in date order. Before 1972 UTC had fractional "rubber" seconds and the table does not apply.
+/// in date order. Before 1972 UTC had fractional "rubber" seconds: see [`RUBBER_SECONDS`].
 fn leap_seconds() -> &'static [(i32, u32, f64)] {
     static TABLE: OnceLock<Vec<(i32, u32, f64)>> = OnceLock::new();
     TABLE.get_or_init(|| {
@@ -63,22 +63,86 @@ fn parse_leap_seconds(text: &str) -> Result<Vec<(i32, u32, f64)>, Error> {
     Ok(table)
 }
 
-/// TAI - UTC in seconds at a UTC instant; `None` before 1972-01-01 (no integer-second UTC).
+/// TAI - UTC from 1961 to 1972, when UTC's second was "rubber": USNO's tai-utc.dat
+/// (maia.usno.navy.mil/ser7/tai-utc.dat) lines `YYYY MON 1 =JD ... TAI-UTC = A S + (MJD - B) X C S`
+/// as (year, month, A, B, C), in date order (docs/method/catalogue.md#observation-epoch). SOFA's
+/// iauDat has 1.4178180 s for 1961 January where USNO has 1.4228180 s; the 5 ms do not matter here.
+const RUBBER_SECONDS: &[(i32, u32, f64, f64, f64)] = &[
+    (1961, 1, 1.422_818_0, 37_300.0, 0.001_296),
+    (1961, 8, 1.372_818_0, 37_300.0, 0.001_296),
+    (1962, 1, 1.845_858_0, 37_665.0, 0.001_123_2),
+    (1963, 11, 1.945_858_0, 37_665.0, 0.001_123_2),
+    (1964, 1, 3.240_130_0, 38_761.0, 0.001_296),
+    (1964, 4, 3.340_130_0, 38_761.0, 0.001_296),
+    (1964, 9, 3.440_130_0, 38_761.0, 0.001_296),
+    (1965, 1, 3.540_130_0, 38_761.0, 0.001_296),
+    (1965, 3, 3.640_130_0, 38_761.0, 0.001_296),
+    (1965, 7, 3.740_130_0, 38_761.0, 0.001_296),
+    (1965, 9, 3.840_130_0, 38_761.0, 0.001_296),
+    (1966, 1, 4.313_170_0, 39_126.0, 0.002_592),
+    (1968, 2, 4.213_170_0, 39_126.0, 0.002_592),
+];
+
+/// TAI - UTC in seconds at a UTC instant: the leap-second table from 1972, the rubber-second
+/// formulas from 1961; `None` before 1961-01-01 (UTC did not exist).
 pub fn tai_minus_utc_s(utc: NaiveDateTime) -> Option<f64> {
     let d = utc.date();
-    leap_seconds()
+    let starts = |y: i32, m: u32| NaiveDate::from_ymd_opt(y, m, 1).is_some_and(|s| d >= s);
+    if let Some(&(_, _, s)) = leap_seconds().iter().rev().find(|&&(y, m, _)| starts(y, m)) {
+        return Some(s);
+    }
+    RUBBER_SECONDS
         .iter()
         .rev()
-        .find(|&&(y, m, _)| NaiveDate::from_ymd_opt(y, m, 1).is_some_and(|start| d >= start))
-        .map(|&(_, _, s)| s)
+        .find(|&&(y, m, ..)| starts(y, m))
+        .map(|&(_, _, a, b, c)| a + (julian_date(utc) - 2_400_000.5 - b) * c)
 }
 
-/// TT - UTC in seconds (TAI - UTC + 32.184 s); `None` before 1972.
+/// First year of the Delta T polynomials: earlier dates are refused.
+pub const DELTA_T_FIRST_YEAR: i32 = 1800;
+
+/// Delta T = TT - UT1 in seconds before 1961, from the polynomials of Espenak & Meeus (2006),
+/// "Five Millennium Canon of Solar Eclipses", NASA TP-2006-214141, section "Polynomial
+/// expressions for Delta T", at the decimal year y = year + (month - 0.5) / 12 as they define
+/// it. They fit the measured Delta T to better than a second over 1800-1961; `None` before 1800.
+pub fn delta_t_s(year: i32, month: u32) -> Option<f64> {
+    let y = year as f64 + (month as f64 - 0.5) / 12.0;
+    Some(if year < DELTA_T_FIRST_YEAR {
+        return None;
+    } else if y < 1860.0 {
+        let t = y - 1800.0;
+        13.72 - 0.332447 * t + 0.0068612 * t.powi(2) + 0.0041116 * t.powi(3)
+            - 0.00037436 * t.powi(4)
+            + 0.0000121272 * t.powi(5)
+            - 0.0000001699 * t.powi(6)
+            + 0.000000000875 * t.powi(7)
+    } else if y < 1900.0 {
+        let t = y - 1860.0;
+        7.62 + 0.5737 * t - 0.251754 * t.powi(2) + 0.01680668 * t.powi(3) - 0.0004473624 * t.powi(4)
+            + t.powi(5) / 233_174.0
+    } else if y < 1920.0 {
+        let t = y - 1900.0;
+        -2.79 + 1.494119 * t - 0.0598939 * t.powi(2) + 0.0061966 * t.powi(3) - 0.000197 * t.powi(4)
+    } else if y < 1941.0 {
+        let t = y - 1920.0;
+        21.20 + 0.84493 * t - 0.076100 * t.powi(2) + 0.0020936 * t.powi(3)
+    } else {
+        let t = y - 1950.0;
+        29.07 + 0.407 * t - t.powi(2) / 233.0 + t.powi(3) / 2547.0
+    })
+}
+
+/// TT - UTC in seconds: TAI - UTC + 32.184 s from 1961; before, a header's UT is taken as UT1
+/// (UT1 - UT2 < 0.05 s, and the time signals kept UT within about 0.1 s) and TT - UT = Delta T.
+/// `None` before 1800.
 pub fn tt_minus_utc_s(utc: NaiveDateTime) -> Option<f64> {
-    tai_minus_utc_s(utc).map(|s| s + TT_MINUS_TAI_S)
+    match tai_minus_utc_s(utc) {
+        Some(s) => Some(s + TT_MINUS_TAI_S),
+        None => delta_t_s(utc.year(), utc.month()),
+    }
 }
 
-/// The TT reading at a UTC instant; `None` before 1972.
+/// The TT reading at a UTC instant; `None` before 1800.
 pub fn utc_to_tt(utc: NaiveDateTime) -> Option<NaiveDateTime> {
     let dt = tt_minus_utc_s(utc)?;
     Some(utc + duration_from_s(dt))
@@ -211,7 +275,7 @@ impl EpochText {
     }
 
     /// Julian year (TT) of the epoch: a UTC reading goes through [`utc_to_tt`] as a frame's
-    /// DATE-OBS does; None where UTC has no leap-second value (before 1972).
+    /// DATE-OBS does; None before 1800 (no TT - UT there).
     pub fn julian_year_tt(self) -> Option<f64> {
         match self {
             EpochText::JulianYear(j) => Some(j),
@@ -370,7 +434,67 @@ mod tests {
         assert_eq!(tt_minus_utc_s(dt("2016-12-31T23:59:59")), Some(68.184));
         assert_eq!(tt_minus_utc_s(dt("1999-05-02T09:22:50")), Some(64.184));
         assert_eq!(tai_minus_utc_s(dt("1972-01-01T00:00:00")), Some(10.0));
-        assert_eq!(tai_minus_utc_s(dt("1971-12-31T23:59:59")), None);
+        // 1971-12-31T23:59:59: the last rubber-second line, 4.2131700 + (41316.99999 - 39126)
+        // x 0.002592 = 9.8924 s (UTC stepped by 0.107758 s to 10 s at the 1972 reform).
+        let last = tai_minus_utc_s(dt("1971-12-31T23:59:59")).unwrap();
+        assert!((last - 9.892_242).abs() < 1e-5, "{last}");
+        // 1970-01-01T00:00:00, MJD 40587: 4.2131700 + 1461 x 0.002592 = 8.000082 s.
+        let s = tai_minus_utc_s(dt("1970-01-01T00:00:00")).unwrap();
+        assert!((s - 8.000_082).abs() < 1e-9, "{s}");
+        // 1961-01-01T00:00:00, MJD 37300: the first line's 1.4228180 s.
+        let s = tai_minus_utc_s(dt("1961-01-01T00:00:00")).unwrap();
+        assert!((s - 1.422_818).abs() < 1e-9, "{s}");
+        assert_eq!(tai_minus_utc_s(dt("1960-12-31T23:59:59")), None);
+    }
+
+    #[test]
+    fn delta_t_before_1961_follows_the_measured_values() {
+        // Measured Delta T (s) at January 1 of each year, Espenak & Meeus 2006 table 1 (from
+        // Morrison & Stephenson 2004): the polynomials must stay within 1 s of them.
+        for (year, measured) in [
+            (1860, 7.9),
+            (1880, -5.4),
+            (1900, -2.8),
+            (1910, 10.4),
+            (1920, 21.2),
+            (1930, 24.0),
+            (1940, 24.3),
+            (1950, 29.1),
+            (1960, 33.2),
+        ] {
+            let d = delta_t_s(year, 1).unwrap();
+            assert!((d - measured).abs() < 1.0, "{year}: {d} vs {measured}");
+        }
+        // Continuous into the rubber-second era: TT - UTC at 1961-01-01 from TAI - UTC
+        // (1.4228 + 32.184 s) and from Delta T (33.5 s) agree within 0.2 s.
+        let from_tai = tt_minus_utc_s(dt("1961-01-01T00:00:00")).unwrap();
+        let from_dt = delta_t_s(1961, 1).unwrap();
+        assert!((from_tai - from_dt).abs() < 0.2, "{from_tai} vs {from_dt}");
+        assert_eq!(delta_t_s(1799, 12), None);
+        assert_eq!(utc_to_tt(dt("1799-12-31T00:00:00")), None);
+    }
+
+    /// Issue 10: a plate dated "29/11/51" has epoch 1951.9. 1951-11-29T00:00 UTC is JD 2433979.5;
+    /// Delta T at 1951 + 10.5/12 is 29.07 + 0.407 t - t^2/233 + t^3/2547 with t = 1.875, 29.8206 s;
+    /// J = 2000 + (2433979.5 + 29.8206/86400 - 2451545)/365.25 = 1951.908283.
+    #[test]
+    fn the_old_date_form_of_1951_gives_its_epoch() {
+        let d = match parse_fits_date("29/11/51").unwrap() {
+            FitsDate::Date(d) => d,
+            other => panic!("{other:?}"),
+        };
+        let t = d.and_hms_opt(0, 0, 0).unwrap();
+        let dt_s = tt_minus_utc_s(t).unwrap();
+        assert!((dt_s - 29.820_625).abs() < 1e-5, "{dt_s}");
+        let j = julian_epoch(julian_date(utc_to_tt(t).unwrap()));
+        assert!((j - 1951.908283).abs() < 1e-6, "{j}");
+        assert!((j - 1951.9).abs() < 1e-2);
+        let e = parse_epoch("1951-11-29").unwrap().julian_year_tt().unwrap();
+        assert!((e - j).abs() < 1e-12);
+        // 1968-06-15T12:00 UTC, rubber seconds: TAI - UTC = 4.2131700 + (40022.5 - 39126) x
+        // 0.002592 = 6.536898 s.
+        let s = tai_minus_utc_s(dt("1968-06-15T12:00:00")).unwrap();
+        assert!((s - 6.536_898).abs() < 1e-6, "{s}");
     }
 
     #[test]

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use super::plan::Plan;
+use crate::image::time::EpochText;
 use crate::image::{self, FrameMeta, Header, Image, MetaOverrides, Wcs};
 
 /// The frame's facts, resolved.
@@ -29,16 +30,19 @@ impl FrameContext {
         plan: &Plan,
     ) -> Result<Self, image::Error> {
         // Gain, read noise, saturation and scale from the file override the header; pointing
-        // and date are fallbacks for frames whose header has none.
-        let overrides = &plan.overrides;
-        let mut meta = FrameMeta::from_header(path, image.width, image.height, header, overrides)?;
-        if meta.date_obs_utc.is_none() || meta.exptime_s.is_none() || meta.ra_deg.is_none() {
+        // and exposure time are fallbacks for frames whose header has none. `[input] epoch`
+        // wins over any header date, even a wrong or unreadable one
+        // (docs/method/catalogue.md#observation-epoch): a UTC epoch stands for DATE-OBS (the
+        // exposure start, so mid-exposure adds EXPTIME/2), a Julian year is the epoch itself.
+        let epoch_utc = plan.epoch.and_then(EpochText::utc);
+        let overrides = MetaOverrides {
+            date_obs_utc: epoch_utc.and(plan.epoch_text.clone()),
+            ignore_header_date: plan.epoch.is_some(),
+            ..plan.overrides.clone()
+        };
+        let mut meta = FrameMeta::from_header(path, image.width, image.height, header, &overrides)?;
+        if meta.exptime_s.is_none() || meta.ra_deg.is_none() {
             let fallback = MetaOverrides {
-                date_obs_utc: meta
-                    .date_obs_utc
-                    .is_none()
-                    .then(|| plan.epoch_text.clone())
-                    .flatten(),
                 exptime_s: meta.exptime_s.is_none().then_some(plan.exptime_s).flatten(),
                 ra_deg: meta
                     .ra_deg
@@ -54,6 +58,10 @@ impl FrameContext {
             };
             meta = FrameMeta::from_header(path, image.width, image.height, header, &fallback)?;
         }
+        let epoch_jyear = match plan.epoch {
+            Some(EpochText::JulianYear(j)) => Some(j),
+            _ => meta.epoch_tt_jyear,
+        };
         let pointing = match (meta.ra_deg, meta.dec_deg) {
             (Some(a), Some(d)) => Some((a.to_radians(), d.to_radians())),
             _ => meta.wcs.as_ref().map(|w| {
@@ -70,7 +78,7 @@ impl FrameContext {
         Ok(FrameContext {
             width: image.width,
             height: image.height,
-            epoch_jyear: meta.epoch_tt_jyear,
+            epoch_jyear,
             pointing_rad: pointing,
             scale_arcsec_per_px: scale,
             saturation_adu: meta.saturation_adu,

@@ -8,7 +8,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("run", "on_frame_error", "", "\"skip\": log a failed frame and go on; \"fail\": stop the run"),
     ("input", "frames", "", "globs or paths of FITS frames, relative to the pipeline file"),
     ("input", "catalog", "", "reference catalogue: Gaia archive CSV, ECSV, FITS table or VOTable"),
-    ("input", "epoch", "UTC", "observation date/time for frames whose header has none"),
+    ("input", "epoch", "UTC", "observation epoch that overrides every frame header date: ISO UTC date/time (the exposure start), Julian year or JD"),
     ("input", "hdu", "", "HDU number (0 = primary) or EXTNAME; default the first 2-D image"),
     ("instrument", "scale_arcsec_per_px", "arcsec/px", "approximate pixel scale"),
     ("instrument", "ra_deg", "deg", "pointing RA, or \"hh:mm:ss\"; overrides the header"),

@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod check;
+mod epochs;
 mod golden;
 mod pipelines;
 mod support;
