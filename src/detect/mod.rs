@@ -212,7 +212,7 @@ pub fn run(
     .ok_or(Error::NoBackground)?;
     let mut buffers = BUFFERS.with(|b| std::mem::take(&mut *b.borrow_mut()));
     let (mut dets, mut est) = detect_pass(image, &bg, saturation_adu, params, &mut buffers);
-    let measured = matches!(est.source, FwhmSource::GaussFits | FwhmSource::Moments);
+    let measured = !matches!(est.source, FwhmSource::Configured | FwhmSource::Unmeasured);
     let ratio = est.fwhm_px / params.fwhm_px;
     // A FWHM far from the expected one leaves the matched filter, the peak radius, the centroid
     // box and the flags sized for the wrong stars (a plate's 8 px stars split into several
@@ -231,12 +231,16 @@ pub fn run(
             est.stars
         );
         let (dets2, mut est2) = detect_pass(image, &bg, saturation_adu, &again, &mut buffers);
-        if matches!(est2.source, FwhmSource::GaussFits | FwhmSource::Moments) {
+        // The second pass wins when it measured something on enough stars, or on no fewer
+        // than the first (on faint frames a narrower filter can find fewer stars).
+        let measured2 = !matches!(est2.source, FwhmSource::Configured | FwhmSource::Unmeasured);
+        if measured2 && (est2.stars >= params.fwhm_min_stars || est2.stars >= est.stars) {
             est2.warnings.insert(0, note);
             (dets, est) = (dets2, est2);
         } else {
             est.warnings.push(format!(
-                "{note}, which measured nothing: the first pass is kept"
+                "{note}, which measured less ({} stars): the first pass is kept",
+                est2.stars
             ));
         }
     }
