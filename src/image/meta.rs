@@ -22,7 +22,8 @@ pub struct FrameMeta {
     /// Start of the exposure.
     pub date_obs_utc: Option<NaiveDateTime>,
     pub exptime_s: Option<f64>,
-    /// Mid-exposure: DATE-OBS + EXPTIME/2 (DATE-OBS itself when the exposure time is unknown).
+    /// Mid-exposure: DATE-AVG or MJD-AVG when the header has one, else DATE-OBS + EXPTIME/2
+    /// (DATE-OBS itself when the exposure time is unknown).
     pub mid_utc: Option<NaiveDateTime>,
     /// `mid_utc` on the TT scale (TT = UTC + TAI-UTC + 32.184 s from 1961, UT + Delta T before;
     /// docs/method/catalogue.md#observation-epoch); `None` before 1800.
@@ -116,8 +117,15 @@ impl FrameMeta {
             None => header_date_utc(h).map_err(|(k, v, r)| bad(&k, v, r))?,
         };
         let exptime_s = pick(o.exptime_s, h, &["EXPTIME", "EXPOSURE"], 0.0, path)?;
-        let mid_utc =
-            date_obs_utc.map(|t| t + time::duration_from_s(exptime_s.unwrap_or(0.0) / 2.0));
+        // DATE-AVG / MJD-AVG give the mid-exposure itself; a date override replaces them too.
+        let mid_direct = if o.date_obs_utc.is_some() || o.ignore_header_date {
+            None
+        } else {
+            header_mid_utc(h).map_err(|(k, v, r)| bad(&k, v, r))?
+        };
+        let mid_utc = mid_direct.or_else(|| {
+            date_obs_utc.map(|t| t + time::duration_from_s(exptime_s.unwrap_or(0.0) / 2.0))
+        });
         let mid_tt = mid_utc.and_then(time::utc_to_tt);
         let epoch_tt_jyear = mid_tt.map(|t| time::julian_epoch(time::julian_date(t)));
         let wcs = Wcs::from_header(h).map_err(|reason| Error::BadWcs {
@@ -276,7 +284,52 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
     } else {
         None
     };
-    let Some(t) = raw else { return Ok(None) };
+    match raw {
+        Some(t) => in_utc(h, t).map(Some),
+        None => Ok(None),
+    }
+}
+
+/// Mid-exposure given directly: DATE-AVG (a full ISO instant), else MJD-AVG (FITS standard 4.0
+/// section 9.2.1), on the TIMESYS scale like DATE-OBS.
+fn header_mid_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
+    let err = |k: &str, v: &str, r: String| (k.to_string(), v.to_string(), r);
+    let raw = if let Some(v) = h.get("DATE-AVG") {
+        let CardValue::Str(s) = v else {
+            return Err(err("DATE-AVG", &value_text(v), "not a string".into()));
+        };
+        match time::parse_fits_date(s).map_err(|e| err("DATE-AVG", s, e.to_string()))? {
+            FitsDate::DateTime(t) => Some(t),
+            FitsDate::Date(_) => {
+                return Err(err(
+                    "DATE-AVG",
+                    s,
+                    "a mid-exposure needs a time of day".into(),
+                ));
+            }
+        }
+    } else if let Some(v) = h.get("MJD-AVG") {
+        let mjd = match v {
+            CardValue::Float(x) => *x,
+            CardValue::Int(i) => *i as f64,
+            _ => f64::NAN,
+        };
+        Some(
+            time::from_mjd(mjd)
+                .ok_or_else(|| err("MJD-AVG", &value_text(v), "not an MJD".into()))?,
+        )
+    } else {
+        None
+    };
+    match raw {
+        Some(t) => in_utc(h, t).map(Some),
+        None => Ok(None),
+    }
+}
+
+/// A header instant `t` read on the TIMESYS scale, as UTC.
+fn in_utc(h: &Header, t: NaiveDateTime) -> Result<NaiveDateTime, KeyErr> {
+    let err = |k: &str, v: &str, r: String| (k.to_string(), v.to_string(), r);
     let sys = h
         .get_str("TIMESYS")
         .unwrap_or("UTC")
@@ -290,14 +343,14 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
         Ok(t - time::duration_from_s(dat + offset_from_tai_s))
     };
     match sys.as_str() {
-        "UTC" | "UT" | "UT1" | "GMT" | "" => Ok(Some(t)),
+        "UTC" | "UT" | "UT1" | "GMT" | "" => Ok(t),
         // TDB differs from TT by < 2 ms. Before 1961 TT - UT is Delta T (ET on old plates).
         "TT" | "TDT" | "ET" | "TDB" => match time::tt_minus_utc_s(t) {
-            Some(d) if time::tai_minus_utc_s(t).is_none() => Ok(Some(t - time::duration_from_s(d))),
-            _ => to_utc(time::TT_MINUS_TAI_S).map(Some),
+            Some(d) if time::tai_minus_utc_s(t).is_none() => Ok(t - time::duration_from_s(d)),
+            _ => to_utc(time::TT_MINUS_TAI_S),
         },
-        "TAI" | "IAT" => to_utc(0.0).map(Some),
-        "GPS" => to_utc(-19.0).map(Some),
+        "TAI" | "IAT" => to_utc(0.0),
+        "GPS" => to_utc(-19.0),
         other => Err(err(
             "TIMESYS",
             other,
@@ -510,6 +563,44 @@ mod tests {
 mod tests_epoch {
     use super::*;
     use crate::image::header::Card;
+
+    /// DATE-AVG and MJD-AVG are the mid-exposure itself, not a start to add EXPTIME/2 to.
+    #[test]
+    fn date_avg_and_mjd_avg_give_the_mid_exposure() {
+        let path = Path::new("f.fits");
+        let m = |cards: Vec<Card>| {
+            FrameMeta::from_header(
+                path,
+                10,
+                10,
+                &Header::from_cards(cards),
+                &MetaOverrides::default(),
+            )
+        };
+        let start = Card::str("DATE-OBS", "2011-02-24T11:59:00", "");
+        let exp = Card::float("EXPTIME", 120.0, "");
+        let a = m(vec![
+            start.clone(),
+            exp.clone(),
+            Card::str("DATE-AVG", "2011-02-24T12:00:05", ""),
+        ])
+        .unwrap();
+        assert_eq!(a.date_obs_utc.unwrap().format("%T").to_string(), "11:59:00");
+        assert_eq!(a.mid_utc.unwrap().format("%T").to_string(), "12:00:05");
+        // MJD 55616.5 = 2011-02-24T12:00:00.
+        let b = m(vec![
+            start.clone(),
+            exp.clone(),
+            Card::float("MJD-AVG", 55_616.5, ""),
+        ])
+        .unwrap();
+        assert_eq!(
+            b.mid_utc.unwrap().format("%F %T").to_string(),
+            "2011-02-24 12:00:00"
+        );
+        let e = m(vec![start, exp, Card::str("DATE-AVG", "2011-02-24", "")]).unwrap_err();
+        assert!(e.to_string().contains("DATE-AVG"), "{e}");
+    }
 
     /// `[input] epoch` ignores the header's date keys: an unreadable DATE-OBS does not stop the
     /// frame; without it the error names the file, the key and the value on one line.
