@@ -128,8 +128,9 @@ fn median(v: &[f64]) -> f64 {
 }
 
 /// Sigmas of unit-weight G fits to the `fwhm_stars` most significant unflagged stars. The window
-/// is 3.5 x the expected sigma, at least 3 px: with the centering's 2.5 sigma a 2 px FWHM leaves
-/// ~14 pixels for 5 parameters and the noise drives sigma down (the M13 frames).
+/// is 3.5 x the expected sigma, at least 3 px: the centering's 2.5 sigma leaves ~14 pixels for 5
+/// parameters at 2 px FWHM, and a window narrower than the star biases sigma low (the former
+/// 3.2 px window gave 7.6 px on 10 px plate stars, docs/method/detection.md#frame-fwhm).
 fn gauss_sigmas(image: &Image, dets: &[Detection], sigma0: f64, params: &Params) -> Vec<f64> {
     let model = Gaussian { variance: None };
     let opts = Options::default();

@@ -215,9 +215,8 @@ pub fn run(
     let measured = !matches!(est.source, FwhmSource::Configured | FwhmSource::Unmeasured);
     let ratio = est.fwhm_px / params.fwhm_px;
     // A FWHM far from the expected one leaves the matched filter, the peak radius, the centroid
-    // box and the flags sized for the wrong stars (a plate's 8 px stars split into several
-    // peaks at 3 px): detection is redone once with the measured value
-    // (docs/method/detection.md#frame-fwhm).
+    // box and the flags sized for the wrong stars (a 3 px filter on a plate's 10 px stars):
+    // detection is redone once with the measured value (docs/method/detection.md#frame-fwhm).
     if params.measure_fwhm && measured && !(REDO_RATIO.0..=REDO_RATIO.1).contains(&ratio) {
         let again = Params {
             fwhm_px: est.fwhm_px,

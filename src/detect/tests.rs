@@ -242,54 +242,58 @@ fn tiny_and_degenerate_frames_do_not_panic() {
     ));
 }
 
-/// A photographic-plate-like frame: 10 px FWHM stars (the presets and the default `fwhm_px` say
-/// 3), a third of them saturated with clipped flat tops, fluxes over three decades. Before the
-/// robust FWHM this gave "FWHM 3.000 px from 0 stars": no G fit can reach sigma > 3 x the
-/// expected one, so the second moments must carry the first pass.
+/// Photographic-plate-like frames: 10 and 14 px FWHM stars (the presets and the default
+/// `fwhm_px` say 3), a third of them saturated with clipped flat tops, fluxes over three decades.
+/// The estimator before issue 10 gave 7.604 px from 15 stars (-24 %) and 4.876 px from 6 stars
+/// (-65 %) on these two frames: its 3.2 px window cannot hold the stars and no fit may reach
+/// 3 x the expected sigma. Now the first pass rests on second moments, detection is redone with
+/// their FWHM, and the G fits of the second pass give the frame's.
 #[test]
-fn plate_like_frame_measures_its_wide_fwhm() {
-    let sigma = 10.0 / FWHM_PER_SIGMA;
-    let sat = 30_000.0;
-    let (mut img, truth) = field(7, 448, 56.0, sigma, (3e4, 3e7));
-    let mut clipped = 0;
-    for v in img.data.iter_mut() {
-        if *v >= sat {
-            *v = sat;
-            clipped += 1;
+fn plate_like_frames_measure_their_wide_fwhm() {
+    for (fwhm, size, spacing) in [(10.0, 448, 56.0), (14.0, 512, 72.0)] {
+        let sigma = fwhm / FWHM_PER_SIGMA;
+        let sat = 30_000.0;
+        let (mut img, truth) = field(7, size, spacing, sigma, (3e4, 3e7));
+        let mut clipped = 0;
+        for v in img.data.iter_mut() {
+            if *v >= sat {
+                *v = sat;
+                clipped += 1;
+            }
         }
-    }
-    let n_sat = truth
-        .iter()
-        .filter(|t| t.flux / (2.0 * std::f64::consts::PI * sigma * sigma) > sat)
-        .count();
-    let out = run(&img, Some(sat), &Params::default()).unwrap();
-    let want = FWHM_PER_SIGMA * (sigma * sigma + 1.0 / 12.0).sqrt();
-    eprintln!(
-        "plate: {} stars ({n_sat} saturated, {clipped} clipped px), FWHM {:.3} px from {} of {} (truth {want:.3}); {:?}",
-        truth.len(),
-        out.fwhm_px,
-        out.fwhm_source.describe(),
-        out.fwhm_stars,
-        out.warnings
-    );
-    assert!(n_sat >= 15, "{n_sat} saturated stars");
-    assert!(
-        (out.fwhm_px / want - 1.0).abs() < 0.10,
-        "FWHM {} vs truth {want}",
-        out.fwhm_px
-    );
-    assert!(out.fwhm_stars >= 10, "{} stars", out.fwhm_stars);
-    assert!(matches!(
-        out.fwhm_source,
-        FwhmSource::GaussFits | FwhmSource::Moments
-    ));
-    assert!(
-        out.warnings
+        let n_sat = truth
             .iter()
-            .any(|w| w.contains("second moments") && w.contains("detection redone")),
-        "{:?}",
-        out.warnings
-    );
+            .filter(|t| t.flux / (2.0 * std::f64::consts::PI * sigma * sigma) > sat)
+            .count();
+        let out = run(&img, Some(sat), &Params::default()).unwrap();
+        let want = FWHM_PER_SIGMA * (sigma * sigma + 1.0 / 12.0).sqrt();
+        eprintln!(
+            "plate {fwhm}: {} stars ({n_sat} saturated, {clipped} clipped px), FWHM {:.3} px from {} of {} (truth {want:.3}); {:?}",
+            truth.len(),
+            out.fwhm_px,
+            out.fwhm_source.describe(),
+            out.fwhm_stars,
+            out.warnings
+        );
+        assert!(n_sat >= 12, "{n_sat} saturated stars");
+        assert!(
+            (out.fwhm_px / want - 1.0).abs() < 0.10,
+            "FWHM {} vs truth {want}",
+            out.fwhm_px
+        );
+        assert!(out.fwhm_stars >= 10, "{} stars", out.fwhm_stars);
+        assert!(matches!(
+            out.fwhm_source,
+            FwhmSource::GaussFits | FwhmSource::Moments
+        ));
+        assert!(
+            out.warnings
+                .iter()
+                .any(|w| w.contains("second moments") && w.contains("detection redone")),
+            "{:?}",
+            out.warnings
+        );
+    }
 }
 
 /// A frame of pure noise gives no FWHM: the configured value, said loudly, never silently.
