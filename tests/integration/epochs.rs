@@ -115,6 +115,8 @@ fn a_frame_dated_29_11_51_reduces_with_epoch_1951_9() {
     let log = std::fs::read_to_string(dir.path().join("r51/run.log")).unwrap();
     // 1951-11-29T00:00 UTC + EXPTIME/2, Delta T 29.8 s: J1951.9083 (src/image/time.rs tests).
     assert!(log.contains("epoch J1951.908"), "{log}");
+    // The log says where the frame FWHM comes from.
+    assert!(log.contains("px from G fits of"), "{log}");
     let epochs = plate_epochs(&dir.path().join("r51"));
     assert!(!epochs.is_empty(), "no plate: {log}");
     for e in epochs {
