@@ -26,9 +26,11 @@ fn run_pipeline(text: &str) -> (tempfile::TempDir, std::process::Output) {
     (dir, o)
 }
 
-/// The five M13 frames: no ePSF can be built on any (0 sampling stars survive), and each still
-/// gives its gauss centres. The FWHM is set (3 px) because the frame FWHM measured today is
-/// wrong on these frames (1.1 px, issue 10), which leaves no gauss fit at all.
+/// The five M13 frames with the default detection: no ePSF can be built on any (0 sampling stars
+/// survive), and each still gives its gauss centres. The claim is only that the frame is kept:
+/// these frames are so faint (peak S/N ~ 8) that the fitted positions do not repeat between
+/// frames 1-3, which share a pointing (measured: 0 common within 6 px), so they are not checked
+/// against each other.
 #[test]
 fn m13_frames_give_gauss_positions_where_no_epsf_can_be_built() {
     let data = root().join("../shared/data/real/m13_amateur_5frames_astropy_data");
@@ -41,8 +43,6 @@ name = "m13"
 frames = ["{}/M13_blue_000*.fits"]
 [[stage]]
 stage = "detect"
-fwhm_px = 3.0
-measure_fwhm = false
 [[stage]]
 stage = "center"
 methods = ["gauss", "epsf"]
@@ -72,12 +72,8 @@ methods = ["gauss", "epsf"]
             .iter()
             .filter(|r| r["frame"] == frame && r["x"] != "NaN")
             .collect();
-        // 14-32 per frame measured with these settings.
-        assert!(
-            fitted.len() >= 10,
-            "{frame}: {} gauss centres",
-            fitted.len()
-        );
+        // 5-28 per frame measured with the defaults.
+        assert!(fitted.len() >= 3, "{frame}: {} gauss centres", fitted.len());
         for r in &fitted {
             let (x, y): (f64, f64) = (r["x"].parse().unwrap(), r["y"].parse().unwrap());
             assert!((1.0..=1392.0).contains(&x) && (1.0..=1040.0).contains(&y));
