@@ -181,9 +181,12 @@ pub struct DetectOutput {
     /// Stars whose fits or moments gave `fwhm_px` (0: the expected value was kept).
     pub fwhm_stars: usize,
     pub fwhm_source: FwhmSource,
-    /// What the run log must show: a FWHM resting on few stars, a detection redone with the
-    /// measured FWHM, nothing measured.
+    /// What the run log must show as warnings: a FWHM resting on few stars, a second detection
+    /// pass that was not kept, nothing measured.
     pub warnings: Vec<String>,
+    /// What the run log shows as information: a detection redone with the measured FWHM (the
+    /// normal course when the configured FWHM is only a starting guess).
+    pub notes: Vec<String>,
 }
 
 /// Detects the stars of `image`. `saturation_adu` is the level (typically SATURATE) at which the
@@ -211,6 +214,7 @@ pub fn run(
     )
     .ok_or(Error::NoBackground)?;
     let mut buffers = BUFFERS.with(|b| std::mem::take(&mut *b.borrow_mut()));
+    let mut notes = Vec::new();
     let (mut dets, mut est) = detect_pass(image, &bg, saturation_adu, params, &mut buffers);
     let measured = !matches!(est.source, FwhmSource::Configured | FwhmSource::Unmeasured);
     let ratio = est.fwhm_px / params.fwhm_px;
@@ -229,12 +233,12 @@ pub fn run(
             est.source.describe(),
             est.stars
         );
-        let (dets2, mut est2) = detect_pass(image, &bg, saturation_adu, &again, &mut buffers);
+        let (dets2, est2) = detect_pass(image, &bg, saturation_adu, &again, &mut buffers);
         // The second pass wins when it measured something on enough stars, or on no fewer
         // than the first (on faint frames a narrower filter can find fewer stars).
         let measured2 = !matches!(est2.source, FwhmSource::Configured | FwhmSource::Unmeasured);
         if measured2 && (est2.stars >= params.fwhm_min_stars || est2.stars >= est.stars) {
-            est2.warnings.insert(0, note);
+            notes.push(note);
             (dets, est) = (dets2, est2);
         } else {
             est.warnings.push(format!(
@@ -251,6 +255,7 @@ pub fn run(
         fwhm_stars: est.stars,
         fwhm_source: est.source,
         warnings: est.warnings,
+        notes,
     })
 }
 

@@ -287,11 +287,11 @@ fn plate_like_frames_measure_their_wide_fwhm() {
             FwhmSource::GaussFits | FwhmSource::Moments
         ));
         assert!(
-            out.warnings
+            out.notes
                 .iter()
                 .any(|w| w.contains("second moments") && w.contains("detection redone")),
             "{:?}",
-            out.warnings
+            out.notes
         );
     }
 }

@@ -104,6 +104,9 @@ pub fn process(
             det.background.sigma_bg
         ),
     );
+    for n in &det.notes {
+        log.info("detect", n.clone());
+    }
     for w in &det.warnings {
         log.warn("detect", w.clone());
     }
