@@ -268,16 +268,8 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
                 FitsDate::Date(d) => time_of_day(d)?,
             },
         )
-    } else if let Some(v) = h.get("MJD-OBS") {
-        let mjd = match v {
-            CardValue::Float(x) => *x,
-            CardValue::Int(i) => *i as f64,
-            _ => f64::NAN,
-        };
-        Some(
-            time::from_mjd(mjd)
-                .ok_or_else(|| err("MJD-OBS", &value_text(v), "not an MJD".into()))?,
-        )
+    } else if let Some(t) = mjd_card(h, "MJD-OBS")? {
+        Some(t)
     } else if let Some(v) = h.get_str("UT_DATE") {
         let d = time::parse_yymmdd(v).map_err(|e| err("UT_DATE", v, e.to_string()))?;
         Some(time_of_day(d)?)
@@ -288,6 +280,21 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
         Some(t) => in_utc(h, t).map(Some),
         None => Ok(None),
     }
+}
+
+/// An instant given as a Modified Julian Date card (MJD-OBS, MJD-AVG); `None` when absent.
+fn mjd_card(h: &Header, key: &str) -> Result<Option<NaiveDateTime>, KeyErr> {
+    let Some(v) = h.get(key) else {
+        return Ok(None);
+    };
+    let mjd = match v {
+        CardValue::Float(x) => *x,
+        CardValue::Int(i) => *i as f64,
+        _ => f64::NAN,
+    };
+    time::from_mjd(mjd)
+        .map(Some)
+        .ok_or_else(|| (key.to_string(), value_text(v), "not an MJD".to_string()))
 }
 
 /// Mid-exposure given directly: DATE-AVG (a full ISO instant), else MJD-AVG (FITS standard 4.0
@@ -308,18 +315,8 @@ fn header_mid_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
                 ));
             }
         }
-    } else if let Some(v) = h.get("MJD-AVG") {
-        let mjd = match v {
-            CardValue::Float(x) => *x,
-            CardValue::Int(i) => *i as f64,
-            _ => f64::NAN,
-        };
-        Some(
-            time::from_mjd(mjd)
-                .ok_or_else(|| err("MJD-AVG", &value_text(v), "not an MJD".into()))?,
-        )
     } else {
-        None
+        mjd_card(h, "MJD-AVG")?
     };
     match raw {
         Some(t) => in_utc(h, t).map(Some),
