@@ -48,6 +48,12 @@ pub struct CatalogStar {
     /// Proper motion in RA, including the cos(dec) factor, mas/yr.
     pub pmra_mas_yr: Option<f64>,
     pub pmdec_mas_yr: Option<f64>,
+    /// Standard errors of the proper motion (pmra with cos dec), mas/yr. None where the file has
+    /// no such columns (or the star no motion).
+    pub pmra_error_mas_yr: Option<f64>,
+    pub pmdec_error_mas_yr: Option<f64>,
+    /// Correlations between the position and motion errors, where the file gives them.
+    pub corr: Correlations,
     pub parallax_mas: Option<f64>,
     pub g_mag: Option<f64>,
     /// Reference epoch of the position, Julian year (Gaia: TCB).
@@ -57,7 +63,45 @@ pub struct CatalogStar {
     pub ruwe: Option<f64>,
 }
 
+/// Gaia's correlation coefficients between the errors of (ra*, dec, pmra, pmdec), each in
+/// [-1, 1]; None where the file has no such column or the value is null (taken as 0).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct Correlations {
+    pub ra_dec: Option<f64>,
+    pub ra_pmra: Option<f64>,
+    pub ra_pmdec: Option<f64>,
+    pub dec_pmra: Option<f64>,
+    pub dec_pmdec: Option<f64>,
+    pub pmra_pmdec: Option<f64>,
+}
+
 impl CatalogStar {
+    /// The covariance of the star's position error at the Julian epoch `jyear`, in mas^2, on
+    /// the axes (ra cos dec, dec): [[C_aa, C_ad], [C_ad, C_dd]] (docs/method/catalogue.md#errors-at-the-epoch).
+    ///
+    /// With dt = jyear - ref_epoch, position p(t) = p0 + dt mu, so
+    /// C(t) = C_pos + dt (C_pos,pm + C_pm,pos) + dt^2 C_pm, each block built from the standard
+    /// errors and correlations (a missing correlation counts as 0, missing proper-motion errors
+    /// leave the position's own error). None when the file gives no position errors.
+    pub fn position_covariance_mas2(&self, jyear: f64) -> Option<[[f64; 2]; 2]> {
+        let (sa, sd) = (self.ra_error_mas?, self.dec_error_mas?);
+        let r = |v: Option<f64>| v.unwrap_or(0.0);
+        let (spa, spd) = (r(self.pmra_error_mas_yr), r(self.pmdec_error_mas_yr));
+        let c = &self.corr;
+        let dt = jyear - self.ref_epoch_jyear;
+        // C_pos,pm: rows (ra*, dec), columns (pmra, pmdec).
+        let x = [
+            [r(c.ra_pmra) * sa * spa, r(c.ra_pmdec) * sa * spd],
+            [r(c.dec_pmra) * sd * spa, r(c.dec_pmdec) * sd * spd],
+        ];
+        let aa = sa * sa + 2.0 * dt * x[0][0] + dt * dt * spa * spa;
+        let dd = sd * sd + 2.0 * dt * x[1][1] + dt * dt * spd * spd;
+        let ad = r(c.ra_dec) * sa * sd
+            + dt * (x[0][1] + x[1][0])
+            + dt * dt * r(c.pmra_pmdec) * spa * spd;
+        Some([[aa, ad], [ad, dd]])
+    }
+
     /// True when the star has no proper motion: it is propagated with pm = 0 and its position at any
     /// other epoch carries an unknown error of |dt| times its (unknown) motion.
     pub fn no_pm(&self) -> bool {

@@ -67,6 +67,15 @@ pub struct ColumnMap {
     /// Gaia's `astrometric_params_solved` bit mask (3, 31, 95).
     pub params_solved: Option<String>,
     pub ruwe: Option<String>,
+    pub pmra_error: Option<String>,
+    pub pmdec_error: Option<String>,
+    /// Gaia's correlation coefficients between the astrometric parameters.
+    pub ra_dec_corr: Option<String>,
+    pub ra_pmra_corr: Option<String>,
+    pub ra_pmdec_corr: Option<String>,
+    pub dec_pmra_corr: Option<String>,
+    pub dec_pmdec_corr: Option<String>,
+    pub pmra_pmdec_corr: Option<String>,
 }
 
 /// Parameters of [`super::read`]. Defaults follow docs/method/catalogue.md.

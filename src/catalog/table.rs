@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use super::params::{ColumnMap, DataRelease, NoPmPolicy, Params};
-use super::{CatalogStar, Error, Syntax};
+use super::{CatalogStar, Correlations, Error, Syntax};
 
 /// The whole file as text, for the text formats; an I/O error names the file.
 pub(crate) fn read_text(path: &Path) -> Result<String, Error> {
@@ -31,9 +31,17 @@ pub(crate) enum Field {
     RefEpoch,
     ParamsSolved,
     Ruwe,
+    PmraError,
+    PmdecError,
+    RaDecCorr,
+    RaPmraCorr,
+    RaPmdecCorr,
+    DecPmraCorr,
+    DecPmdecCorr,
+    PmraPmdecCorr,
 }
 
-pub(crate) const FIELDS: [Field; 12] = [
+pub(crate) const FIELDS: [Field; 20] = [
     Field::SourceId,
     Field::Ra,
     Field::Dec,
@@ -46,6 +54,14 @@ pub(crate) const FIELDS: [Field; 12] = [
     Field::RefEpoch,
     Field::ParamsSolved,
     Field::Ruwe,
+    Field::PmraError,
+    Field::PmdecError,
+    Field::RaDecCorr,
+    Field::RaPmraCorr,
+    Field::RaPmdecCorr,
+    Field::DecPmraCorr,
+    Field::DecPmdecCorr,
+    Field::PmraPmdecCorr,
 ];
 pub(crate) const N_FIELDS: usize = FIELDS.len();
 
@@ -68,6 +84,14 @@ impl Field {
             Field::RefEpoch => "ref_epoch",
             Field::ParamsSolved => "params_solved",
             Field::Ruwe => "ruwe",
+            Field::PmraError => "pmra_error",
+            Field::PmdecError => "pmdec_error",
+            Field::RaDecCorr => "ra_dec_corr",
+            Field::RaPmraCorr => "ra_pmra_corr",
+            Field::RaPmdecCorr => "ra_pmdec_corr",
+            Field::DecPmraCorr => "dec_pmra_corr",
+            Field::DecPmdecCorr => "dec_pmdec_corr",
+            Field::PmraPmdecCorr => "pmra_pmdec_corr",
         }
     }
 
@@ -87,6 +111,14 @@ impl Field {
             Field::RefEpoch => &["ref_epoch", "epoch"],
             Field::ParamsSolved => &["astrometric_params_solved", "solved"],
             Field::Ruwe => &["ruwe"],
+            Field::PmraError => &["pmra_error", "e_pmra"],
+            Field::PmdecError => &["pmdec_error", "e_pmde", "e_pmdec"],
+            Field::RaDecCorr => &["ra_dec_corr", "radecor"],
+            Field::RaPmraCorr => &["ra_pmra_corr", "rapmracor"],
+            Field::RaPmdecCorr => &["ra_pmdec_corr", "rapmdecor"],
+            Field::DecPmraCorr => &["dec_pmra_corr", "depmracor"],
+            Field::DecPmdecCorr => &["dec_pmdec_corr", "depmdecor"],
+            Field::PmraPmdecCorr => &["pmra_pmdec_corr", "pmrapmdecor"],
         }
     }
 
@@ -104,6 +136,14 @@ impl Field {
             Field::RefEpoch => &map.ref_epoch,
             Field::ParamsSolved => &map.params_solved,
             Field::Ruwe => &map.ruwe,
+            Field::PmraError => &map.pmra_error,
+            Field::PmdecError => &map.pmdec_error,
+            Field::RaDecCorr => &map.ra_dec_corr,
+            Field::RaPmraCorr => &map.ra_pmra_corr,
+            Field::RaPmdecCorr => &map.ra_pmdec_corr,
+            Field::DecPmraCorr => &map.dec_pmra_corr,
+            Field::DecPmdecCorr => &map.dec_pmdec_corr,
+            Field::PmraPmdecCorr => &map.pmra_pmdec_corr,
         };
         v.as_deref()
     }
@@ -135,7 +175,7 @@ impl Field {
         match self {
             Field::Ra | Field::Dec => angle("deg", 3.6e6),
             Field::RaError | Field::DecError | Field::Parallax => angle("mas", 1.0),
-            Field::Pmra | Field::Pmdec => match u.as_str() {
+            Field::Pmra | Field::Pmdec | Field::PmraError | Field::PmdecError => match u.as_str() {
                 "mas/yr" | "mas/a" | "mas/year" | "mas.yr**-1" | "mas.a**-1" | "mas.yr-1"
                 | "mas.a-1" | "mas/y" | "masyr-1" | "mas*yr**-1" => Ok(1.0),
                 "arcsec/yr" | "arcsec/a" | "arcsec.yr**-1" => Ok(1e3),
@@ -150,7 +190,15 @@ impl Field {
                 _ => Err("yr"),
             },
             // Dimensionless; archive tools sometimes write odd unit strings for them.
-            Field::SourceId | Field::ParamsSolved | Field::Ruwe => Ok(1.0),
+            Field::SourceId
+            | Field::ParamsSolved
+            | Field::Ruwe
+            | Field::RaDecCorr
+            | Field::RaPmraCorr
+            | Field::RaPmdecCorr
+            | Field::DecPmraCorr
+            | Field::DecPmdecCorr
+            | Field::PmraPmdecCorr => Ok(1.0),
         }
     }
 }
@@ -505,6 +553,16 @@ impl<'p> Builder<'p> {
                 at: at(),
             })?,
         };
+        // A correlation coefficient outside [-1, 1] would make the covariance of
+        // `CatalogStar::position_covariance_mas2` meaningless (negative variances).
+        let corr_of = |f: Field| -> Result<Option<f64>, Error> {
+            match f64_of(f)? {
+                Some(r) if !(-1.0..=1.0).contains(&r) => {
+                    Err(self.value_error(f, at(), format!("correlation {r} outside [-1, 1]")))
+                }
+                r => Ok(r),
+            }
+        };
         let star = CatalogStar {
             source_id,
             ra_deg: ra_deg.rem_euclid(360.0),
@@ -513,6 +571,16 @@ impl<'p> Builder<'p> {
             dec_error_mas: f64_of(Field::DecError)?,
             pmra_mas_yr: pmra,
             pmdec_mas_yr: pmdec,
+            pmra_error_mas_yr: f64_of(Field::PmraError)?,
+            pmdec_error_mas_yr: f64_of(Field::PmdecError)?,
+            corr: Correlations {
+                ra_dec: corr_of(Field::RaDecCorr)?,
+                ra_pmra: corr_of(Field::RaPmraCorr)?,
+                ra_pmdec: corr_of(Field::RaPmdecCorr)?,
+                dec_pmra: corr_of(Field::DecPmraCorr)?,
+                dec_pmdec: corr_of(Field::DecPmdecCorr)?,
+                pmra_pmdec: corr_of(Field::PmraPmdecCorr)?,
+            },
             parallax_mas: f64_of(Field::Parallax)?,
             g_mag: f64_of(Field::GMag)?,
             ref_epoch_jyear: ref_epoch,

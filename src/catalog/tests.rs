@@ -97,6 +97,22 @@ fn dr3_ecsv_from_the_archive() {
     assert_eq!(s.g_mag, Some(19.761656));
     assert_eq!(s.ruwe, Some(1.0521834));
     assert_eq!(s.n_params, None);
+    // The motion errors and the six correlations of the same row.
+    assert_eq!(
+        (s.pmra_error_mas_yr, s.pmdec_error_mas_yr),
+        (Some(0.3067654), Some(0.2801))
+    );
+    assert_eq!(
+        s.corr,
+        Correlations {
+            ra_dec: Some(0.11675191),
+            ra_pmra: Some(-0.032089595),
+            ra_pmdec: Some(0.07498073),
+            dec_pmra: Some(0.13110165),
+            dec_pmdec: Some(-0.1706862),
+            pmra_pmdec: Some(-0.090423584),
+        }
+    );
     // Data row 2: a 2-parameter source, its nulls written as nan.
     let s = &cat.stars[1];
     assert_eq!(s.source_id, 6636090339112400000);
@@ -109,6 +125,15 @@ fn dr3_ecsv_from_the_archive() {
         (None, None, None, None)
     );
     assert_eq!(s.g_mag, Some(21.066229));
+    // Its motion errors and their correlations are nan; ra_dec_corr is given.
+    assert_eq!((s.pmra_error_mas_yr, s.pmdec_error_mas_yr), (None, None));
+    assert_eq!(
+        s.corr,
+        Correlations {
+            ra_dec: Some(0.37909248),
+            ..Correlations::default()
+        }
+    );
     // The default filter keeps rows 1, 3 and 5, which have proper motions.
     let ids: Vec<i64> = read(&path, &Params::default())
         .unwrap()
@@ -190,6 +215,15 @@ fn dr2_fits_chunks_from_legacypipe() {
         assert_eq!(s.ra_error_mas, Some(ra_err));
     }
     assert_eq!(find(&b, 3094913851080961280).n_params, Some(2));
+    // The chunks have pmra_error and pmdec_error (float32) but no correlations.
+    let s = find(&b, 3094913473122795264);
+    assert_eq!(
+        (s.pmra_error_mas_yr, s.pmdec_error_mas_yr),
+        (Some(1.7629077434539795), Some(1.36484956741333))
+    );
+    assert_eq!(s.corr, Correlations::default());
+    let s = find(&b, 3094913851080961280);
+    assert_eq!((s.pmra_error_mas_yr, s.pmdec_error_mas_yr), (None, None));
     assert_eq!(find(&b, 3094913473122795264).n_params, Some(5));
     // Default filter: astrometric_params_solved 31 only.
     let b5 = read(&dir.join("chunk-05611.fits"), &Params::default()).unwrap();
@@ -221,6 +255,21 @@ fn dr3_votable_tabledata_from_the_archive() {
     assert_eq!(
         (s.g_mag, s.ruwe, s.n_params),
         (Some(7.0120187), Some(1.0828559), Some(5))
+    );
+    assert_eq!(
+        (s.pmra_error_mas_yr, s.pmdec_error_mas_yr),
+        (Some(0.026496228), Some(0.03478686))
+    );
+    assert_eq!(
+        s.corr,
+        Correlations {
+            ra_dec: Some(0.03970168),
+            ra_pmra: Some(-0.0149953645),
+            ra_pmdec: Some(-0.09636557),
+            dec_pmra: Some(-0.108603135),
+            dec_pmdec: Some(-0.09453763),
+            pmra_pmdec: Some(0.20764455),
+        }
     );
     let s = &cat.stars[1];
     assert_eq!(s.source_id, 5348723816842275584);
@@ -635,4 +684,112 @@ fn params_serialise_for_the_resolved_pipeline_file() {
     let back: Params = toml::from_str(&text).unwrap();
     assert_eq!(back, p, "{text}");
     assert_eq!(toml::from_str::<Params>("").unwrap(), Params::default());
+}
+
+/// A star with round errors for the hand computation of its covariance at another epoch.
+fn errors_star() -> CatalogStar {
+    CatalogStar {
+        source_id: 1,
+        ra_deg: 10.0,
+        dec_deg: 20.0,
+        ra_error_mas: Some(1.0),
+        dec_error_mas: Some(2.0),
+        pmra_mas_yr: Some(3.0),
+        pmdec_mas_yr: Some(-4.0),
+        pmra_error_mas_yr: Some(0.5),
+        pmdec_error_mas_yr: Some(0.25),
+        corr: Correlations {
+            ra_dec: Some(0.5),
+            ra_pmra: Some(0.2),
+            ra_pmdec: Some(-0.4),
+            dec_pmra: Some(0.3),
+            dec_pmdec: Some(0.3),
+            pmra_pmdec: Some(-0.5),
+        },
+        parallax_mas: None,
+        g_mag: Some(15.0),
+        ref_epoch_jyear: 2016.0,
+        n_params: Some(5),
+        ruwe: None,
+    }
+}
+
+#[test]
+fn position_covariance_at_the_epoch_by_hand() {
+    let s = errors_star();
+    // dt = 2012 - 2016 = -4 yr. By hand, C(t) = C_pos + dt (C_pos,pm + C_pm,pos) + dt^2 C_pm:
+    //   C_aa = 1^2 + 2 (-4) (0.2 x 1 x 0.5) + 16 x 0.5^2                  = 1 - 0.8 + 4  = 4.2
+    //   C_dd = 2^2 + 2 (-4) (0.3 x 2 x 0.25) + 16 x 0.25^2                = 4 - 1.2 + 1  = 3.8
+    //   C_ad = 0.5 x 1 x 2 + (-4) (-0.4 x 1 x 0.25 + 0.3 x 2 x 0.5) + 16 (-0.5 x 0.5 x 0.25)
+    //        = 1 - 0.8 - 1 = -0.8
+    let c = s.position_covariance_mas2(2012.0).expect("errors");
+    let want = [[4.2, -0.8], [-0.8, 3.8]];
+    for i in 0..2 {
+        for j in 0..2 {
+            assert!(
+                (c[i][j] - want[i][j]).abs() < 1e-12,
+                "C[{i}][{j}] = {}",
+                c[i][j]
+            );
+        }
+    }
+    // The same as J S J^T with S the 4 x 4 covariance of (ra*, dec, pmra, pmdec) and
+    // J = [[1, 0, dt, 0], [0, 1, 0, dt]], at another epoch.
+    let sig = [1.0, 2.0, 0.5, 0.25];
+    let rho = [
+        [1.0, 0.5, 0.2, -0.4],
+        [0.5, 1.0, 0.3, 0.3],
+        [0.2, 0.3, 1.0, -0.5],
+        [-0.4, 0.3, -0.5, 1.0],
+    ];
+    let dt = 2011.3 - 2016.0;
+    let jm = [[1.0, 0.0, dt, 0.0], [0.0, 1.0, 0.0, dt]];
+    let c = s.position_covariance_mas2(2011.3).expect("errors");
+    for i in 0..2 {
+        for j in 0..2 {
+            let mut v = 0.0;
+            for p in 0..4 {
+                for q in 0..4 {
+                    v += jm[i][p] * sig[p] * rho[p][q] * sig[q] * jm[j][q];
+                }
+            }
+            assert!(
+                (c[i][j] - v).abs() < 1e-12,
+                "C[{i}][{j}] {} vs {v}",
+                c[i][j]
+            );
+        }
+    }
+    // At the catalogue epoch: the position's own covariance.
+    assert_eq!(
+        s.position_covariance_mas2(2016.0),
+        Some([[1.0, 1.0], [1.0, 4.0]])
+    );
+    // Without motion errors the position's error stays (the file says nothing of the motion's).
+    let mut no_pm_err = s.clone();
+    no_pm_err.pmra_error_mas_yr = None;
+    no_pm_err.pmdec_error_mas_yr = None;
+    assert_eq!(
+        no_pm_err.position_covariance_mas2(2012.0),
+        Some([[1.0, 1.0], [1.0, 4.0]])
+    );
+    // Without position errors: None.
+    let mut none = s;
+    none.dec_error_mas = None;
+    assert_eq!(none.position_covariance_mas2(2012.0), None);
+}
+
+#[test]
+fn correlations_outside_minus_one_to_one_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(
+        dir.path(),
+        "bad_corr.csv",
+        "source_id,ra,dec,ref_epoch,pmra,pmdec,ra_dec_corr\n1,10,20,2016.0,1,1,1.5\n",
+    );
+    let msg = read(&p, &Params::default()).unwrap_err().to_string();
+    assert!(
+        msg.contains("ra_dec_corr") && msg.contains("outside [-1, 1]"),
+        "{msg}"
+    );
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 use super::{CatalogStar, Error};
 
 /// The header written, in Gaia archive column names and order.
-pub const GAIA_CSV_COLUMNS: [&str; 12] = [
+pub const GAIA_CSV_COLUMNS: [&str; 20] = [
     "source_id",
     "ref_epoch",
     "ra",
@@ -16,7 +16,15 @@ pub const GAIA_CSV_COLUMNS: [&str; 12] = [
     "dec_error",
     "parallax",
     "pmra",
+    "pmra_error",
     "pmdec",
+    "pmdec_error",
+    "ra_dec_corr",
+    "ra_pmra_corr",
+    "ra_pmdec_corr",
+    "dec_pmra_corr",
+    "dec_pmdec_corr",
+    "pmra_pmdec_corr",
     "phot_g_mean_mag",
     "astrometric_params_solved",
     "ruwe",
@@ -34,21 +42,30 @@ pub fn write_gaia_csv(path: &Path, stars: &[CatalogStar]) -> Result<(), Error> {
             // Any other count: the lowest n bits, which reads back as n.
             n => ((1u64 << n.min(63)) - 1).to_string(),
         });
-        format!(
-            "{},{:?},{:?},{},{:?},{},{},{},{},{},{},{}",
-            s.source_id,
-            s.ref_epoch_jyear,
-            s.ra_deg,
+        let c = &s.corr;
+        let fields = [
+            s.source_id.to_string(),
+            format!("{:?}", s.ref_epoch_jyear),
+            format!("{:?}", s.ra_deg),
             opt(s.ra_error_mas),
-            s.dec_deg,
+            format!("{:?}", s.dec_deg),
             opt(s.dec_error_mas),
             opt(s.parallax_mas),
             opt(s.pmra_mas_yr),
+            opt(s.pmra_error_mas_yr),
             opt(s.pmdec_mas_yr),
+            opt(s.pmdec_error_mas_yr),
+            opt(c.ra_dec),
+            opt(c.ra_pmra),
+            opt(c.ra_pmdec),
+            opt(c.dec_pmra),
+            opt(c.dec_pmdec),
+            opt(c.pmra_pmdec),
             opt(s.g_mag),
             mask.unwrap_or_default(),
             opt(s.ruwe),
-        )
+        ];
+        fields.join(",")
     })
 }
 
@@ -91,6 +108,16 @@ mod tests {
                 dec_error_mas: Some(0.1),
                 pmra_mas_yr: Some(-1.0 / 3.0),
                 pmdec_mas_yr: Some(2.5e-7),
+                pmra_error_mas_yr: Some(0.031),
+                pmdec_error_mas_yr: Some(0.029),
+                corr: crate::catalog::Correlations {
+                    ra_dec: Some(0.125),
+                    ra_pmra: Some(-0.4),
+                    ra_pmdec: None,
+                    dec_pmra: Some(0.01),
+                    dec_pmdec: Some(-1.0),
+                    pmra_pmdec: Some(1.0),
+                },
                 parallax_mas: Some(1.1),
                 g_mag: Some(13.999999999999998),
                 ref_epoch_jyear: 2016.0,
@@ -105,6 +132,9 @@ mod tests {
                 dec_error_mas: None,
                 pmra_mas_yr: None,
                 pmdec_mas_yr: None,
+                pmra_error_mas_yr: None,
+                pmdec_error_mas_yr: None,
+                corr: Default::default(),
                 parallax_mas: None,
                 g_mag: None,
                 ref_epoch_jyear: 2015.5,
@@ -129,8 +159,13 @@ mod tests {
         assert_eq!(back.ref_epoch_jyear, None);
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(
-            text.starts_with("source_id,ref_epoch,ra,ra_error,dec,dec_error,parallax,pmra,pmdec,")
+            text.starts_with(
+                "source_id,ref_epoch,ra,ra_error,dec,dec_error,parallax,pmra,pmra_error,pmdec,pmdec_error,ra_dec_corr,"
+            )
         );
-        assert!(text.contains("\n-1,2015.5,0.0,,-89.99,,,,,,3,\n"), "{text}");
+        assert!(
+            text.contains("\n-1,2015.5,0.0,,-89.99,,,,,,,,,,,,,,3,\n"),
+            "{text}"
+        );
     }
 }

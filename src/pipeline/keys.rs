@@ -185,6 +185,14 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("catalog", "columns.ref_epoch", "Julian year", "reference epoch column"),
     ("catalog", "columns.params_solved", "", "Gaia's astrometric_params_solved bit mask (3, 31, 95)"),
     ("catalog", "columns.ruwe", "", "RUWE column"),
+    ("catalog", "columns.pmra_error", "mas/yr", "pmra error column"),
+    ("catalog", "columns.pmdec_error", "mas/yr", "pmdec error column"),
+    ("catalog", "columns.ra_dec_corr", "", "correlation of the ra and dec errors"),
+    ("catalog", "columns.ra_pmra_corr", "", "correlation of the ra and pmra errors"),
+    ("catalog", "columns.ra_pmdec_corr", "", "correlation of the ra and pmdec errors"),
+    ("catalog", "columns.dec_pmra_corr", "", "correlation of the dec and pmra errors"),
+    ("catalog", "columns.dec_pmdec_corr", "", "correlation of the dec and pmdec errors"),
+    ("catalog", "columns.pmra_pmdec_corr", "", "correlation of the pmra and pmdec errors"),
 ];
 
 /// The unit and meaning of `key` in `section` (a section name or a stage name).

@@ -8,7 +8,7 @@ use faer::linalg::qr::no_pivoting::{factor, solve};
 use faer::linalg::svd::{self, ComputeSvdVectors};
 use faer::{Conj, Mat, MatRef, Par};
 
-use super::{LinalgError, Matrix, check_shape, rank_deficient};
+use super::{LinalgError, Matrix, check_shape, normal_inverse_from_r, rank_deficient};
 
 fn view(m: &Matrix) -> MatRef<'_, f64> {
     MatRef::from_column_major_slice(&m.data, m.nrows, m.ncols)
@@ -30,6 +30,18 @@ fn to_matrix(m: MatRef<'_, f64>) -> Matrix {
 /// A = Q R; x = R^-1 (Q^T b)[..n]. No solution when some |R_kk| is at most `rank_tol` times the
 /// largest |R_kk| (or every R_kk is zero or NaN): the columns of A are then (nearly) dependent.
 pub fn lstsq_qr(a: Matrix, b: Matrix, rank_tol: f64) -> Result<Matrix, LinalgError> {
+    qr_solve(a, b, rank_tol).map(|(x, _)| x)
+}
+
+/// [`lstsq_qr`], and the covariance of the solution for rows of unit variance:
+/// (A^T A)^-1 = R^-1 R^-T (`a.ncols()` square).
+pub fn lstsq_qr_cov(a: Matrix, b: Matrix, rank_tol: f64) -> Result<(Matrix, Matrix), LinalgError> {
+    let (x, r) = qr_solve(a, b, rank_tol)?;
+    Ok((x, normal_inverse_from_r(&r)))
+}
+
+/// The solution and R of the QR least squares.
+fn qr_solve(a: Matrix, b: Matrix, rank_tol: f64) -> Result<(Matrix, Matrix), LinalgError> {
     check_shape(&a, &b)?;
     let (m, n) = (a.nrows, a.ncols);
     let par = Par::Seq;
@@ -70,7 +82,7 @@ pub fn lstsq_qr(a: Matrix, b: Matrix, rank_tol: f64) -> Result<Matrix, LinalgErr
             f64,
         >(m, n, block, b.ncols, par))),
     );
-    Ok(to_matrix(x.as_ref().subrows(0, n)))
+    Ok((to_matrix(x.as_ref().subrows(0, n)), to_matrix(r.as_ref())))
 }
 
 /// Least squares by the singular value decomposition A = U S V^T: for every column b of `b`,

@@ -3,7 +3,7 @@
 
 use nalgebra::DMatrix;
 
-use super::{LinalgError, Matrix, check_shape, rank_deficient};
+use super::{LinalgError, Matrix, check_shape, normal_inverse_from_r, rank_deficient};
 
 fn to_nalgebra(m: Matrix) -> DMatrix<f64> {
     DMatrix::from_vec(m.nrows, m.ncols, m.data)
@@ -24,6 +24,18 @@ fn from_nalgebra(m: DMatrix<f64>) -> Matrix {
 /// A = Q R; x = R^-1 (Q^T b)[..n]. No solution when some |R_kk| is at most `rank_tol` times the
 /// largest |R_kk| (or every R_kk is zero or NaN): the columns of A are then (nearly) dependent.
 pub fn lstsq_qr(a: Matrix, b: Matrix, rank_tol: f64) -> Result<Matrix, LinalgError> {
+    qr_solve(a, b, rank_tol).map(|(x, _)| x)
+}
+
+/// [`lstsq_qr`], and the covariance of the solution for rows of unit variance:
+/// (A^T A)^-1 = R^-1 R^-T (`a.ncols()` square).
+pub fn lstsq_qr_cov(a: Matrix, b: Matrix, rank_tol: f64) -> Result<(Matrix, Matrix), LinalgError> {
+    let (x, r) = qr_solve(a, b, rank_tol)?;
+    Ok((x, normal_inverse_from_r(&r)))
+}
+
+/// The solution and R of the QR least squares.
+fn qr_solve(a: Matrix, b: Matrix, rank_tol: f64) -> Result<(Matrix, Matrix), LinalgError> {
     check_shape(&a, &b)?;
     let n = a.ncols;
     let mut rhs = to_nalgebra(b);
@@ -39,7 +51,7 @@ pub fn lstsq_qr(a: Matrix, b: Matrix, rank_tol: f64) -> Result<Matrix, LinalgErr
             min_diag: 0.0,
             max_diag: diag.iter().map(|d| d.abs()).fold(0.0, f64::max),
         })?;
-    Ok(from_nalgebra(x))
+    Ok((from_nalgebra(x), from_nalgebra(r)))
 }
 
 /// Least squares by the singular value decomposition A = U S V^T: for every column b of `b`,

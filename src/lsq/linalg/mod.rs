@@ -23,7 +23,7 @@ mod small;
 #[cfg(test)]
 mod tests;
 
-pub use dense_faer::{lstsq_qr, lstsq_svd};
+pub use dense_faer::{lstsq_qr, lstsq_qr_cov, lstsq_svd};
 pub use elimination::{gauss_jordan_in_place, gaussian_elimination_in_place};
 pub use small::{cholesky_solve, spd_inverse};
 
@@ -106,6 +106,30 @@ fn check_shape(a: &Matrix, b: &Matrix) -> Result<(), LinalgError> {
         });
     }
     Ok(())
+}
+
+/// (A^T A)^-1 = R^-1 R^-T from the upper triangle of the QR factor R (n x n, non-singular:
+/// the callers have passed the rank test). R^-1 by back substitution, column by column.
+fn normal_inverse_from_r(r: &Matrix) -> Matrix {
+    let n = r.ncols;
+    let mut inv = Matrix::zeros(n, n);
+    for j in 0..n {
+        inv[(j, j)] = 1.0 / r[(j, j)];
+        for i in (0..j).rev() {
+            let s: f64 = (i + 1..=j).map(|k| r[(i, k)] * inv[(k, j)]).sum();
+            inv[(i, j)] = -s / r[(i, i)];
+        }
+    }
+    let mut cov = Matrix::zeros(n, n);
+    for i in 0..n {
+        for j in 0..=i {
+            // Row i of R^-1 times row j of R^-1; both are zero left of their diagonal.
+            let s: f64 = (i..n).map(|k| inv[(i, k)] * inv[(j, k)]).sum();
+            cov[(i, j)] = s;
+            cov[(j, i)] = s;
+        }
+    }
+    cov
 }
 
 /// The rank test of both QR solvers on the diagonal of R (NaN entries are passed over).

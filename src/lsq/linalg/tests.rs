@@ -188,3 +188,32 @@ fn both_eliminations_solve_a_square_system_and_the_checked_one_reports_a_small_p
         Err(LinalgError::SmallPivot { column: 1 })
     ));
 }
+
+#[test]
+fn qr_covariance_is_the_inverse_of_the_normal_matrix_in_both_backends() {
+    type WithCov = fn(Matrix, Matrix, f64) -> Result<(Matrix, Matrix), LinalgError>;
+    let backends: [(&str, WithCov); 2] = [
+        ("nalgebra", dense_nalgebra::lstsq_qr_cov),
+        ("faer", dense_faer::lstsq_qr_cov),
+    ];
+    let a = random(120, 10, 7);
+    let b = random(120, 1, 8);
+    let plain = dense_faer::lstsq_qr(a.clone(), b.clone(), 1e-10).expect("solve");
+    for (name, solve) in backends {
+        let (x, cov) = solve(a.clone(), b.clone(), 1e-10).expect("solve");
+        for j in 0..10 {
+            assert!((x[(j, 0)] - plain[(j, 0)]).abs() < 1e-12, "{name} x[{j}]");
+        }
+        // (A^T A) cov = I.
+        for i in 0..10 {
+            for j in 0..10 {
+                let v: f64 = (0..10)
+                    .map(|k| (0..120).map(|r| a[(r, i)] * a[(r, k)]).sum::<f64>() * cov[(k, j)])
+                    .sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((v - want).abs() < 1e-10, "{name} ({i}, {j}): {v}");
+                assert_eq!(cov[(i, j)], cov[(j, i)], "{name}: symmetric");
+            }
+        }
+    }
+}
