@@ -268,8 +268,11 @@ impl PipelineFile {
             if let Some(span) = e.span() {
                 let line = line_of(text, span.start);
                 let src = text.lines().nth(line - 1).unwrap_or("");
-                if src.trim_start().starts_with("stage")
-                    || src.trim_start().starts_with("[[stage]]")
+                // A bad value of an enum key inside a stage is reported at the stage too: only
+                // a variant out of the stage names is an unknown stage.
+                if (src.trim_start().starts_with("stage")
+                    || src.trim_start().starts_with("[[stage]]"))
+                    && message.contains("`simulate`")
                 {
                     message = message.replace("unknown variant", "unknown stage");
                 }

@@ -25,22 +25,35 @@ fn section(out: &mut String, title: &str, doc_section: &str, value: &toml::Value
     let mut rows = Vec::new();
     flatten("", value, &mut rows);
     let _ = writeln!(out, "{title}");
-    for (k, v) in rows {
+    let unit_of = |unit: &str| {
+        if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" [{unit}]")
+        }
+    };
+    for (k, v) in &rows {
         if k == "stage" {
             continue;
         }
-        match keys::describe(doc_section, &k) {
+        match keys::describe(doc_section, k) {
             Some((unit, meaning)) => {
-                let unit = if unit.is_empty() {
-                    String::new()
-                } else {
-                    format!(" [{unit}]")
-                };
-                let _ = writeln!(out, "  {k} = {v}{unit}  # {meaning}");
+                let _ = writeln!(out, "  {k} = {v}{}  # {meaning}", unit_of(unit));
             }
             None => {
                 let _ = writeln!(out, "  {k} = {v}");
             }
+        }
+    }
+    // Optional keys without a value (no limit, the built-in column names, ...) are listed too,
+    // except the simulator's, whose keys depend on the preset.
+    if doc_section == "simulate" {
+        return;
+    }
+    for (_, k, unit, meaning) in keys::KEYS.iter().filter(|(s, ..)| *s == doc_section) {
+        let given = |r: &str| r == *k || r.strip_prefix(*k).is_some_and(|t| t.starts_with('.'));
+        if !rows.iter().any(|(r, _)| given(r)) {
+            let _ = writeln!(out, "  {k} (not set){}  # {meaning}", unit_of(unit));
         }
     }
 }

@@ -105,6 +105,17 @@ fn unknown_stage_is_named() {
 }
 
 #[test]
+fn a_bad_enum_value_inside_a_stage_is_not_called_an_unknown_stage() {
+    let e = refusal("[[stage]]\nstage = \"plate\"\nweights = \"inverse\"\n");
+    assert!(
+        e.contains("inverse") && e.contains("`inverse_variance`") && !e.contains("stage `"),
+        "{e}"
+    );
+    let e = refusal("[[stage]]\nstage = \"centre\"\n");
+    assert!(e.contains("unknown stage `centre`"), "{e}");
+}
+
+#[test]
 fn stage_out_of_order_says_what_to_do() {
     let e = refusal("[input]\nframes = [\"a.fits\"]\n[[stage]]\nstage = \"premium\"\n");
     assert!(
