@@ -96,6 +96,9 @@ fn main() {
             x: d.x,
             y: d.y,
             flux: d.flux,
+            // The detections carry uniform +-0.05 px noise: sigma 0.029 px.
+            x_err: 0.029,
+            y_err: 0.029,
             ..Center::unmeasured(i, 0)
         })
         .collect();
@@ -151,27 +154,33 @@ fn main() {
         .filter_map(|f| {
             let (ra, dec) = s.matched.catalogue.at_epoch_deg[f.catalog_index];
             let (xi, eta) = project(ra.to_radians(), dec.to_radians(), a1, d1)?;
+            let c = &centers[f.star];
             Some(PlateInput {
-                x: centers[f.star].x,
-                y: centers[f.star].y,
-                xi_rad: xi,
-                eta_rad: eta,
-                mag: f.mag,
-                weight: None,
+                center_err_px: Some([c.x_err, c.y_err]),
+                ..PlateInput::new(c.x, c.y, xi, eta, f.mag)
             })
         })
         .collect();
-    let mut times = Vec::new();
-    for _ in 0..runs {
-        let t0 = Instant::now();
-        let _ = plate::fit(&inputs, 2048.0, 2048.0, &plate_params).expect("plate");
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
+    for (label, weights) in [
+        ("inverse-variance weights", plate::Weights::InverseVariance),
+        ("unit weights", plate::Weights::Unit),
+    ] {
+        let p = plate::Params {
+            weights,
+            ..plate_params.clone()
+        };
+        let mut times = Vec::new();
+        for _ in 0..runs {
+            let t0 = Instant::now();
+            let _ = plate::fit(&inputs, 2048.0, 2048.0, &p).expect("plate");
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        report.push(format!(
+            "order-4 plate fit alone, {} stars, {label}: {}",
+            inputs.len(),
+            median_ms(times)
+        ));
     }
-    report.push(format!(
-        "order-4 plate fit alone, {} stars: {}",
-        inputs.len(),
-        median_ms(times)
-    ));
     for line in report {
         println!("{line}");
     }

@@ -70,6 +70,8 @@ pub struct FrameMatch<'a> {
     pub tangent_rad: (f64, f64),
     /// Every match, in the matcher's order.
     pub pairs: Vec<MatchedStar>,
+    /// The frame's epoch (Julian year, TT): the catalogue's positions and errors are at it.
+    pub epoch_jyear: f64,
     width_px: f64,
     height_px: f64,
 }
@@ -96,6 +98,11 @@ pub struct FittedStar {
     /// Measured position through the plate, degrees.
     pub ra_deg: f64,
     pub dec_deg: f64,
+    /// Its 1-sigma errors on ra cos(dec) and dec, mas: the centering error through the plate,
+    /// the plate's sigma_extra and its own covariance at the star
+    /// ([`PlateSolution::position_error_mas`]).
+    pub ra_err_mas: f64,
+    pub dec_err_mas: f64,
 }
 
 /// One method's plate.
@@ -196,6 +203,7 @@ pub fn match_frame<'a>(
         matching,
         tangent_rad,
         pairs,
+        epoch_jyear: epoch,
         width_px: frame.width_px,
         height_px: frame.height_px,
     })
@@ -235,8 +243,11 @@ impl FrameMatch<'_> {
     }
 
     /// Fits one method's plate on the matches: `centers` are that method's, aligned with the
-    /// stars. Matches whose centre is unusable, or (with the magnitude term) whose magnitude is
-    /// not finite, stay out.
+    /// stars. Matches whose centre is unusable (`flags::UNUSABLE`: saturated, edge, neighbour,
+    /// blended, masked, cosmic, failed fit), whose catalogue G is outside the plate's
+    /// `ref_mag_min`/`ref_mag_max`, or (with the magnitude term) whose magnitude is not finite
+    /// stay out. Each star in the fit carries its centering errors and its catalogue position's
+    /// variance at the frame's epoch for the weights.
     pub fn plate(&self, centers: &[Center], params: &plate::Params) -> Result<MethodPlate, Error> {
         let mut inputs = Vec::with_capacity(self.pairs.len());
         let mut fitted = Vec::with_capacity(self.pairs.len());
@@ -255,20 +266,29 @@ impl FrameMatch<'_> {
             let Some((xi, eta)) = std else {
                 continue;
             };
+            let cat_star = &self.catalogue.stars[cat];
+            if !params.in_ref_window(cat_star.g_mag) {
+                continue;
+            }
             let mag = match params.magnitude_source {
                 MagnitudeSource::Instrumental => instrumental_mag(c.flux),
-                MagnitudeSource::GaiaG => self.catalogue.stars[cat].g_mag.unwrap_or(f64::NAN),
+                MagnitudeSource::GaiaG => cat_star.g_mag.unwrap_or(f64::NAN),
             };
             if params.magnitude_term && !mag.is_finite() {
                 continue;
             }
+            // (ra cos dec, dec) are (xi, eta) near the tangent point; the fit takes the variances.
+            let catalog_var_mas2 = cat_star
+                .position_covariance_mas2(self.epoch_jyear)
+                .map(|c| [c[0][0], c[1][1]]);
             inputs.push(PlateInput {
                 x: c.x,
                 y: c.y,
                 xi_rad: xi,
                 eta_rad: eta,
                 mag,
-                weight: None,
+                center_err_px: center_err_px(c),
+                catalog_var_mas2,
             });
             fitted.push(FittedStar {
                 star,
@@ -276,6 +296,8 @@ impl FrameMatch<'_> {
                 mag,
                 ra_deg: f64::NAN,
                 dec_deg: f64::NAN,
+                ra_err_mas: f64::NAN,
+                dec_err_mas: f64::NAN,
             });
         }
         let solution = plate::fit(&inputs, self.width_px, self.height_px, params)?;
@@ -313,8 +335,10 @@ impl FrameMatch<'_> {
             })
             .collect::<Vec<_>>();
         // A fitted star is usable, so its position is the one just computed with the same magnitude.
-        for f in &mut fitted {
+        for (f, s) in fitted.iter_mut().zip(&inputs) {
             (f.ra_deg, f.dec_deg) = sky_deg[f.star];
+            (f.ra_err_mas, f.dec_err_mas) =
+                solution.position_error_mas(s.x, s.y, s.mag, s.center_err_px);
         }
         Ok(MethodPlate {
             solution,
@@ -322,6 +346,12 @@ impl FrameMatch<'_> {
             sky_deg,
         })
     }
+}
+
+/// A centre's errors (px) on x and y for the plate's weights; None unless both are known.
+fn center_err_px(c: &Center) -> Option<[f64; 2]> {
+    let ok = |e: f64| e.is_finite() && e >= 0.0;
+    (ok(c.x_err) && ok(c.y_err)).then_some([c.x_err, c.y_err])
 }
 
 /// Matches a frame and fits one plate per method: `methods` holds each method's centres,

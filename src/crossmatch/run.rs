@@ -333,6 +333,7 @@ fn linear_from_affine(aff: &Affine, norm: &Normalisation) -> PlateSolution {
         n_rejected: 0,
         passes: 0,
         residuals: Vec::new(),
+        errors: Default::default(),
     }
 }
 
@@ -365,23 +366,27 @@ fn match_with(ctx: &Ctx, model: &PlateSolution, radius_px: f64) -> Vec<Pair> {
 fn plate_inputs(ctx: &Ctx, pairs: &[Pair]) -> Vec<PlateInput> {
     pairs
         .iter()
-        .map(|p| PlateInput {
-            x: ctx.det_px[p.det][0],
-            y: ctx.det_px[p.det][1],
-            xi_rad: ctx.cat[p.cat].xi_rad,
-            eta_rad: ctx.cat[p.cat].eta_rad,
-            mag: ctx.cat[p.cat].mag,
-            weight: None,
+        .map(|p| {
+            PlateInput::new(
+                ctx.det_px[p.det][0],
+                ctx.det_px[p.det][1],
+                ctx.cat[p.cat].xi_rad,
+                ctx.cat[p.cat].eta_rad,
+                ctx.cat[p.cat].mag,
+            )
         })
         .collect()
 }
 
 fn fit_order(ctx: &Ctx, pairs: &[Pair], order: u8) -> Result<PlateSolution, plate::Error> {
+    // The matcher's own fits only place the catalogue on the frame: unit weights, as they
+    // always were (the stars' errors enter the stage's plate, not the match).
     let p = plate::Params {
         order,
+        weights: plate::Weights::Unit,
         ..plate::Params::default()
     };
-    plate::fit(
+    plate::fit_model(
         &plate_inputs(ctx, pairs),
         ctx.frame.width_px,
         ctx.frame.height_px,

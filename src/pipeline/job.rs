@@ -260,13 +260,15 @@ fn log_plate(label: &str, sol: &plate::PlateSolution, log: &mut FrameLog) {
     log.info(
         "plate",
         format!(
-            "{label}: order {} ({} constants), {} used, {} rejected, rms {:.2} / {:.2} mas",
+            "{label}: order {} ({} constants), {} used, {} rejected, rms {:.2} / {:.2} mas, sigma_extra {:.2} mas, chi2/dof {:.3}",
             sol.order,
             sol.n_constants(),
             sol.n_used,
             sol.n_rejected,
             sol.rms_xi_mas,
-            sol.rms_eta_mas
+            sol.rms_eta_mas,
+            sol.errors.sigma_extra_mas,
+            sol.errors.chi2_reduced
         ),
     );
     if let Some(fb) = sol.fallback {
@@ -309,6 +311,8 @@ fn plate_row(
         scale_arcsec_per_px: m.matching.scale_arcsec_per_px,
         rotation_deg: m.matching.rotation_deg,
         parity: format!("{:?}", m.matching.parity).to_lowercase(),
+        sigma_extra_mas: sol.errors.sigma_extra_mas,
+        chi2_reduced: sol.errors.chi2_reduced,
     }
 }
 
@@ -340,6 +344,8 @@ fn astrometry_rows(
                 used: res.used,
                 mag_inst: c.instrumental_mag(),
                 flags: c.flags,
+                ra_err_mas: f.ra_err_mas,
+                dec_err_mas: f.dec_err_mas,
             }
         })
         .collect()

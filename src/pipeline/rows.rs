@@ -90,6 +90,10 @@ pub struct AstrometryRow {
     pub used: bool,
     pub mag_inst: f64,
     pub flags: u32,
+    /// 1-sigma errors of the measured position on ra cos(dec) and dec (mas): centering through
+    /// the plate, the plate's sigma_extra and its own covariance at the star.
+    pub ra_err_mas: f64,
+    pub dec_err_mas: f64,
 }
 
 pub const ASTROMETRY_COLUMNS: &[&str] = &[
@@ -107,6 +111,8 @@ pub const ASTROMETRY_COLUMNS: &[&str] = &[
     "used",
     "mag_inst",
     "flags",
+    "ra_err_mas",
+    "dec_err_mas",
 ];
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -130,6 +136,9 @@ pub struct PlateRow {
     pub scale_arcsec_per_px: f64,
     pub rotation_deg: f64,
     pub parity: String,
+    /// The fitted per-frame extra error (mas) and the final fit's reduced chi2.
+    pub sigma_extra_mas: f64,
+    pub chi2_reduced: f64,
 }
 
 pub const PLATE_COLUMNS: &[&str] = &[
@@ -151,6 +160,8 @@ pub const PLATE_COLUMNS: &[&str] = &[
     "scale_arcsec_per_px",
     "rotation_deg",
     "parity",
+    "sigma_extra_mas",
+    "chi2_reduced",
 ];
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -212,6 +223,8 @@ mod tests {
             used: true,
             mag_inst: 0.0,
             flags: 0,
+            ra_err_mas: 0.0,
+            dec_err_mas: 0.0,
         };
         assert_eq!(serde_header(&a), ASTROMETRY_COLUMNS);
         let p = PlateRow {
@@ -233,6 +246,8 @@ mod tests {
             scale_arcsec_per_px: 0.0,
             rotation_deg: 0.0,
             parity: String::new(),
+            sigma_extra_mas: 0.0,
+            chi2_reduced: 0.0,
         };
         assert_eq!(serde_header(&p), PLATE_COLUMNS);
         let q = PremiumRow {

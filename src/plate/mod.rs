@@ -9,7 +9,7 @@ mod fit;
 mod terms;
 mod wcs;
 
-pub use fit::{Fallback, PlateInput, PlateSolution, StarResidual, fit};
+pub use fit::{Fallback, PlateErrors, PlateInput, PlateSolution, StarResidual, fit, fit_model};
 pub use terms::{MAX_ORDER, Normalisation, eval_terms, exponents, n_terms, term_name};
 pub use wcs::{SipWcs, to_wcs};
 
@@ -30,6 +30,18 @@ pub enum MagnitudeSource {
     GaiaG,
 }
 
+/// How the stars of a plate fit are weighted (docs/method/plate.md#weights).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Weights {
+    /// 1 / (centering^2 + catalogue(t)^2 + sigma_extra^2) per star and axis, sigma_extra
+    /// fitted so that chi2/dof = 1; clipping on normalised residuals.
+    #[default]
+    InverseVariance,
+    /// Every star 1, clipping on each axis's rms: the founding paper's reduction.
+    Unit,
+}
+
 /// Parameters of the `plate` stage.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -44,6 +56,13 @@ pub struct Params {
     pub max_passes: u32,
     /// Magnitude used by the magnitude term.
     pub magnitude_source: MagnitudeSource,
+    /// How stars are weighted.
+    pub weights: Weights,
+    /// Reference stars need catalogue G >= this (None: no limit); a limit set leaves stars
+    /// without G out.
+    pub ref_mag_min: Option<f64>,
+    /// Reference stars need catalogue G <= this (None: no limit).
+    pub ref_mag_max: Option<f64>,
 }
 
 impl Default for Params {
@@ -54,6 +73,9 @@ impl Default for Params {
             clip_sigma: 3.0,
             max_passes: 5,
             magnitude_source: MagnitudeSource::Instrumental,
+            weights: Weights::InverseVariance,
+            ref_mag_min: None,
+            ref_mag_max: None,
         }
     }
 }
@@ -73,7 +95,36 @@ impl Params {
                 self.clip_sigma
             )));
         }
+        for (key, v) in [
+            ("ref_mag_min", self.ref_mag_min),
+            ("ref_mag_max", self.ref_mag_max),
+        ] {
+            if let Some(m) = v
+                && !m.is_finite()
+            {
+                return Err(Error::BadParam(format!(
+                    "{key} = {m} (must be a finite magnitude)"
+                )));
+            }
+        }
+        if let (Some(lo), Some(hi)) = (self.ref_mag_min, self.ref_mag_max)
+            && lo > hi
+        {
+            return Err(Error::BadParam(format!(
+                "ref_mag_min = {lo} > ref_mag_max = {hi} (no reference star could pass)"
+            )));
+        }
         Ok(())
+    }
+
+    /// Whether a star of catalogue magnitude `g` may be a reference star.
+    pub fn in_ref_window(&self, g: Option<f64>) -> bool {
+        if self.ref_mag_min.is_none() && self.ref_mag_max.is_none() {
+            return true;
+        }
+        g.is_some_and(|g| {
+            self.ref_mag_min.is_none_or(|lo| g >= lo) && self.ref_mag_max.is_none_or(|hi| g <= hi)
+        })
     }
 }
 

@@ -222,14 +222,7 @@ mod tests {
                 let eta = -2.0 * AS + s * (r.sin() * u + r.cos() * v) + 1.5 * AS * yn * yn
                     - 0.8 * AS * xn * xn * yn
                     + 0.4 * AS * xn * xn * yn * yn;
-                PlateInput {
-                    x,
-                    y,
-                    xi_rad: xi,
-                    eta_rad: eta,
-                    mag: 0.0,
-                    weight: None,
-                }
+                PlateInput::new(x, y, xi, eta, 0.0)
             })
             .collect();
         let p = super::super::Params {

@@ -225,3 +225,220 @@ scale_arcsec_per_px = 0.209
         "rms {rms:.2} mas vs centering error {err:.2} mas"
     );
 }
+
+/// One simulated night, reduced with both plate weightings: per method, the RA/Dec of the
+/// bright stars against the truth and the pulls of every star kept in the fit.
+struct WeightedNight {
+    /// (method, weights) -> figures.
+    figures: Vec<(String, &'static str, NightFigures)>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct NightFigures {
+    /// Bright (G < 13) used stars: star-frames, rms per axis against the truth (mas), and
+    /// sqrt(centering^2 + catalogue(t)^2) per axis over the same stars (mas).
+    n_bright: usize,
+    rms_bright_mas: f64,
+    expected_bright_mas: f64,
+    /// Every used star: star-frames, and the std of (measured - truth) / ra_err_mas (dec_err_mas).
+    n_used: usize,
+    pull_std: f64,
+    /// The stars the fit clipped: how many, and the pull std when they are included.
+    n_clipped: usize,
+    pull_std_with_clipped: f64,
+}
+
+/// Issue 10 acceptance: a 1-m-like night without image motion, unlike the presets (Moffat beta
+/// 3.3-3.5, FWHM 6-7 px at 0.2"/px, 1024^2 px, 4 frames, 300 stars per frame from the preset's
+/// luminosity functions, so faint stars outnumber the bright ones about 10 to 1 below G = 13;
+/// Gaia errors as the simulator draws them, propagated over the 4.35 yr from J2015.5), order 4.
+fn weighted_night() -> WeightedNight {
+    let dir = tempfile::tempdir().unwrap();
+    let night = r#"
+[[stage]]
+stage = "simulate"
+preset = "ynao-1m-m35"
+frames = 4
+width = 1024
+height = 1024
+scale_arcsec_per_px = 0.2
+beta = [3.3, 3.5]
+fwhm_px = [6.0, 7.0]
+n_stars = 300
+image_motion_mas = 0.0
+seed = 7
+[[stage]]
+stage = "detect"
+[[stage]]
+stage = "center"
+methods = ["gauss", "epsf"]
+[[stage]]
+stage = "match"
+[[stage]]
+stage = "plate"
+order = 4
+"#;
+    let mut figures = Vec::new();
+    for weights in ["inverse_variance", "unit"] {
+        let file = dir.path().join(format!("{weights}.toml"));
+        std::fs::write(
+            &file,
+            format!("{night}weights = \"{weights}\"\n[instrument]\nscale_arcsec_per_px = 0.2\n"),
+        )
+        .unwrap();
+        let out = dir.path().join(weights);
+        let o = astroplate(
+            dir.path(),
+            &[
+                "run",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        for method in ["gauss", "epsf"] {
+            figures.push((method.to_string(), weights, night_figures(&out, method)));
+        }
+    }
+    WeightedNight { figures }
+}
+
+fn night_figures(out: &std::path::Path, method: &str) -> NightFigures {
+    use std::collections::HashMap;
+    let f = |r: &HashMap<String, String>, k: &str| -> f64 { r[k].parse().unwrap() };
+    let truth: HashMap<(String, String), (f64, f64)> = read_csv(&out.join("sim/truth.csv"))
+        .into_iter()
+        .map(|r| {
+            (
+                (r["frame"].clone(), r["source_id"].clone()),
+                (f(&r, "ra"), f(&r, "dec")),
+            )
+        })
+        .collect();
+    let catalogue: HashMap<String, HashMap<String, String>> =
+        read_csv(&out.join("sim/catalog_gaia.csv"))
+            .into_iter()
+            .map(|r| (r["source_id"].clone(), r))
+            .collect();
+    let epoch: HashMap<String, f64> = read_csv(&out.join("plates.csv"))
+        .into_iter()
+        .map(|r| (r["frame"].clone(), f(&r, "epoch_jyear")))
+        .collect();
+    let centers: HashMap<(String, String), (f64, f64)> = read_csv(&out.join("centers.csv"))
+        .into_iter()
+        .filter(|r| r["method"] == method)
+        .map(|r| {
+            (
+                (r["frame"].clone(), r["star"].clone()),
+                (f(&r, "x_err"), f(&r, "y_err")),
+            )
+        })
+        .collect();
+    let (mut d2, mut e2, mut n_bright) = (0.0, 0.0, 0usize);
+    let (mut pulls, mut clipped_pulls) = (Vec::new(), Vec::new());
+    for r in read_csv(&out.join("astrometry.csv")) {
+        if r["method"] != method {
+            continue;
+        }
+        let (ra_t, dec_t) = truth[&(r["frame"].clone(), r["source_id"].clone())];
+        let da = (f(&r, "ra") - ra_t) * dec_t.to_radians().cos() * 3.6e6;
+        let dd = (f(&r, "dec") - dec_t) * 3.6e6;
+        let p = [da / f(&r, "ra_err_mas"), dd / f(&r, "dec_err_mas")];
+        if r["used"] != "true" {
+            clipped_pulls.extend(p);
+            continue;
+        }
+        pulls.extend(p);
+        if f(&r, "g") < 13.0 {
+            let (x_err, y_err) = centers[&(r["frame"].clone(), r["star"].clone())];
+            let c = &catalogue[&r["source_id"]];
+            let dt = epoch[&r["frame"]] - f(c, "ref_epoch");
+            let cat2 = f(c, "ra_error").powi(2) + (dt * f(c, "pmra_error")).powi(2);
+            d2 += (da * da + dd * dd) / 2.0;
+            e2 += (x_err * x_err + y_err * y_err) / 2.0 * 200.0f64.powi(2) + cat2;
+            n_bright += 1;
+        }
+    }
+    let std = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        (v.iter().map(|p| (p - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+    };
+    let n_clipped = clipped_pulls.len() / 2;
+    let n_used = pulls.len() / 2;
+    let with_clipped: Vec<f64> = pulls.iter().chain(&clipped_pulls).copied().collect();
+    NightFigures {
+        n_bright,
+        rms_bright_mas: (d2 / n_bright as f64).sqrt(),
+        expected_bright_mas: (e2 / n_bright as f64).sqrt(),
+        n_used,
+        pull_std: std(&pulls),
+        n_clipped,
+        pull_std_with_clipped: std(&with_clipped),
+    }
+}
+
+#[test]
+fn weighted_plate_reaches_the_centering_limit_and_its_errors_are_honest() {
+    let night = weighted_night();
+    for (method, weights, f) in &night.figures {
+        eprintln!(
+            "{method} {weights}: G < 13: {} star-frames, rms vs truth {:.2} mas, sqrt(centering^2 + catalogue^2) {:.2} mas ({:.2}x); pulls of {} used star-frames: std {:.3} ({} clipped: {:.3} with them)",
+            f.n_bright,
+            f.rms_bright_mas,
+            f.expected_bright_mas,
+            f.rms_bright_mas / f.expected_bright_mas,
+            f.n_used,
+            f.pull_std,
+            f.n_clipped,
+            f.pull_std_with_clipped,
+        );
+    }
+    let get = |m: &str, w: &str| {
+        night
+            .figures
+            .iter()
+            .find(|(mm, ww, _)| mm == m && *ww == w)
+            .map(|(_, _, f)| *f)
+            .unwrap()
+    };
+    for method in ["gauss", "epsf"] {
+        let w = get(method, "inverse_variance");
+        let u = get(method, "unit");
+        assert!(
+            w.n_bright >= 30,
+            "{method}: {} bright star-frames",
+            w.n_bright
+        );
+        assert!(
+            w.rms_bright_mas <= 1.3 * w.expected_bright_mas,
+            "{method}: bright rms {:.2} mas vs sqrt(centering^2 + catalogue^2) {:.2} mas",
+            w.rms_bright_mas,
+            w.expected_bright_mas
+        );
+        assert!(
+            (0.9..=1.1).contains(&w.pull_std),
+            "{method}: pull std {:.3}",
+            w.pull_std
+        );
+        // The faint stars dominate: unit weights let their noise into the bright stars.
+        assert!(
+            w.rms_bright_mas < 0.6 * u.rms_bright_mas,
+            "{method}: bright rms weighted {:.2} mas, unit {:.2} mas",
+            w.rms_bright_mas,
+            u.rms_bright_mas
+        );
+        // The fit clips under a tenth of the stars (blends the detection did not flag, with
+        // offsets of 0.2-0.8 px that repeat on every frame; fewer than unit weights clip).
+        assert!(
+            w.n_clipped * 10 < w.n_used,
+            "{method}: {} clipped",
+            w.n_clipped
+        );
+        assert!(
+            w.n_clipped < u.n_clipped,
+            "{method}: {} clipped",
+            w.n_clipped
+        );
+    }
+}
