@@ -267,7 +267,8 @@ impl FrameMatch<'_> {
                 continue;
             };
             let cat_star = &self.catalogue.stars[cat];
-            if !params.in_ref_window(cat_star.g_mag) {
+            if !crate::catalog::g_in_window(cat_star.g_mag, params.ref_mag_min, params.ref_mag_max)
+            {
                 continue;
             }
             let mag = match params.magnitude_source {

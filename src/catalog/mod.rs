@@ -165,6 +165,16 @@ impl Catalog {
     }
 }
 
+/// Whether a magnitude lies in [min, max] (either end None: open). Without limits every star
+/// passes, one without G too; with a limit set a star without G fails. The catalogue's
+/// `g_min`/`g_max` filter and the plate's reference-star window both use it.
+pub fn g_in_window(g: Option<f64>, min: Option<f64>, max: Option<f64>) -> bool {
+    if min.is_none() && max.is_none() {
+        return true;
+    }
+    g.is_some_and(|g| min.is_none_or(|lo| g >= lo) && max.is_none_or(|hi| g <= hi))
+}
+
 /// The centre of a set of stars at their catalogue positions (normalised mean of the unit
 /// vectors), degrees: the pointing for a frame that has none, when the catalogue was extracted
 /// around the field. None for no stars.

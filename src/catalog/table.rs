@@ -593,14 +593,9 @@ impl<'p> Builder<'p> {
 
     fn filter_and_keep(&mut self, star: CatalogStar) {
         let p = self.params;
-        if p.g_min.is_some() || p.g_max.is_some() {
-            let ok = star.g_mag.is_some_and(|g| {
-                p.g_min.is_none_or(|lo| g >= lo) && p.g_max.is_none_or(|hi| g <= hi)
-            });
-            if !ok {
-                self.stats.dropped_magnitude += 1;
-                return;
-            }
+        if !super::g_in_window(star.g_mag, p.g_min, p.g_max) {
+            self.stats.dropped_magnitude += 1;
+            return;
         }
         if p.five_or_six_param_only {
             let ok = match star.n_params {

@@ -35,7 +35,8 @@ pub enum MagnitudeSource {
 #[serde(rename_all = "snake_case")]
 pub enum Weights {
     /// 1 / (centering^2 + catalogue(t)^2 + sigma_extra^2) per star and axis, sigma_extra
-    /// fitted so that chi2/dof = 1; clipping on normalised residuals.
+    /// fitted so that the normalised residuals have unit variance; clipping on normalised
+    /// residuals.
     #[default]
     InverseVariance,
     /// Every star 1, clipping on each axis's rms: the founding paper's reduction.
@@ -115,16 +116,6 @@ impl Params {
             )));
         }
         Ok(())
-    }
-
-    /// Whether a star of catalogue magnitude `g` may be a reference star.
-    pub fn in_ref_window(&self, g: Option<f64>) -> bool {
-        if self.ref_mag_min.is_none() && self.ref_mag_max.is_none() {
-            return true;
-        }
-        g.is_some_and(|g| {
-            self.ref_mag_min.is_none_or(|lo| g >= lo) && self.ref_mag_max.is_none_or(|hi| g <= hi)
-        })
     }
 }
 

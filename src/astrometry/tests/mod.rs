@@ -230,3 +230,83 @@ fn a_distorted_header_wcs_starts_the_match() {
     let p = m.plate(&centers, &plate::Params::default()).expect("plate");
     assert!(p.solution.rms_xi_mas < 1.0 && p.solution.rms_eta_mas < 1.0);
 }
+
+/// The reference-star window: with `ref_mag_min`/`ref_mag_max` only catalogue stars of G inside
+/// it enter the plate (and `astrometry.csv`); a flagged centre never does; with the centres'
+/// errors and the catalogue's, each fitted star has finite position errors.
+#[test]
+fn reference_stars_are_the_usable_matches_inside_the_magnitude_window() {
+    let mut rng = Pcg64::seed_from_u64(12);
+    let k = 0.5 / 3600.0;
+    let wcs = Wcs::tan([150.0, -20.0], [1024.5, 1024.5], [[-k, 0.0], [0.0, k]]);
+    let mut xyf = Vec::new();
+    let mut sky = Vec::new();
+    for id in 0..400 {
+        let (x, y) = (rng.random_range(0.0..2048.0), rng.random_range(0.0..2048.0));
+        let g = rng.random_range(12.0..18.0);
+        let (ra, dec) = wcs.pixel_to_world(x, y);
+        let mut s = star(id, ra, dec, g);
+        s.ra_error_mas = Some(0.1);
+        s.dec_error_mas = Some(0.1);
+        sky.push(s);
+        xyf.push((x, y, 10f64.powf(-0.4 * (g - 25.0))));
+    }
+    let (dets, mut centers) = measured(&xyf);
+    for c in centers.iter_mut() {
+        (c.x_err, c.y_err) = (0.01, 0.01);
+    }
+    centers[3].flags |= flags::SATURATED;
+    let frame = FrameInfo {
+        wcs: Some(&wcs),
+        ..frame_2048((150.0, -20.0), 0.5)
+    };
+    let stars = Stars {
+        detected: &dets,
+        reference: &centers,
+    };
+    let m = match_frame(&frame, &stars, &sky, &crossmatch::Params::default()).expect("match");
+    let window = plate::Params {
+        ref_mag_min: Some(13.0),
+        ref_mag_max: Some(16.5),
+        ..plate::Params::default()
+    };
+    let p = m.plate(&centers, &window).expect("plate");
+    let in_window = m
+        .pairs
+        .iter()
+        .filter(|q| q.star != 3)
+        .filter(|q| (13.0..=16.5).contains(&sky[q.catalog_index].g_mag.unwrap()))
+        .count();
+    assert_eq!(p.fitted.len(), in_window);
+    assert!(
+        p.fitted.len() > 150 && p.fitted.len() < 300,
+        "{}",
+        p.fitted.len()
+    );
+    for f in &p.fitted {
+        let g = sky[f.catalog_index].g_mag.unwrap();
+        assert!((13.0..=16.5).contains(&g) && f.star != 3, "{g} {}", f.star);
+        // 0.01 px at 0.5"/px is 5 mas: the errors are at least that, and finite.
+        assert!(
+            f.ra_err_mas >= 5.0 && f.ra_err_mas < 10.0,
+            "{}",
+            f.ra_err_mas
+        );
+        assert!(
+            f.dec_err_mas >= 5.0 && f.dec_err_mas < 10.0,
+            "{}",
+            f.dec_err_mas
+        );
+    }
+    // Every star still gets a position through the plate.
+    assert!(p.sky_deg.iter().filter(|s| s.0.is_finite()).count() >= 390);
+    // A window no star is in leaves too few for any plate.
+    let empty = plate::Params {
+        ref_mag_min: Some(19.0),
+        ..plate::Params::default()
+    };
+    assert!(matches!(
+        m.plate(&centers, &empty),
+        Err(Error::Plate(plate::Error::TooFewStars { n_stars: 0, .. }))
+    ));
+}
