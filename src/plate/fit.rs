@@ -538,7 +538,9 @@ struct Term {
 
 /// sigma_extra^2 (mas^2) from the O-C of a fit: the root s^2 >= 0 of
 ///
-///     sum_i (r_i^2 - (1 - h_i) v_i) / v_i^2 = 0,   v_i = k_i + s^2,
+/// ```text
+/// sum_i (r_i^2 - (1 - h_i) v_i) / v_i^2 = 0,   v_i = k_i + s^2,
+/// ```
 ///
 /// over the used stars and both axes (k the known variance, h the leverage): each normalised
 /// O-C^2 r^2 / v has the expectation 1 - h of a residual, averaged with weights 1/v. This is
