@@ -42,21 +42,8 @@ fn sky(truth: &Similarity, seed: u64) -> (Vec<CatalogStar>, Vec<Detection>) {
         let mag = 12.0 + 8.0 * rng.random_range(0.0f64..1.0).powf(0.3);
         let (ra, dec) = deproject(xi, eta, a0, d0);
         cat.push(CatalogStar {
-            source_id: k,
-            ra_deg: ra.to_degrees(),
-            dec_deg: dec.to_degrees(),
-            ra_error_mas: None,
-            dec_error_mas: None,
-            pmra_mas_yr: None,
-            pmdec_mas_yr: None,
-            pmra_error_mas_yr: None,
-            pmdec_error_mas_yr: None,
-            corr: Default::default(),
-            parallax_mas: None,
             g_mag: Some(mag),
-            ref_epoch_jyear: 2016.0,
-            n_params: None,
-            ruwe: None,
+            ..CatalogStar::new(k, ra.to_degrees(), dec.to_degrees(), 2016.0)
         });
         let (x, y) = inverse(truth, [xi, eta]);
         if (0.0..2048.0).contains(&x)

@@ -76,6 +76,27 @@ pub struct Correlations {
 }
 
 impl CatalogStar {
+    /// A star known only by its position at `ref_epoch_jyear`: every optional column None.
+    pub fn new(source_id: i64, ra_deg: f64, dec_deg: f64, ref_epoch_jyear: f64) -> Self {
+        CatalogStar {
+            source_id,
+            ra_deg,
+            dec_deg,
+            ra_error_mas: None,
+            dec_error_mas: None,
+            pmra_mas_yr: None,
+            pmdec_mas_yr: None,
+            pmra_error_mas_yr: None,
+            pmdec_error_mas_yr: None,
+            corr: Correlations::default(),
+            parallax_mas: None,
+            g_mag: None,
+            ref_epoch_jyear,
+            n_params: None,
+            ruwe: None,
+        }
+    }
+
     /// The covariance of the star's position error at the Julian epoch `jyear`, in mas^2, on
     /// the axes (ra cos dec, dec): [[C_aa, C_ad], [C_ad, C_dd]] (docs/method/catalogue.md#errors-at-the-epoch).
     ///

@@ -689,9 +689,6 @@ fn params_serialise_for_the_resolved_pipeline_file() {
 /// A star with round errors for the hand computation of its covariance at another epoch.
 fn errors_star() -> CatalogStar {
     CatalogStar {
-        source_id: 1,
-        ra_deg: 10.0,
-        dec_deg: 20.0,
         ra_error_mas: Some(1.0),
         dec_error_mas: Some(2.0),
         pmra_mas_yr: Some(3.0),
@@ -706,11 +703,9 @@ fn errors_star() -> CatalogStar {
             dec_pmdec: Some(0.3),
             pmra_pmdec: Some(-0.5),
         },
-        parallax_mas: None,
         g_mag: Some(15.0),
-        ref_epoch_jyear: 2016.0,
         n_params: Some(5),
-        ruwe: None,
+        ..CatalogStar::new(1, 10.0, 20.0, 2016.0)
     }
 }
 

@@ -17,21 +17,8 @@ const AS: f64 = std::f64::consts::PI / 180.0 / 3600.0;
 /// A catalogue star at J2016 without proper motion.
 pub(super) fn star(source_id: i64, ra_deg: f64, dec_deg: f64, g: f64) -> CatalogStar {
     CatalogStar {
-        source_id,
-        ra_deg,
-        dec_deg,
-        ra_error_mas: None,
-        dec_error_mas: None,
-        pmra_mas_yr: None,
-        pmdec_mas_yr: None,
-        pmra_error_mas_yr: None,
-        pmdec_error_mas_yr: None,
-        corr: Default::default(),
-        parallax_mas: None,
         g_mag: Some(g),
-        ref_epoch_jyear: 2016.0,
-        n_params: None,
-        ruwe: None,
+        ..CatalogStar::new(source_id, ra_deg, dec_deg, 2016.0)
     }
 }
 
@@ -170,6 +157,21 @@ fn the_magnitude_term_absorbs_a_brightness_dependent_bias() {
     assert!(plain.rms_xi_mas > 14.0, "{}", plain.rms_xi_mas);
 }
 
+/// `n` stars uniform over a 2048^2 frame, G uniform in [12, 18), placed on the sky by `wcs`:
+/// their catalogue entries (ids 0..n) and their (x, y, flux) on the frame.
+fn stars_through(wcs: &Wcs, n: i64, rng: &mut Pcg64) -> (Vec<CatalogStar>, Vec<(f64, f64, f64)>) {
+    let mut xyf = Vec::new();
+    let mut sky = Vec::new();
+    for id in 0..n {
+        let (x, y) = (rng.random_range(0.0..2048.0), rng.random_range(0.0..2048.0));
+        let g = rng.random_range(12.0..18.0);
+        let (ra, dec) = wcs.pixel_to_world(x, y);
+        sky.push(star(id, ra, dec, g));
+        xyf.push((x, y, 10f64.powf(-0.4 * (g - 25.0))));
+    }
+    (sky, xyf)
+}
+
 /// A header WCS with strong SIP distortion (20 px at the corners), rotated 37 deg: the hint's
 /// linear part, taken over +-100 px about the centre, starts the match without the pattern
 /// match, and the plate recovers every star.
@@ -197,15 +199,7 @@ fn a_distorted_header_wcs_starts_the_match() {
         ap: Vec::new(),
         bp: Vec::new(),
     });
-    let mut xyf = Vec::new();
-    let mut sky = Vec::new();
-    for id in 0..600 {
-        let (x, y) = (rng.random_range(0.0..2048.0), rng.random_range(0.0..2048.0));
-        let g = rng.random_range(12.0..18.0);
-        let (ra, dec) = wcs.pixel_to_world(x, y);
-        sky.push(star(id, ra, dec, g));
-        xyf.push((x, y, 10f64.powf(-0.4 * (g - 25.0))));
-    }
+    let (sky, xyf) = stars_through(&wcs, 600, &mut rng);
     let (dets, centers) = measured(&xyf);
     let frame = FrameInfo {
         wcs: Some(&wcs),
@@ -239,17 +233,9 @@ fn reference_stars_are_the_usable_matches_inside_the_magnitude_window() {
     let mut rng = Pcg64::seed_from_u64(12);
     let k = 0.5 / 3600.0;
     let wcs = Wcs::tan([150.0, -20.0], [1024.5, 1024.5], [[-k, 0.0], [0.0, k]]);
-    let mut xyf = Vec::new();
-    let mut sky = Vec::new();
-    for id in 0..400 {
-        let (x, y) = (rng.random_range(0.0..2048.0), rng.random_range(0.0..2048.0));
-        let g = rng.random_range(12.0..18.0);
-        let (ra, dec) = wcs.pixel_to_world(x, y);
-        let mut s = star(id, ra, dec, g);
-        s.ra_error_mas = Some(0.1);
-        s.dec_error_mas = Some(0.1);
-        sky.push(s);
-        xyf.push((x, y, 10f64.powf(-0.4 * (g - 25.0))));
+    let (mut sky, xyf) = stars_through(&wcs, 400, &mut rng);
+    for s in sky.iter_mut() {
+        (s.ra_error_mas, s.dec_error_mas) = (Some(0.1), Some(0.1));
     }
     let (dets, mut centers) = measured(&xyf);
     for c in centers.iter_mut() {
