@@ -158,9 +158,12 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("match", "plate_order", "", "Order of the plate model used for the final match (1..=4)"),
     ("plate", "order", "", "Polynomial order 1..=4 (6, 12, 20 or 30 constants)"),
     ("plate", "magnitude_term", "", "Add a term linear in magnitude to each axis (+2 constants)"),
-    ("plate", "clip_sigma", "sigma", "Reject stars whose residual on either axis exceeds this many times that axis's rms"),
+    ("plate", "clip_sigma", "sigma", "Reject stars whose residual on either axis exceeds this many times its error (weighted: the star's normalised residual; unit: that axis's rms)"),
     ("plate", "max_passes", "", "Maximum number of reject-and-refit passes"),
     ("plate", "magnitude_source", "", "Magnitude used by the magnitude term"),
+    ("plate", "weights", "", "\"inverse_variance\": 1 / (centering + catalogue at the epoch + sigma_extra^2) per star and axis, sigma_extra fitted so that the normalised residuals have unit variance; \"unit\": every star 1 (the founding paper)"),
+    ("plate", "ref_mag_min", "mag", "reference stars need catalogue G >= this (absent: no limit)"),
+    ("plate", "ref_mag_max", "mag", "reference stars need catalogue G <= this (absent: no limit)"),
     ("premium", "g_max", "mag", "only stars brighter than this Gaia G form pairs"),
     ("premium", "bin_width_arcsec", "arcsec", "width of the separation bins"),
     ("premium", "min_pairs_per_bin", "", "bins with fewer pairs are not reported"),
@@ -187,6 +190,14 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("catalog", "columns.ref_epoch", "Julian year", "reference epoch column"),
     ("catalog", "columns.params_solved", "", "Gaia's astrometric_params_solved bit mask (3, 31, 95)"),
     ("catalog", "columns.ruwe", "", "RUWE column"),
+    ("catalog", "columns.pmra_error", "mas/yr", "pmra error column"),
+    ("catalog", "columns.pmdec_error", "mas/yr", "pmdec error column"),
+    ("catalog", "columns.ra_dec_corr", "", "correlation of the ra and dec errors"),
+    ("catalog", "columns.ra_pmra_corr", "", "correlation of the ra and pmra errors"),
+    ("catalog", "columns.ra_pmdec_corr", "", "correlation of the ra and pmdec errors"),
+    ("catalog", "columns.dec_pmra_corr", "", "correlation of the dec and pmra errors"),
+    ("catalog", "columns.dec_pmdec_corr", "", "correlation of the dec and pmdec errors"),
+    ("catalog", "columns.pmra_pmdec_corr", "", "correlation of the pmra and pmdec errors"),
 ];
 
 /// The unit and meaning of `key` in `section` (a section name or a stage name).
