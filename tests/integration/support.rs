@@ -49,3 +49,17 @@ pub fn assert_run_failure(o: &Output, parts: &[&str]) {
         assert!(last.contains(p), "last stderr line lacks {p:?}: {last}");
     }
 }
+
+/// The rows of a CSV product, each as column name -> text.
+pub fn read_csv(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let h = r.headers().unwrap().clone();
+    r.records()
+        .map(|rec| {
+            h.iter()
+                .zip(rec.unwrap().iter())
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect()
+        })
+        .collect()
+}
