@@ -125,21 +125,8 @@ mod tests {
                 ruwe: Some(1.01),
             },
             CatalogStar {
-                source_id: -1,
-                ra_deg: 0.0,
-                dec_deg: -89.99,
-                ra_error_mas: None,
-                dec_error_mas: None,
-                pmra_mas_yr: None,
-                pmdec_mas_yr: None,
-                pmra_error_mas_yr: None,
-                pmdec_error_mas_yr: None,
-                corr: Default::default(),
-                parallax_mas: None,
-                g_mag: None,
-                ref_epoch_jyear: 2015.5,
                 n_params: Some(2),
-                ruwe: None,
+                ..CatalogStar::new(-1, 0.0, -89.99, 2015.5)
             },
         ];
         let mut six = stars[0].clone();
