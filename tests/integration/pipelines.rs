@@ -233,6 +233,9 @@ struct NightFigures {
     /// The stars the fit clipped: how many, and the pull std when they are included.
     n_clipped: usize,
     pull_std_with_clipped: f64,
+    /// Every matched star, clipped ones included: 1.4826 x the median absolute pull (a std
+    /// that the few blends cannot move).
+    pull_robust_std_all: f64,
 }
 
 /// Issue 10 acceptance: a 1-m-like night without image motion, unlike the presets (Moffat beta
@@ -362,7 +365,12 @@ fn night_figures(out: &std::path::Path, method: &str) -> NightFigures {
         pull_std: std(&pulls),
         n_clipped,
         pull_std_with_clipped: std(&with_clipped),
+        pull_robust_std_all: 1.4826 * median_abs(&with_clipped),
     }
+}
+
+fn median_abs(v: &[f64]) -> f64 {
+    median(v.iter().map(|p| p.abs()).collect())
 }
 
 #[test]
@@ -370,7 +378,7 @@ fn weighted_plate_reaches_the_centering_limit_and_its_errors_are_honest() {
     let night = weighted_night();
     for (method, weights, f) in &night.figures {
         eprintln!(
-            "{method} {weights}: G < 13: {} star-frames, rms vs truth {:.2} mas, sqrt(centering^2 + catalogue^2) {:.2} mas ({:.2}x); pulls of {} used star-frames: std {:.3} ({} clipped: {:.3} with them)",
+            "{method} {weights}: G < 13: {} star-frames, rms vs truth {:.2} mas, sqrt(centering^2 + catalogue^2) {:.2} mas ({:.2}x); pulls of {} used star-frames: std {:.3} ({} clipped: {:.3} with them; robust std of all {:.3})",
             f.n_bright,
             f.rms_bright_mas,
             f.expected_bright_mas,
@@ -379,6 +387,7 @@ fn weighted_plate_reaches_the_centering_limit_and_its_errors_are_honest() {
             f.pull_std,
             f.n_clipped,
             f.pull_std_with_clipped,
+            f.pull_robust_std_all,
         );
     }
     let get = |m: &str, w: &str| {
@@ -407,6 +416,13 @@ fn weighted_plate_reaches_the_centering_limit_and_its_errors_are_honest() {
             (0.9..=1.1).contains(&w.pull_std),
             "{method}: pull std {:.3}",
             w.pull_std
+        );
+        // Over every matched star the clipped blends (4 %) take the plain std to 1.6-1.8; the
+        // robust std shows the errors hold for the rest (measured 0.92-0.94).
+        assert!(
+            (0.9..=1.1).contains(&w.pull_robust_std_all),
+            "{method}: robust pull std of all matched stars {:.3}",
+            w.pull_robust_std_all
         );
         // The faint stars dominate: unit weights let their noise into the bright stars.
         assert!(
