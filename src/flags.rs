@@ -52,3 +52,73 @@ pub fn describe(flags: u32) -> String {
         .collect();
     names.join("|")
 }
+
+/// Why a star has no position, as one name: the detection's own flag when it has one (a
+/// cosmic ray or an edge star is expected to fail; docs/method/centering.md#failure-rules),
+/// else the fit's. `None` when the fit did not fail.
+pub fn failure_reason(flags: u32) -> Option<&'static str> {
+    const ORDER: [(u32, &str); 11] = [
+        (COSMIC, "cosmic"),
+        (SATURATED, "saturated"),
+        (EDGE, "edge"),
+        (MASKED, "masked"),
+        (BLENDED, "blended"),
+        (NEIGHBOUR, "neighbour"),
+        (FIT_TOO_FEW_PIXELS, "too_few_pixels"),
+        (FIT_MOVED, "moved"),
+        (FIT_BAD_FLUX, "bad_flux"),
+        (FIT_BAD_WIDTH, "bad_width"),
+        (FIT_NO_CONVERGENCE, "no_convergence"),
+    ];
+    if flags & FIT_FAILED == 0 {
+        return None;
+    }
+    ORDER
+        .iter()
+        .find(|(bit, _)| flags & bit != 0)
+        .map(|(_, name)| *name)
+}
+
+/// The failed stars of `flags` counted by [`failure_reason`], most frequent first, as
+/// "28 cosmic, 4 edge" (empty when none failed).
+pub fn count_failures(flags: impl IntoIterator<Item = u32>) -> String {
+    let mut counts: Vec<(&str, usize)> = Vec::new();
+    for reason in flags.into_iter().filter_map(failure_reason) {
+        match counts.iter_mut().find(|(r, _)| *r == reason) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((reason, 1)),
+        }
+    }
+    counts.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(b.0)));
+    let parts: Vec<String> = counts.iter().map(|(r, n)| format!("{n} {r}")).collect();
+    parts.join(", ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failure_is_named_by_its_detection_flag_first() {
+        assert_eq!(failure_reason(0), None);
+        assert_eq!(failure_reason(COSMIC), None);
+        assert_eq!(
+            failure_reason(COSMIC | FIT_BAD_WIDTH | FIT_NO_CONVERGENCE),
+            Some("cosmic")
+        );
+        assert_eq!(failure_reason(EDGE | FIT_TOO_FEW_PIXELS), Some("edge"));
+        assert_eq!(
+            failure_reason(FIT_BAD_WIDTH | FIT_NO_CONVERGENCE),
+            Some("bad_width")
+        );
+        let all = [
+            COSMIC | FIT_BAD_WIDTH,
+            0,
+            EDGE | FIT_MOVED,
+            COSMIC | FIT_NO_CONVERGENCE,
+            FIT_NO_CONVERGENCE,
+        ];
+        assert_eq!(count_failures(all), "2 cosmic, 1 edge, 1 no_convergence");
+        assert_eq!(count_failures([0, SATURATED]), "");
+    }
+}

@@ -130,10 +130,22 @@ pub fn process(
                 let kept = "the other methods' centres are kept";
                 failed_alone("center", &what, e, kept, log, &mut result);
             }
-            None => log.info(
-                "center",
-                format!("{name}: {} fitted, {} failed", r.fitted, r.failed),
-            ),
+            None => {
+                let centres = measured.centers.get(r.method).unwrap_or_default();
+                let reasons = flags::count_failures(centres.iter().map(|c| c.flags));
+                let by_reason = if reasons.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({reasons})")
+                };
+                log.info(
+                    "center",
+                    format!(
+                        "{name}: {} fitted, {} failed{by_reason}",
+                        r.fitted, r.failed
+                    ),
+                )
+            }
         }
     }
     // The frame fails only when no method gave a single centre (docs/products.md).
