@@ -255,7 +255,11 @@ fn header_date_utc(h: &Header) -> Result<Option<NaiveDateTime>, KeyErr> {
                 return Ok(date.and_time(t));
             }
         }
-        // A bare date: midnight. Off by hours at most, 1e-3 yr in the epoch.
+        // A bare date with an MJD-OBS of the same day: the MJD carries the time of day.
+        if let Some(t) = mjd_card(h, "MJD-OBS")?.filter(|t| t.date() == date) {
+            return Ok(t);
+        }
+        // A bare date alone: midnight, up to a day (2.7e-3 yr) early.
         Ok(date.and_hms_opt(0, 0, 0).unwrap_or_default())
     };
     let raw = if let Some(v) = h.get("DATE-OBS") {
@@ -478,6 +482,20 @@ mod tests {
         assert_eq!(m.date_obs_utc, Some(dt("1998-02-24T00:00:00")));
         let m = meta(vec![Card::float("MJD-OBS", 58070.25, "")]).unwrap();
         assert_eq!(m.date_obs_utc, Some(dt("2017-11-13T06:00:00")));
+        // A date-only DATE-OBS takes its time of day from an MJD-OBS of the same day, and not
+        // from one of another day.
+        let m = meta(vec![
+            Card::str("DATE-OBS", "2017-11-13", ""),
+            Card::float("MJD-OBS", 58070.25, ""),
+        ])
+        .unwrap();
+        assert_eq!(m.date_obs_utc, Some(dt("2017-11-13T06:00:00")));
+        let m = meta(vec![
+            Card::str("DATE-OBS", "2017-11-14", ""),
+            Card::float("MJD-OBS", 58070.25, ""),
+        ])
+        .unwrap();
+        assert_eq!(m.date_obs_utc, Some(dt("2017-11-14T00:00:00")));
         let m = meta(vec![
             Card::str("DATE-OBS", "2011-02-24T12:01:06.184", ""),
             Card::str("TIMESYS", "TT", ""),

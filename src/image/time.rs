@@ -218,8 +218,19 @@ pub fn parse_fits_date(value: &str) -> Result<FitsDate, Error> {
         Some(k) => (&v[..k], Some(v[k + 1..].trim())),
         None => (v, None),
     };
+    // chrono's %Y takes 1-4 digits: "51-11-29" would be the year 51, not a date to reduce.
+    if date_part.split('-').next().is_none_or(|y| y.len() != 4) {
+        return Err(Error::value(format!(
+            "date {date_part:?}: the year must have 4 digits (YYYY-MM-DD, or DD/MM/YY)"
+        )));
+    }
     let date = NaiveDate::parse_from_str(date_part, "%Y-%m-%d")
         .map_err(|e| Error::value(format!("date {date_part:?}: {e}")))?;
+    if date.year() < DELTA_T_FIRST_YEAR {
+        return Err(Error::value(format!(
+            "date {date_part:?}: before {DELTA_T_FIRST_YEAR}, where no TT - UT is known"
+        )));
+    }
     match time_part {
         None | Some("") => Ok(FitsDate::Date(date)),
         Some(t) => Ok(FitsDate::DateTime(date.and_time(parse_time_of_day(t)?))),
@@ -231,7 +242,7 @@ pub fn parse_fits_date(value: &str) -> Result<FitsDate, Error> {
 pub enum EpochText {
     /// An ISO 8601 date or date-time, UTC; a bare date is midnight.
     Utc(NaiveDateTime),
-    /// A Julian year (1900-2100), or a JD (> 2400000) converted to one.
+    /// A Julian year (1800-2100), or a JD (> 2400000) converted to one.
     JulianYear(f64),
 }
 
@@ -251,12 +262,14 @@ pub fn parse_epoch(s: &str) -> Result<EpochText, EpochError> {
         reason,
     };
     if let Ok(v) = s.trim().parse::<f64>() {
-        return if (1900.0..=2100.0).contains(&v) {
+        return if (f64::from(DELTA_T_FIRST_YEAR)..=2100.0).contains(&v) {
             Ok(EpochText::JulianYear(v))
         } else if v > 2_400_000.0 {
             Ok(EpochText::JulianYear(2000.0 + (v - 2_451_545.0) / 365.25))
         } else {
-            Err(err("neither a Julian year (1900-2100) nor a JD".into()))
+            Err(err(format!(
+                "neither a Julian year ({DELTA_T_FIRST_YEAR}-2100) nor a JD"
+            )))
         };
     }
     Ok(match parse_fits_date(s).map_err(|e| err(e.to_string()))? {
@@ -367,6 +380,17 @@ mod tests {
             .unwrap();
         assert!((jd - 2015.31052).abs() < 1e-5);
         assert!(parse_epoch("1500").is_err());
+        // A Julian year as far back as an ISO date reaches (Delta T from 1800).
+        assert_eq!(parse_epoch("1895.3"), Ok(EpochText::JulianYear(1895.3)));
+        // Before 1800 (no TT - UT) and a year that is not 4 digits are refused, not read as
+        // the year 51 or 1750 and reduced without an epoch.
+        for bad in ["1750-01-01", "51-11-29", "951-11-29T00:00:00"] {
+            let e = parse_epoch(bad).unwrap_err().to_string();
+            assert!(
+                e.contains(bad) && (e.contains("1800") || e.contains("4 digits")),
+                "{e}"
+            );
+        }
         assert!(
             parse_epoch("yesterday")
                 .unwrap_err()

@@ -46,7 +46,7 @@ pub struct FrameColumns {
     /// Pointing (frame centre estimate), degrees.
     pub ra: String,
     pub dec: String,
-    /// Observation time: ISO 8601 UTC, a Julian year (1900-2100) or a JD (> 2400000).
+    /// Observation time: ISO 8601 UTC, a Julian year (1800-2100) or a JD (> 2400000).
     pub epoch: Option<String>,
 }
 
