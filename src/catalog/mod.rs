@@ -35,6 +35,11 @@ pub use params::{ColumnMap, DataRelease, Format, NoPmPolicy, Params};
 pub use table::ReadStats;
 pub use write::{GAIA_CSV_COLUMNS, write_gaia_csv, write_gaia_lines};
 
+/// The proper motion per axis assumed unknown for a star without one (mas/yr): the dispersion of
+/// field stars' motions, a few mas/yr at the magnitudes of a reduction
+/// (docs/method/catalogue.md#errors-at-the-epoch).
+pub const UNKNOWN_PM_MAS_YR: f64 = 5.0;
+
 /// One reference star as the catalogue gives it, at its own reference epoch.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct CatalogStar {
@@ -115,8 +120,15 @@ impl CatalogStar {
             [r(c.ra_pmra) * sa * spa, r(c.ra_pmdec) * sa * spd],
             [r(c.dec_pmra) * sd * spa, r(c.dec_pmdec) * sd * spd],
         ];
-        let aa = sa * sa + 2.0 * dt * x[0][0] + dt * dt * spa * spa;
-        let dd = sd * sd + 2.0 * dt * x[1][1] + dt * dt * spd * spd;
+        // A star without a proper motion is propagated with pm = 0; its own motion is then an
+        // error of |dt| times the motion of a typical field star on each axis.
+        let unknown = if self.no_pm() {
+            (dt * UNKNOWN_PM_MAS_YR).powi(2)
+        } else {
+            0.0
+        };
+        let aa = sa * sa + 2.0 * dt * x[0][0] + dt * dt * spa * spa + unknown;
+        let dd = sd * sd + 2.0 * dt * x[1][1] + dt * dt * spd * spd + unknown;
         let ad = r(c.ra_dec) * sa * sd
             + dt * (x[0][1] + x[1][0])
             + dt * dt * r(c.pmra_pmdec) * spa * spd;

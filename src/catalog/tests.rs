@@ -768,6 +768,16 @@ fn position_covariance_at_the_epoch_by_hand() {
         no_pm_err.position_covariance_mas2(2012.0),
         Some([[1.0, 1.0], [1.0, 4.0]])
     );
+    // Without a proper motion (pm taken as 0): the unknown motion, 5 mas/yr per axis over
+    // |dt| = 4 yr, adds 400 mas^2 on each axis to the position's own covariance.
+    let mut no_pm = s.clone();
+    no_pm.pmra_mas_yr = None;
+    no_pm.pmra_error_mas_yr = None;
+    no_pm.pmdec_error_mas_yr = None;
+    assert_eq!(
+        no_pm.position_covariance_mas2(2012.0),
+        Some([[401.0, 1.0], [1.0, 404.0]])
+    );
     // Without position errors: None.
     let mut none = s;
     none.dec_error_mas = None;
