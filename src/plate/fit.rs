@@ -755,10 +755,30 @@ impl<'a> Design<'a> {
             .collect()
     }
 
-    /// sigma_extra^2 from a unit-weight fit's residuals (leverages of the unweighted design).
+    /// sigma_extra^2 from a unit-weight fit's residuals. Unweighted, a star's residual also
+    /// carries the other stars' noise through the fit: with H the hat matrix and h_i = H_ii,
+    /// E r_i^2 = v_i (1 - 2 h_i) + sum_j H_ij^2 v_j = k_i (1 - 2 h_i) + q_i + s^2 (1 - h_i), with
+    /// q_i = t_i^T Cov_unit(k) t_i; the known variance k is replaced by the k' for which
+    /// [`extra_variance`]'s expectation (1 - h)(k' + s^2) is that (docs/method/plate.md#sigma-extra).
+    /// Without it a bright star's residual, which the faint stars' noise dominates, passes for
+    /// extra variance.
     fn unit_extra_variance(&self, sol: &PlateSolution, known: &[[f64; 2]]) -> Result<f64, Error> {
         let h = self.quad_forms(self.unit_normal_inverse()?);
-        Ok(extra_variance(&self.terms(sol, known, [&h, &h])))
+        let mut effective = known.to_vec();
+        for axis in 0..2 {
+            let k = self.variances(known, 0.0, axis);
+            let q = self.quad_forms(&self.covariance_unit(&k)?);
+            let rows = effective
+                .iter_mut()
+                .zip(self.used)
+                .filter(|(_, u)| **u)
+                .map(|(e, _)| e);
+            for (row, e) in rows.enumerate() {
+                let h1 = (1.0 - h[row]).max(f64::EPSILON);
+                e[axis] = ((k[row] * (1.0 - 2.0 * h[row]) + q[row]) / h1).max(0.0);
+            }
+        }
+        Ok(extra_variance(&self.terms(sol, &effective, [&h, &h])))
     }
 
     /// Inverse-variance weights: solves, re-estimates sigma_extra^2 from the residuals and
