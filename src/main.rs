@@ -26,7 +26,7 @@ enum Command {
         /// Output folder; overrides [output] dir.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Worker threads for per-frame work (default: all cores). Outputs do not depend on it.
+        /// Worker threads for per-frame work (default and most: the machine's cores). Outputs do not depend on it.
         #[arg(long)]
         threads: Option<usize>,
     },

@@ -51,6 +51,63 @@ pub fn positive_finite(
     require(v > 0.0 && v.is_finite(), key, reason)
 }
 
+/// The ranges `check` and the run start enforce on keys that size an allocation, a loop count
+/// or a fitting window, as (section or stage, key, min, max), both ends included. Outside them a
+/// run aborts on an allocation, overflows or never ends (issue 15, "Crashes"); inside them lies
+/// everything an astrometrist would set. docs/pipeline-format.md shows them in its key tables.
+#[rustfmt::skip]
+pub const RANGES: &[(&str, &str, f64, f64)] = &[
+    // Mesh cells beyond 4096 px exceed any detector the pipeline reads in one piece.
+    ("detect", "mesh_px", 8.0, 4096.0),
+    ("detect", "mesh_filter", 1.0, 31.0),
+    ("detect", "clip_iter", 0.0, 100.0),
+    ("detect", "fit_radius_sigma", 0.1, 20.0),
+    ("detect", "isolation_radius_rf", 0.0, 20.0),
+    ("detect", "halo_radius_rf", 0.0, 50.0),
+    ("detect", "fwhm_stars", 1.0, 100_000.0),
+    ("detect", "fwhm_min_stars", 1.0, 100_000.0),
+    ("center", "fit_radius_sigma", 0.1, 20.0),
+    ("center", "max_iter", 1.0, 10_000.0),
+    ("center", "max_rebuilds", 0.0, 100.0),
+    // 16 nodes per pixel is four times the finest sampling docs/method/epsf.md uses.
+    ("center", "epsf.ovs", 1.0, 16.0),
+    ("center", "epsf.kernel_size", 3.0, 255.0),
+    ("center", "epsf.max_iter", 1.0, 1000.0),
+    ("center", "epsf.fit_radius_sigma", 0.1, 20.0),
+    ("center", "epsf.clip_passes", 0.0, 100.0),
+    ("match", "n_brightest", 5.0, 10_000.0),
+    ("plate", "max_passes", 0.0, 1000.0),
+];
+
+/// The range of `key` in `section`, if it has one.
+pub fn range(section: &str, key: &str) -> Option<(f64, f64)> {
+    RANGES
+        .iter()
+        .find(|(s, k, _, _)| *s == section && *k == key)
+        .map(|(_, _, lo, hi)| (*lo, *hi))
+}
+
+/// Refuses `v` (shown as `shown`) outside the range of `key` in `section`; NaN is outside.
+/// A key without a range is a programming error.
+pub fn within(
+    section: &str,
+    key: &'static str,
+    v: f64,
+    shown: impl std::fmt::Display,
+) -> Result<(), Refusal> {
+    let (lo, hi) = range(section, key).unwrap_or_else(|| panic!("no range for {section}.{key}"));
+    require(
+        v >= lo && v <= hi,
+        key,
+        format!("must lie in [{lo}, {hi}], got {shown}"),
+    )
+}
+
+/// [`within`] for a count.
+pub fn within_count(section: &str, key: &'static str, n: usize) -> Result<(), Refusal> {
+    within(section, key, n as f64, n)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -74,5 +131,16 @@ mod tests {
                 reason: "why".into()
             })
         );
+    }
+
+    #[test]
+    fn within_refuses_outside_nan_and_huge_counts() {
+        assert!(within_count("center", "epsf.ovs", 4).is_ok());
+        assert!(within_count("center", "epsf.ovs", 1000).is_err());
+        let e = within_count("match", "n_brightest", usize::MAX).unwrap_err();
+        assert_eq!(e.key, "n_brightest");
+        assert!(e.reason.contains("18446744073709551615"), "{}", e.reason);
+        assert!(within("center", "fit_radius_sigma", f64::NAN, "NaN").is_err());
+        assert!(within("center", "fit_radius_sigma", 1e12, 1e12).is_err());
     }
 }

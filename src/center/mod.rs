@@ -27,7 +27,7 @@ use crate::flags;
 use crate::image::Image;
 use crate::lsq::models::{Gaussian, Moffat, VarianceModel, moffat_fwhm_su, moffat_total_su};
 use crate::lsq::{self, LsqError, Model, Options, Scratch, Weighting, WindowFit, WindowInfo};
-use crate::params_check::{positive, positive_finite, require};
+use crate::params_check::{positive, positive_finite, require, within, within_count};
 use crate::psf::{Epsf, FWHM_PER_SIGMA};
 use bound::{SampledGaussian, SampledMoffat};
 
@@ -148,6 +148,28 @@ impl Params {
             "sigma_range",
             "needs 0 <= low < high",
         )?;
+        // Ranges against windows, allocations and loops sized from parameters (issue 15); the
+        // epsf keys are checked here too, so `check` refuses them before any frame is read.
+        within(
+            "center",
+            "fit_radius_sigma",
+            self.fit_radius_sigma,
+            self.fit_radius_sigma,
+        )?;
+        within_count("center", "max_iter", self.max_iter)?;
+        within_count("center", "max_rebuilds", self.max_rebuilds)?;
+        let e = &self.epsf;
+        if let Some(n) = e.ovs {
+            within_count("center", "epsf.ovs", n)?;
+        }
+        if let Some(n) = e.kernel_size {
+            within_count("center", "epsf.kernel_size", n)?;
+        }
+        within_count("center", "epsf.max_iter", e.max_iter)?;
+        within_count("center", "epsf.clip_passes", e.clip_passes)?;
+        let r = e.fit_radius_sigma;
+        within("center", "epsf.fit_radius_sigma", r, r)?;
+        self.epsf.validate()?;
         Ok(())
     }
 

@@ -201,8 +201,11 @@ impl Params {
                 "must be > 0",
             );
         }
-        if self.n_brightest < 5 {
-            return bad("n_brightest", self.n_brightest.to_string(), "must be >= 5");
+        // The range keeps the catalogue share (up to 4 n_brightest) from overflowing (issue 15).
+        let (lo, hi) = crate::params_check::range("match", "n_brightest").expect("listed");
+        if !(lo..=hi).contains(&(self.n_brightest as f64)) {
+            let why = format!("must lie in [{lo}, {hi}]");
+            return bad("n_brightest", self.n_brightest.to_string(), &why);
         }
         if !(self.scale_tolerance.is_finite()
             && self.scale_tolerance > 0.0

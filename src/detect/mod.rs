@@ -18,7 +18,7 @@ pub use fwhm::FwhmSource;
 
 use crate::flags;
 use crate::image::Image;
-use crate::params_check::{positive, require};
+use crate::params_check::{positive, require, within, within_count};
 use crate::psf::FWHM_PER_SIGMA;
 
 /// Frame-sized working buffers, kept per thread between frames: fresh ones cost a page fault per
@@ -142,6 +142,23 @@ impl Params {
             ("fwhm_min_snr", self.fwhm_min_snr),
         ] {
             positive(key, v, "must be positive")?;
+        }
+        // Ranges against allocations and loops sized from parameters (issue 15).
+        for (key, n) in [
+            ("mesh_px", self.mesh_px),
+            ("mesh_filter", self.mesh_filter),
+            ("clip_iter", self.clip_iter),
+            ("fwhm_stars", self.fwhm_stars),
+            ("fwhm_min_stars", self.fwhm_min_stars),
+        ] {
+            within_count("detect", key, n)?;
+        }
+        for (key, v) in [
+            ("fit_radius_sigma", self.fit_radius_sigma),
+            ("isolation_radius_rf", self.isolation_radius_rf),
+            ("halo_radius_rf", self.halo_radius_rf),
+        ] {
+            within("detect", key, v, v)?;
         }
         Ok(())
     }

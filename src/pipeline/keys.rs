@@ -219,10 +219,14 @@ pub fn markdown() -> String {
                 stage => format!("stage `{stage}`"),
             };
             out.push_str(&format!(
-                "\n### {title}\n\n| key | unit | meaning |\n|---|---|---|\n"
+                "\n### {title}\n\n| key | unit | range | meaning |\n|---|---|---|---|\n"
             ));
         }
-        out.push_str(&format!("| `{key}` | {unit} | {meaning} |\n"));
+        // The ranges `check` enforces (params_check::RANGES), both ends included.
+        let range = crate::params_check::range(section, key)
+            .map(|(lo, hi)| format!("{lo} .. {hi}"))
+            .unwrap_or_default();
+        out.push_str(&format!("| `{key}` | {unit} | {range} | {meaning} |\n"));
     }
     out
 }

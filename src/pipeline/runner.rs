@@ -33,8 +33,16 @@ pub fn run(file: &PipelineFile, out: &Path, threads: Option<usize>) -> Result<()
         file.source.display()
     ))?;
     let mut builder = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = threads {
-        builder = builder.num_threads(n.max(1));
+    if let Some(asked) = threads {
+        // More threads than cores only costs memory and stacks (100000 never started, issue 15).
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let n = asked.clamp(1, cores);
+        if n != asked {
+            log.line(format!(
+                "threads: {asked} asked, {n} used (the machine has {cores} cores)"
+            ))?;
+        }
+        builder = builder.num_threads(n);
     }
     let pool = builder
         .build()

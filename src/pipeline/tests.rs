@@ -123,3 +123,92 @@ fn stage_out_of_order_says_what_to_do() {
         "{e}"
     );
 }
+
+/// (key, value) of every number in `v`, tables flattened with dots.
+fn numbers_of(v: &toml::Value, prefix: &str, out: &mut Vec<(String, f64)>) {
+    if let toml::Value::Table(t) = v {
+        for (k, v) in t {
+            let key = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(_) => numbers_of(v, &key, out),
+                toml::Value::Integer(n) => out.push((key, *n as f64)),
+                toml::Value::Float(x) => out.push((key, *x)),
+                _ => {}
+            }
+        }
+    }
+}
+
+/// Issue 15: the keys that size an allocation, a loop count or a window have a range in
+/// params_check::RANGES, every range names a documented key, and every default lies in it.
+#[test]
+fn range_table_covers_the_sizing_keys() {
+    use crate::params_check::{RANGES, range};
+    for (section, key, lo, hi) in RANGES {
+        assert!(
+            keys::describe(section, key).is_some(),
+            "range of an undocumented key {section}.{key}"
+        );
+        assert!(lo <= hi, "{section}.{key}");
+    }
+    // Integer keys of the reducing stages are counts: each needs a range unless listed here
+    // with why it cannot size anything.
+    let not_sizes = [
+        ("match", "plate_order"),         // 1..=4, refused by the match's own check
+        ("plate", "order"),               // 1..=4, refused by the plate's own check
+        ("premium", "min_pairs_per_bin"), // a threshold on counts
+        ("premium", "min_frames"),        // a threshold on counts
+        ("detect", "min_area_px"),        // a threshold on a segment's area
+        ("center", "epsf.min_stars"),     // a threshold on the sampling stars
+        ("match", "min_matches"),         // a threshold on the matches
+    ];
+    let mut missing = Vec::new();
+    for stage in config::Stage::defaults() {
+        let section = stage.name();
+        let mut nums = Vec::new();
+        numbers_of(&toml::Value::try_from(&stage).unwrap(), "", &mut nums);
+        let ints = toml::Value::try_from(&stage).unwrap();
+        for (key, v) in nums {
+            if let Some((lo, hi)) = range(section, &key) {
+                assert!(
+                    v >= lo && v <= hi,
+                    "default {section}.{key} = {v} outside its range"
+                );
+            }
+            let is_int = key
+                .split('.')
+                .try_fold(&ints, |t, k| t.get(k))
+                .is_some_and(|v| v.is_integer());
+            if section != "simulate"
+                && is_int
+                && range(section, &key).is_none()
+                && !not_sizes.contains(&(section, key.as_str()))
+            {
+                missing.push(format!("{section}.{key}"));
+            }
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "integer keys without a range: {missing:?}"
+    );
+    for (section, key) in [
+        ("detect", "mesh_px"),
+        ("detect", "mesh_filter"),
+        ("center", "epsf.ovs"),
+        ("center", "epsf.fit_radius_sigma"),
+        ("center", "fit_radius_sigma"),
+        ("center", "max_iter"),
+        ("center", "max_rebuilds"),
+        ("match", "n_brightest"),
+    ] {
+        assert!(
+            range(section, key).is_some(),
+            "{section}.{key}: a crash of issue 15"
+        );
+    }
+}

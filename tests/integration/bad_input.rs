@@ -92,3 +92,81 @@ fn input_files_are_not_modified() {
     let _ = detect_pipeline(dir.path(), "flat.fits");
     assert_eq!(before, std::fs::read(&f).unwrap());
 }
+
+/// Issue 15's crash inputs: (stage table lines, the key the one line names). Each once aborted
+/// on memory, panicked or ran without end; now `check` and `run` refuse it before any frame.
+const CRASHES: &[(&str, &str, &str)] = &[
+    ("detect", "mesh_px = 100000", "mesh_px"),
+    ("detect", "mesh_filter = 100001", "mesh_filter"),
+    (
+        "detect",
+        "mesh_filter = 18446744073709551615",
+        "mesh_filter",
+    ),
+    ("center", "[stage.epsf]\novs = 1000000000", "epsf.ovs"),
+    (
+        "center",
+        "[stage.epsf]\novs = 18446744073709551615",
+        "epsf.ovs",
+    ),
+    ("center", "[stage.epsf]\novs = 1000", "epsf.ovs"),
+    (
+        "center",
+        "[stage.epsf]\nfit_radius_sigma = 1e12",
+        "epsf.fit_radius_sigma",
+    ),
+    ("match", "n_brightest = 18446744073709551615", "n_brightest"),
+    ("center", "fit_radius_sigma = 1e12", "fit_radius_sigma"),
+    ("center", "max_iter = 1000000000", "max_iter"),
+    ("center", "max_rebuilds = 1000000000", "max_rebuilds"),
+];
+
+/// detect, center and match with `lines` in the table of `stage`.
+fn crash_pipeline(dir: &Path, stage: &str, lines: &str) {
+    std::fs::write(dir.join("c.csv"), "").unwrap();
+    let mut text = String::from("[input]\nframes = [\"f.fits\"]\ncatalog = \"c.csv\"\n");
+    for s in ["detect", "center", "match"] {
+        text.push_str(&format!("[[stage]]\nstage = \"{s}\"\n"));
+        if s == stage {
+            text.push_str(lines);
+            text.push('\n');
+        }
+    }
+    text.push_str("[output]\ndir = \"out\"\n");
+    std::fs::write(dir.join("p.toml"), text).unwrap();
+}
+
+#[test]
+fn crash_parameters_are_refused_by_check_and_run_naming_stage_and_key() {
+    for (stage, lines, key) in CRASHES {
+        let dir = tempfile::tempdir().unwrap();
+        crash_pipeline(dir.path(), stage, lines);
+        let stage_part = format!("stage `{stage}`");
+        for cmd in [&["check", "p.toml"][..], &["run", "p.toml"][..]] {
+            let o = astroplate(dir.path(), cmd);
+            assert_one_line_failure(&o, &["p.toml", &stage_part, key, "must lie in"]);
+        }
+        assert!(!dir.path().join("out").exists(), "{lines}: run started");
+    }
+}
+
+#[test]
+fn threads_beyond_the_cores_are_capped_with_a_log_line() {
+    use astroplate::image::{Image, write_image};
+    let dir = tempfile::tempdir().unwrap();
+    write_image(
+        &dir.path().join("f.fits"),
+        &Image::filled(64, 64, 100.0),
+        &[],
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("p.toml"),
+        "[input]\nframes = [\"f.fits\"]\n[[stage]]\nstage = \"detect\"\n[output]\ndir = \"out\"\n",
+    )
+    .unwrap();
+    let o = astroplate(dir.path(), &["run", "p.toml", "--threads", "100000"]);
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    let log = std::fs::read_to_string(dir.path().join("out/run.log")).unwrap();
+    assert!(log.contains("threads: 100000 asked, "), "{log}");
+}
