@@ -77,6 +77,16 @@ pub const RANGES: &[(&str, &str, f64, f64)] = &[
     ("center", "epsf.clip_passes", 0.0, 100.0),
     ("match", "n_brightest", 5.0, 10_000.0),
     ("plate", "max_passes", 0.0, 1000.0),
+    // A 16384 px square frame is 2 GiB of f64, the most a run holds several of.
+    ("simulate", "width", 8.0, 16384.0),
+    ("simulate", "height", 8.0, 16384.0),
+    ("simulate", "frames", 1.0, 10_000.0),
+    ("simulate", "n_stars", 0.0, 1_000_000.0),
+    ("simulate", "image_motion_modes", 0.0, 1024.0),
+    ("simulate", "cosmic_rays", 0.0, 1_000_000.0),
+    ("simulate", "hot_pixels", 0.0, 1_000_000.0),
+    ("simulate", "frames_per_level", 1.0, 1000.0),
+    ("simulate", "ovs", 1.0, 16.0),
 ];
 
 /// The range of `key` in `section`, if it has one.

@@ -236,6 +236,22 @@ pub fn night_preset(name: &str) -> Option<NightConfig> {
 impl Params {
     /// The preset with every given override applied and checked.
     pub fn resolve(&self) -> Result<Resolved, Error> {
+        // Counts that size the frames, the sky and the loops (issue 15), before any preset.
+        for (key, v) in [
+            ("width", self.width),
+            ("height", self.height),
+            ("frames", self.frames),
+            ("n_stars", self.n_stars),
+            ("image_motion_modes", self.image_motion_modes),
+            ("cosmic_rays", self.cosmic_rays),
+            ("hot_pixels", self.hot_pixels),
+            ("frames_per_level", self.frames_per_level),
+            ("ovs", self.ovs),
+        ] {
+            if let Some(n) = v {
+                crate::params_check::within_count("simulate", key, n)?;
+            }
+        }
         if let Some(n) = night_preset(&self.preset) {
             return self.resolve_night(n).map(|c| Resolved::Night(Box::new(c)));
         }
@@ -437,6 +453,22 @@ mod tests {
             };
             assert_eq!(c.set, set);
             assert_eq!(c.grid, if set == 5 { [20, 18] } else { [15, 15] });
+        }
+    }
+
+    #[test]
+    fn sizes_outside_their_ranges_are_refused_naming_the_key() {
+        for (text, key) in [
+            ("preset = \"ynao-1m-m35\"\nwidth = 1000000", "width"),
+            (
+                "preset = \"paper-set-1\"\nheight = 18446744073709551615",
+                "height",
+            ),
+            ("preset = \"ynao-1m-m35\"\nframes = 1000000000", "frames"),
+            ("preset = \"paper-set-5\"\novs = 1000", "ovs"),
+        ] {
+            let e = parse(text).unwrap().resolve().unwrap_err().to_string();
+            assert!(e.contains(key) && e.contains("must lie in"), "{text}: {e}");
         }
     }
 
