@@ -76,6 +76,8 @@ pub const RANGES: &[(&str, &str, f64, f64)] = &[
     ("center", "epsf.fit_radius_sigma", 0.1, 20.0),
     ("center", "epsf.clip_passes", 0.0, 100.0),
     ("match", "n_brightest", 5.0, 10_000.0),
+    ("match", "offset_search_arcsec", 0.1, 36_000.0),
+    ("match", "offset_bin_px", 0.01, 1000.0),
     ("plate", "max_passes", 0.0, 1000.0),
     // A 16384 px square frame is 2 GiB of f64, the most a run holds several of.
     ("simulate", "width", 8.0, 16384.0),

@@ -202,10 +202,21 @@ impl Params {
             );
         }
         // The range keeps the catalogue share (up to 4 n_brightest) from overflowing (issue 15).
-        let (lo, hi) = crate::params_check::range("match", "n_brightest").expect("listed");
-        if !(lo..=hi).contains(&(self.n_brightest as f64)) {
-            let why = format!("must lie in [{lo}, {hi}]");
-            return bad("n_brightest", self.n_brightest.to_string(), &why);
+        // The vote box in bins, (2 search / bin + 1)^2 trials, must not overflow (issue 15).
+        for (key, v) in [
+            ("n_brightest", self.n_brightest as f64),
+            ("offset_search_arcsec", self.offset_search_arcsec),
+            ("offset_bin_px", self.offset_bin_px),
+        ] {
+            let (lo, hi) = crate::params_check::range("match", key).expect("listed");
+            if !(lo..=hi).contains(&v) {
+                let shown = if key == "n_brightest" {
+                    self.n_brightest.to_string()
+                } else {
+                    v.to_string()
+                };
+                return bad(key, shown, &format!("must lie in [{lo}, {hi}]"));
+            }
         }
         if !(self.scale_tolerance.is_finite()
             && self.scale_tolerance > 0.0

@@ -119,6 +119,8 @@ const CRASHES: &[(&str, &str, &str)] = &[
     ("center", "fit_radius_sigma = 1e12", "fit_radius_sigma"),
     ("center", "max_iter = 1000000000", "max_iter"),
     ("center", "max_rebuilds = 1000000000", "max_rebuilds"),
+    // Of the same kind: the offset vote's bin count overflows.
+    ("match", "offset_bin_px = 1e-300", "offset_bin_px"),
 ];
 
 /// detect, center and match with `lines` in the table of `stage`.
