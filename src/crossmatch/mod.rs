@@ -201,8 +201,22 @@ impl Params {
                 "must be > 0",
             );
         }
-        if self.n_brightest < 5 {
-            return bad("n_brightest", self.n_brightest.to_string(), "must be >= 5");
+        // The range keeps the catalogue share (up to 4 n_brightest) from overflowing (issue 15).
+        // The vote box in bins, (2 search / bin + 1)^2 trials, must not overflow (issue 15).
+        for (key, v) in [
+            ("n_brightest", self.n_brightest as f64),
+            ("offset_search_arcsec", self.offset_search_arcsec),
+            ("offset_bin_px", self.offset_bin_px),
+        ] {
+            let (lo, hi) = crate::params_check::range("match", key).expect("listed");
+            if !(lo..=hi).contains(&v) {
+                let shown = if key == "n_brightest" {
+                    self.n_brightest.to_string()
+                } else {
+                    v.to_string()
+                };
+                return bad(key, shown, &format!("must lie in [{lo}, {hi}]"));
+            }
         }
         if !(self.scale_tolerance.is_finite()
             && self.scale_tolerance > 0.0
