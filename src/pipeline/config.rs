@@ -148,18 +148,20 @@ impl PipelineFile {
 
     /// An `[instrument]` angle in degrees: a number, or a sexagesimal string (hours for RA).
     fn angle(&self, a: &Option<AngleKey>, hours: bool) -> Result<Option<f64>, PipelineError> {
-        match a {
-            None => Ok(None),
-            Some(AngleKey::Degrees(d)) => Ok(Some(*d)),
-            Some(AngleKey::Text(t)) => {
-                crate::image::parse_sexagesimal(t, hours)
-                    .map(Some)
-                    .map_err(|e| {
-                        let key = if hours { "ra_deg" } else { "dec_deg" };
-                        self.invalid(format!("[instrument] {key}: {e}"))
-                    })
-            }
+        let key = if hours { "ra_deg" } else { "dec_deg" };
+        let deg = match a {
+            None => return Ok(None),
+            Some(AngleKey::Degrees(d)) => *d,
+            Some(AngleKey::Text(t)) => crate::image::parse_sexagesimal(t, hours)
+                .map_err(|e| self.invalid(format!("[instrument] {key}: {e}")))?,
+        };
+        let (lo, hi) = if hours { (0.0, 360.0) } else { (-90.0, 90.0) };
+        if !(lo..=hi).contains(&deg) {
+            return Err(self.invalid(format!(
+                "[instrument] {key}: {deg} deg is outside [{lo}, {hi}]"
+            )));
         }
+        Ok(Some(deg))
     }
 }
 

@@ -29,8 +29,9 @@ impl FrameContext {
         image: &Image,
         plan: &Plan,
     ) -> Result<Self, image::Error> {
-        // Gain, read noise, saturation and scale from the file override the header; pointing
-        // and exposure time are fallbacks for frames whose header has none. `[input] epoch`
+        // Gain, read noise, saturation, scale and pointing from the file override the header
+        // (a header's RA/DEC can be the object's, not the frame's); the exposure time is a
+        // fallback for frames whose header has none. `[input] epoch`
         // wins over any header date, even a wrong or unreadable one
         // (docs/method/catalogue.md#observation-epoch): a UTC epoch stands for DATE-OBS (the
         // exposure start, so mid-exposure adds EXPTIME/2), a Julian year is the epoch itself.
@@ -38,22 +39,14 @@ impl FrameContext {
         let overrides = MetaOverrides {
             date_obs_utc: epoch_utc.and(plan.epoch_text.clone()),
             ignore_header_date: plan.epoch.is_some(),
+            ra_deg: plan.pointing_deg.0,
+            dec_deg: plan.pointing_deg.1,
             ..plan.overrides.clone()
         };
         let mut meta = FrameMeta::from_header(path, image.width, image.height, header, &overrides)?;
-        if meta.exptime_s.is_none() || meta.ra_deg.is_none() {
+        if meta.exptime_s.is_none() && plan.exptime_s.is_some() {
             let fallback = MetaOverrides {
-                exptime_s: meta.exptime_s.is_none().then_some(plan.exptime_s).flatten(),
-                ra_deg: meta
-                    .ra_deg
-                    .is_none()
-                    .then_some(plan.pointing_deg.0)
-                    .flatten(),
-                dec_deg: meta
-                    .dec_deg
-                    .is_none()
-                    .then_some(plan.pointing_deg.1)
-                    .flatten(),
+                exptime_s: plan.exptime_s,
                 ..overrides.clone()
             };
             meta = FrameMeta::from_header(path, image.width, image.height, header, &fallback)?;

@@ -212,3 +212,58 @@ fn range_table_covers_the_sizing_keys() {
         );
     }
 }
+
+/// The smallest input and stage list a pipeline file needs.
+const DETECT: &str = "[input]\nframes = [\"f.fits\"]\n[[stage]]\nstage = \"detect\"\n";
+
+#[test]
+fn instrument_pointing_is_refused_off_the_sky() {
+    for (text, key) in [
+        ("[instrument]\ndec_deg = 120.0\n", "dec_deg"),
+        ("[instrument]\nra_deg = 361.0\n", "ra_deg"),
+        ("[instrument]\ndec_deg = \"-91:00:00\"\n", "dec_deg"),
+        ("[instrument]\nra_deg = \"99:99:99\"\n", "ra_deg"),
+    ] {
+        let e = refusal(&format!("{text}{DETECT}"));
+        assert!(e.contains("[instrument]") && e.contains(key), "{text}: {e}");
+    }
+    let f = parse(&format!(
+        "[instrument]\nra_deg = \"06:09:00\"\ndec_deg = \"+24:20:00\"\n{DETECT}"
+    ))
+    .unwrap();
+    let (a, d) = f.instrument_pointing_deg().unwrap();
+    assert!((a.unwrap() - 92.25).abs() < 1e-12 && (d.unwrap() - (24.0 + 1.0 / 3.0)).abs() < 1e-12);
+}
+
+/// `[instrument]` ra_deg/dec_deg override the header's pointing (a header's RA/DEC can be the
+/// object's, not the frame's), as the key table says.
+#[test]
+fn instrument_pointing_overrides_the_header() {
+    use crate::image::{Card, CardValue, Header, Image};
+    let header = Header::from_cards(vec![
+        Card::new("RA", CardValue::Float(10.0), ""),
+        Card::new("DEC", CardValue::Float(20.0), ""),
+    ]);
+    let image = Image {
+        width: 16,
+        height: 16,
+        data: vec![0.0; 256],
+        mask: Vec::new(),
+    };
+    let context = |text: &str| {
+        let f = parse(&format!("{text}{DETECT}")).unwrap();
+        let plan = plan::Plan::resolve(&f, None, std::path::PathBuf::from("parts")).unwrap();
+        context::FrameContext::new(Path::new("f.fits"), &header, &image, &plan).unwrap()
+    };
+    let deg = |c: &context::FrameContext| {
+        let (a, d) = c.pointing_rad.unwrap();
+        (a.to_degrees(), d.to_degrees())
+    };
+    let (a, d) = deg(&context(""));
+    assert!(
+        (a - 10.0).abs() < 1e-9 && (d - 20.0).abs() < 1e-9,
+        "{a} {d}"
+    );
+    let (a, d) = deg(&context("[instrument]\nra_deg = 30.0\ndec_deg = -5.0\n"));
+    assert!((a - 30.0).abs() < 1e-9 && (d + 5.0).abs() < 1e-9, "{a} {d}");
+}
