@@ -13,7 +13,8 @@ fn refusal(text: &str) -> String {
     parse(text).unwrap_err().to_string()
 }
 
-fn keys_of(v: &toml::Value, prefix: &str, out: &mut Vec<String>) {
+/// (key, value) of every non-table value in `v`, tables flattened with dots.
+fn leaves_of(v: &toml::Value, prefix: &str, out: &mut Vec<(String, toml::Value)>) {
     if let toml::Value::Table(t) = v {
         for (k, v) in t {
             let key = if prefix.is_empty() {
@@ -22,8 +23,8 @@ fn keys_of(v: &toml::Value, prefix: &str, out: &mut Vec<String>) {
                 format!("{prefix}.{k}")
             };
             match v {
-                toml::Value::Table(_) => keys_of(v, &key, out),
-                _ => out.push(key),
+                toml::Value::Table(_) => leaves_of(v, &key, out),
+                _ => out.push((key, v.clone())),
             }
         }
     }
@@ -33,9 +34,9 @@ fn keys_of(v: &toml::Value, prefix: &str, out: &mut Vec<String>) {
 pub(crate) fn all_default_keys() -> Vec<(String, String)> {
     let mut out = Vec::new();
     let mut push = |section: &str, v: toml::Value| {
-        let mut ks = Vec::new();
-        keys_of(&v, "", &mut ks);
-        for k in ks {
+        let mut leaves = Vec::new();
+        leaves_of(&v, "", &mut leaves);
+        for (k, _) in leaves {
             if k != "stage" {
                 out.push((section.to_string(), k));
             }
@@ -124,25 +125,6 @@ fn stage_out_of_order_says_what_to_do() {
     );
 }
 
-/// (key, value) of every number in `v`, tables flattened with dots.
-fn numbers_of(v: &toml::Value, prefix: &str, out: &mut Vec<(String, f64)>) {
-    if let toml::Value::Table(t) = v {
-        for (k, v) in t {
-            let key = if prefix.is_empty() {
-                k.clone()
-            } else {
-                format!("{prefix}.{k}")
-            };
-            match v {
-                toml::Value::Table(_) => numbers_of(v, &key, out),
-                toml::Value::Integer(n) => out.push((key, *n as f64)),
-                toml::Value::Float(x) => out.push((key, *x)),
-                _ => {}
-            }
-        }
-    }
-}
-
 /// Issue 15: the keys that size an allocation, a loop count or a window have a range in
 /// params_check::RANGES, every range names a documented key, and every default lies in it.
 #[test]
@@ -169,22 +151,22 @@ fn range_table_covers_the_sizing_keys() {
     let mut missing = Vec::new();
     for stage in config::Stage::defaults() {
         let section = stage.name();
-        let mut nums = Vec::new();
-        numbers_of(&toml::Value::try_from(&stage).unwrap(), "", &mut nums);
-        let ints = toml::Value::try_from(&stage).unwrap();
-        for (key, v) in nums {
+        let mut leaves = Vec::new();
+        leaves_of(&toml::Value::try_from(&stage).unwrap(), "", &mut leaves);
+        for (key, value) in leaves {
+            let v = match value {
+                toml::Value::Integer(n) => n as f64,
+                toml::Value::Float(x) => x,
+                _ => continue,
+            };
             if let Some((lo, hi)) = range(section, &key) {
                 assert!(
                     v >= lo && v <= hi,
                     "default {section}.{key} = {v} outside its range"
                 );
             }
-            let is_int = key
-                .split('.')
-                .try_fold(&ints, |t, k| t.get(k))
-                .is_some_and(|v| v.is_integer());
             if section != "simulate"
-                && is_int
+                && value.is_integer()
                 && range(section, &key).is_none()
                 && !not_sizes.contains(&(section, key.as_str()))
             {
