@@ -99,20 +99,28 @@ pub fn range(section: &str, key: &str) -> Option<(f64, f64)> {
         .map(|(_, _, lo, hi)| (*lo, *hi))
 }
 
-/// Refuses `v` (shown as `shown`) outside the range of `key` in `section`; NaN is outside.
-/// A key without a range is a programming error.
+/// `Err((lo, hi))` when `v` lies outside the range of `key` in `section`; NaN is outside. For
+/// stages whose errors word the refusal themselves. A key without a range is a programming error.
+pub fn outside_range(section: &str, key: &str, v: f64) -> Result<(), (f64, f64)> {
+    let (lo, hi) = range(section, key).unwrap_or_else(|| panic!("no range for {section}.{key}"));
+    if v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err((lo, hi))
+    }
+}
+
+/// Refuses `v` (shown as `shown`) outside the range of `key` in `section`.
 pub fn within(
     section: &str,
     key: &'static str,
     v: f64,
     shown: impl std::fmt::Display,
 ) -> Result<(), Refusal> {
-    let (lo, hi) = range(section, key).unwrap_or_else(|| panic!("no range for {section}.{key}"));
-    require(
-        v >= lo && v <= hi,
+    outside_range(section, key, v).map_err(|(lo, hi)| Refusal {
         key,
-        format!("must lie in [{lo}, {hi}], got {shown}"),
-    )
+        reason: format!("must lie in [{lo}, {hi}], got {shown}"),
+    })
 }
 
 /// [`within`] for a count.

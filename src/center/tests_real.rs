@@ -44,10 +44,9 @@ fn tile_stars(path: &std::path::Path) -> Vec<(f64, f64, f64)> {
         .collect()
 }
 
-#[test]
-fn twomass_tiles_agree_through_their_wcs() {
-    let root = shared_real();
-    let dir = root.join("2mass_m17_ks_tiles_astropy_data");
+/// The eight 2MASS tiles, in name order.
+fn twomass_tiles() -> Vec<PathBuf> {
+    let dir = shared_real().join("2mass_m17_ks_tiles_astropy_data");
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .expect("tile folder")
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -55,6 +54,12 @@ fn twomass_tiles_agree_through_their_wcs() {
         .collect();
     files.sort();
     assert_eq!(files.len(), 8);
+    files
+}
+
+#[test]
+fn twomass_tiles_agree_through_their_wcs() {
+    let files = twomass_tiles();
     let tiles: Vec<Vec<(f64, f64, f64)>> = files.iter().map(|f| tile_stars(f)).collect();
     // Pairs of measurements of one star: offsets (mas) after removing each tile pair's mean
     // offset (the tiles' WCS zero points differ), and the formal errors predicted for them.
@@ -164,14 +169,7 @@ fn tile_fit_counts(path: &std::path::Path, methods: &[Method]) -> Vec<(Method, u
 /// iterations; measured now: gauss, wgauss 96-99 %, moffat 94-97 %, epsf >= 99.8 % per tile.
 #[test]
 fn every_method_fits_the_bright_stars_of_the_twomass_tiles() {
-    let dir = shared_real().join("2mass_m17_ks_tiles_astropy_data");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .expect("tile folder")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.to_string_lossy().ends_with(".fits.gz"))
-        .collect();
-    files.sort();
-    assert_eq!(files.len(), 8);
+    let files = twomass_tiles();
     let methods = [Method::Gauss, Method::Wgauss, Method::Moffat, Method::Epsf];
     for f in &files {
         let name = f.file_name().map(|n| n.to_string_lossy().into_owned());

@@ -208,8 +208,7 @@ impl Params {
             ("offset_search_arcsec", self.offset_search_arcsec),
             ("offset_bin_px", self.offset_bin_px),
         ] {
-            let (lo, hi) = crate::params_check::range("match", key).expect("listed");
-            if !(lo..=hi).contains(&v) {
+            if let Err((lo, hi)) = crate::params_check::outside_range("match", key, v) {
                 let shown = if key == "n_brightest" {
                     self.n_brightest.to_string()
                 } else {

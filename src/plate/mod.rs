@@ -91,13 +91,13 @@ impl Params {
             )));
         }
         // A loop count (issue 15): the range is docs/pipeline-format.md's.
-        let (lo, hi) = crate::params_check::range("plate", "max_passes").expect("listed");
-        if !(lo..=hi).contains(&f64::from(self.max_passes)) {
-            return Err(Error::BadParam(format!(
-                "max_passes = {} (must lie in [{lo}, {hi}])",
-                self.max_passes
-            )));
-        }
+        crate::params_check::outside_range("plate", "max_passes", f64::from(self.max_passes))
+            .map_err(|(lo, hi)| {
+                Error::BadParam(format!(
+                    "max_passes = {} (must lie in [{lo}, {hi}])",
+                    self.max_passes
+                ))
+            })?;
         if !(self.clip_sigma.is_finite() && self.clip_sigma > 0.0) {
             return Err(Error::BadParam(format!(
                 "clip_sigma = {} (must be > 0)",
