@@ -12,6 +12,9 @@ pub const BLENDED: u32 = 1 << 3;
 pub const MASKED: u32 = 1 << 4;
 /// Sharper than any PSF: probably a cosmic ray or hot pixel.
 pub const COSMIC: u32 = 1 << 5;
+/// Pixels of the window were left out of the fit as cosmic-ray or hot-pixel hits
+/// (docs/method/centering.md#hit-pixels). Informational: the position is usable.
+pub const HITS_CLIPPED: u32 = 1 << 6;
 /// The centering fit did not converge.
 pub const FIT_NO_CONVERGENCE: u32 = 1 << 8;
 /// The fitted centre moved more than the allowed distance from the start.
@@ -32,13 +35,14 @@ pub const UNUSABLE: u32 = SATURATED | EDGE | NEIGHBOUR | BLENDED | MASKED | COSM
 
 /// Names of the set bits, `|`-separated, for logs and docs.
 pub fn describe(flags: u32) -> String {
-    const NAMES: [(u32, &str); 11] = [
+    const NAMES: [(u32, &str); 12] = [
         (SATURATED, "saturated"),
         (EDGE, "edge"),
         (NEIGHBOUR, "neighbour"),
         (BLENDED, "blended"),
         (MASKED, "masked"),
         (COSMIC, "cosmic"),
+        (HITS_CLIPPED, "hits_clipped"),
         (FIT_NO_CONVERGENCE, "no_convergence"),
         (FIT_MOVED, "moved"),
         (FIT_BAD_FLUX, "bad_flux"),

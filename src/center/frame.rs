@@ -106,7 +106,10 @@ pub fn run(
                     None => out.centers.get(Method::Gauss).unwrap_or(&[]),
                 };
                 let candidates = candidates(det, g);
-                let ep = &params.epsf;
+                let ep = &epsf::Params {
+                    clip_hits: params.clip_hits,
+                    ..params.epsf.clone()
+                };
                 let fitted: Result<(Vec<EpsfFit>, Arc<dyn PsfField>), Error> = if m == Method::Epsf
                 {
                     match epsf::run_frame(
@@ -138,6 +141,7 @@ pub fn run(
                                     x: c.x,
                                     y: c.y,
                                     background: c.background,
+                                    flags: c.flags,
                                 })
                                 .collect();
                             let mut fits = epsf::fit_all(image, &stars, profile.as_ref(), &fp);

@@ -12,6 +12,8 @@ mod frame;
 mod truth;
 
 #[cfg(test)]
+mod tests_hits;
+#[cfg(test)]
 mod tests_profiles;
 #[cfg(test)]
 mod tests_real;
@@ -26,7 +28,9 @@ use crate::detect::Detection;
 use crate::flags;
 use crate::image::Image;
 use crate::lsq::models::{Gaussian, Moffat, VarianceModel, moffat_fwhm_su, moffat_total_su};
-use crate::lsq::{self, LsqError, Model, Options, Scratch, Weighting, WindowFit, WindowInfo};
+use crate::lsq::{
+    self, HitTest, LsqError, Model, Options, Scratch, Weighting, WindowFit, WindowInfo,
+};
 use crate::params_check::{positive, positive_finite, require, within, within_count};
 use crate::psf::{Epsf, FWHM_PER_SIGMA};
 use bound::{SampledGaussian, SampledMoffat};
@@ -111,6 +115,9 @@ pub struct Params {
     pub sigma_range: [f64; 2],
     /// Include the background as a nuisance parameter of the Cramer-Rao bound.
     pub crlb_background: bool,
+    /// Leave pixels hit by a cosmic ray or hot pixel out of every method's fit
+    /// (docs/method/centering.md#hit-pixels); `false` fits every pixel, as the paper does.
+    pub clip_hits: bool,
     /// The `epsf` and `true_epsf` methods' own parameters (`[stage.epsf]`).
     pub epsf: epsf::Params,
 }
@@ -128,6 +135,7 @@ impl Default for Params {
             max_shift_px: 1.5,
             sigma_range: [0.3, 3.0],
             crlb_background: true,
+            clip_hits: true,
             epsf: epsf::Params::default(),
         }
     }
@@ -342,6 +350,11 @@ pub fn center_one(
 ) -> Center {
     let weighting = params.weights.unwrap_or(method.default_weighting());
     let sky = noise.sky_at(det.background);
+    let variance = VarianceModel {
+        gain_e_per_adu: noise.gain_e_per_adu,
+        background_adu: det.background,
+        floor_adu2: noise.floor_adu2(sky),
+    };
     let setup = FitSetup {
         image,
         det,
@@ -350,11 +363,9 @@ pub fn center_one(
         weighting,
         opts: params.options(),
         max_rebuilds: params.max_rebuilds,
-        variance: (weighting == Weighting::Model).then(|| VarianceModel {
-            gain_e_per_adu: noise.gain_e_per_adu,
-            background_adu: det.background,
-            floor_adu2: noise.floor_adu2(sky),
-        }),
+        variance: (weighting == Weighting::Model).then_some(variance),
+        // A cosmic-ray detection is the hit itself: nothing to save by leaving it out.
+        hits: (params.clip_hits && det.flags & flags::COSMIC == 0).then(|| HitTest::new(variance)),
     };
     let mut c = Center::unmeasured(det.id, det.flags);
     let summary = match method {
@@ -419,6 +430,7 @@ struct FitSetup<'a> {
     max_rebuilds: usize,
     /// The model-variance weights, when `weighting` asks for them.
     variance: Option<VarianceModel>,
+    hits: Option<HitTest>,
 }
 
 impl FitSetup<'_> {
@@ -441,6 +453,7 @@ impl FitSetup<'_> {
             self.weighting,
             &self.opts,
             self.max_rebuilds,
+            self.hits.as_ref(),
             scratch,
         )
     }
@@ -536,6 +549,9 @@ fn record_fit(
     if s.info.masked > 0 {
         c.flags |= flags::MASKED;
     }
+    if s.hits > 0 {
+        c.flags |= flags::HITS_CLIPPED;
+    }
     let mut fail = 0;
     if !s.converged {
         fail |= flags::FIT_NO_CONVERGENCE;
@@ -570,6 +586,7 @@ struct Summary {
     chi2_reduced: f64,
     iterations: usize,
     npix: usize,
+    hits: usize,
     info: WindowInfo,
     shape: Shape,
 }
@@ -594,6 +611,7 @@ impl Summary {
             chi2_reduced: f.solution.reduced_chi2(),
             iterations: f.iterations,
             npix: f.npix,
+            hits: f.hits,
             info: f.info,
             shape,
         }

@@ -150,6 +150,7 @@ fn gauss_sigmas(image: &Image, dets: &[Detection], sigma0: f64, params: &Params)
             Weighting::Unit,
             &opts,
             3,
+            None,
             &mut scratch,
         ) else {
             continue;

@@ -1,6 +1,7 @@
 //! The window loop of docs/method/centering.md#fitting-window shared by every analytic model: gather S around the current
 //! centre, fit, rebuild S around the new centre and refit until S no longer changes.
 
+use super::hits::HitTest;
 use super::window::{self, Weighting, WindowInfo};
 use super::{LsqError, Model, Options, Pixel, Solution, solve};
 use crate::image::Image;
@@ -10,7 +11,38 @@ use crate::image::Image;
 pub struct Scratch {
     pub(crate) current: Vec<Pixel>,
     pub(crate) next: Vec<Pixel>,
+    /// The model at the final window's pixels, for the hit test.
+    model: Vec<f64>,
+    /// Pixel centres left out as hits (docs/method/centering.md#hit-pixels).
+    pub(crate) hits: Vec<(f64, f64)>,
 }
+
+impl Scratch {
+    /// Gathers the window about (xc, yc) into `next` (or `current`), without the pixels taken as hits.
+    fn gather(
+        &mut self,
+        into_next: bool,
+        image: &Image,
+        xc: f64,
+        yc: f64,
+        radius_px: f64,
+        weighting: Weighting,
+    ) -> WindowInfo {
+        let out = if into_next {
+            &mut self.next
+        } else {
+            &mut self.current
+        };
+        let info = window::gather(image, xc, yc, radius_px, weighting, out);
+        if !self.hits.is_empty() {
+            out.retain(|p| !self.hits.contains(&(p.x, p.y)));
+        }
+        info
+    }
+}
+
+/// Passes of the hit test per star: a second catches a hit the first fit's pull had hidden.
+const HIT_PASSES: usize = 2;
 
 /// A converged (or at least finished) fit with its final window.
 #[derive(Debug, Clone, Copy)]
@@ -24,10 +56,13 @@ pub struct WindowFit<const N: usize> {
     pub window_unsettled: bool,
     pub info: WindowInfo,
     pub npix: usize,
+    /// Pixels left out of the final fit as hits.
+    pub hits: usize,
 }
 
 /// Fits `model` starting from `p0` (whose first two entries are the centre), rebuilding the disc
-/// of `radius_px` around each new centre at most `max_rebuilds` times. The final window is left in
+/// of `radius_px` around each new centre at most `max_rebuilds` times. With `hits`, a converged
+/// fit's hit pixels are left out and the star refitted. The final window is left in
 /// `scratch.current`.
 #[allow(clippy::too_many_arguments)]
 pub fn fit_in_window<const N: usize, M: Model<N>>(
@@ -38,19 +73,15 @@ pub fn fit_in_window<const N: usize, M: Model<N>>(
     weighting: Weighting,
     opts: &Options,
     max_rebuilds: usize,
+    hits: Option<&HitTest>,
     scratch: &mut Scratch,
 ) -> Result<WindowFit<N>, LsqError> {
-    let mut info = window::gather(
-        image,
-        p0[0],
-        p0[1],
-        radius_px,
-        weighting,
-        &mut scratch.current,
-    );
+    scratch.hits.clear();
+    let mut info = scratch.gather(false, image, p0[0], p0[1], radius_px, weighting);
     let mut p = p0;
     let mut iterations = 0;
     let mut rebuilds = 0;
+    let mut passes = 0;
     loop {
         let sol = solve(model, &scratch.current, p, opts)?;
         iterations += sol.iterations;
@@ -58,9 +89,26 @@ pub fn fit_in_window<const N: usize, M: Model<N>>(
         if !(p[0].is_finite() && p[1].is_finite()) {
             return Err(LsqError::NonFinite);
         }
-        let next_info = window::gather(image, p[0], p[1], radius_px, weighting, &mut scratch.next);
+        let next_info = scratch.gather(true, image, p[0], p[1], radius_px, weighting);
         let settled = window::same_pixels(&scratch.current, &scratch.next);
         if settled || rebuilds >= max_rebuilds || !sol.converged {
+            if let Some(test) = hits.filter(|_| sol.converged && passes < HIT_PASSES) {
+                let mut grad = [0.0; N];
+                scratch.model.clear();
+                scratch.model.extend(
+                    scratch
+                        .current
+                        .iter()
+                        .map(|px| model.eval(&p, px.x, px.y, &mut grad)),
+                );
+                let before = scratch.hits.len();
+                if test.find(&scratch.current, &scratch.model, &mut scratch.hits) > 0 {
+                    passes += 1;
+                    let new = &scratch.hits[before..];
+                    scratch.current.retain(|px| !new.contains(&(px.x, px.y)));
+                    continue;
+                }
+            }
             return Ok(WindowFit {
                 solution: sol,
                 iterations,
@@ -68,6 +116,7 @@ pub fn fit_in_window<const N: usize, M: Model<N>>(
                 window_unsettled: !settled,
                 info,
                 npix: scratch.current.len(),
+                hits: scratch.hits.len(),
             });
         }
         std::mem::swap(&mut scratch.current, &mut scratch.next);

@@ -7,11 +7,13 @@
 //! those stages can share it without importing one another.
 
 pub mod fit;
+pub mod hits;
 pub mod levenberg_marquardt;
 pub mod linalg;
 pub mod models;
 pub mod window;
 
 pub use fit::{Scratch, WindowFit, fit_in_window};
+pub use hits::HitTest;
 pub use levenberg_marquardt::{LsqError, Model, Options, Pixel, Solution, solve};
 pub use window::{Weighting, WindowInfo};

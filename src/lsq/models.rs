@@ -14,9 +14,13 @@ pub struct VarianceModel {
 }
 
 impl VarianceModel {
+    /// The expected variance (ADU^2) of a pixel whose model value is `model`.
+    pub fn variance(&self, model: f64) -> f64 {
+        (model - self.background_adu).max(0.0) / self.gain_e_per_adu + self.floor_adu2
+    }
+
     fn weight(&self, model: f64) -> f64 {
-        let v = (model - self.background_adu).max(0.0) / self.gain_e_per_adu + self.floor_adu2;
-        1.0 / v.max(1e-12)
+        1.0 / self.variance(model).max(1e-12)
     }
 }
 

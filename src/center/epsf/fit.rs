@@ -6,8 +6,9 @@ use super::stats::clipped_median_std;
 use crate::center::bound::NoiseModel;
 use crate::flags;
 use crate::image::Image;
+use crate::lsq::models::VarianceModel;
 use crate::lsq::window::{gather, same_pixels};
-use crate::lsq::{self, Model, Options, Pixel, Weighting};
+use crate::lsq::{self, HitTest, Model, Options, Pixel, Weighting};
 use crate::psf::{Epsf, PsfField};
 
 /// Settings of one E/T fit.
@@ -24,6 +25,8 @@ pub struct FitParams {
     /// A centre that moved further than this from the start is flagged `FIT_MOVED`.
     pub max_shift_px: f64,
     pub lsq: Options,
+    /// Leave hit pixels out and refit (docs/method/centering.md#hit-pixels).
+    pub clip_hits: bool,
 }
 
 impl FitParams {
@@ -36,6 +39,7 @@ impl FitParams {
             max_window_rebuilds: 3,
             max_shift_px: 1.5,
             lsq: Options::default(),
+            clip_hits: false,
         }
     }
 }
@@ -176,14 +180,15 @@ pub fn fit_star(
 ) -> Result<EpsfFit, FitError> {
     let mut pixels = Vec::with_capacity(256);
     let mut next = Vec::with_capacity(256);
-    let mut info = gather(
-        image,
-        x0,
-        y0,
-        params.fit_radius_px,
-        params.weighting,
-        &mut pixels,
-    );
+    let mut hits: Vec<(f64, f64)> = Vec::new();
+    let gather_unhit = |x: f64, y: f64, out: &mut Vec<Pixel>, hits: &[(f64, f64)]| {
+        let info = gather(image, x, y, params.fit_radius_px, params.weighting, out);
+        if !hits.is_empty() {
+            out.retain(|p| !hits.contains(&(p.x, p.y)));
+        }
+        info
+    };
+    let mut info = gather_unhit(x0, y0, &mut pixels, &hits);
     let f0 = initial_flux(psf, &pixels, x0, y0, background);
     let f0 = if f0 > 0.0 {
         f0
@@ -209,6 +214,14 @@ pub fn fit_star(
         weighting: params.weighting,
         noise: params.noise,
     };
+    let hit_test = params.clip_hits.then(|| {
+        HitTest::new(VarianceModel {
+            gain_e_per_adu: params.noise.gain_e_per_adu,
+            background_adu: background,
+            floor_adu2: params.noise.floor_adu2(params.noise.sky_at(background)),
+        })
+    });
+    let mut passes = 0;
     loop {
         windows += 1;
         if params.background_free {
@@ -226,22 +239,30 @@ pub fn fit_star(
             converged = s.converged;
             iterations += s.iterations;
         }
-        if windows > params.max_window_rebuilds || !p4[0].is_finite() || !p4[1].is_finite() {
+        if !p4[0].is_finite() || !p4[1].is_finite() {
             break;
         }
-        let ni = gather(
-            image,
-            p4[0],
-            p4[1],
-            params.fit_radius_px,
-            params.weighting,
-            &mut next,
-        );
-        if same_pixels(&pixels, &next) {
+        let ni = gather_unhit(p4[0], p4[1], &mut next, &hits);
+        if windows <= params.max_window_rebuilds && !same_pixels(&pixels, &next) {
+            std::mem::swap(&mut pixels, &mut next);
+            info = ni;
+            continue;
+        }
+        // The window is final: a converged fit's hit pixels go and the star is fitted again.
+        let Some(test) = hit_test.as_ref().filter(|_| converged && passes < 2) else {
+            break;
+        };
+        let model: Vec<f64> = pixels
+            .iter()
+            .map(|px| p4[2] * psf.value(px.x - p4[0], px.y - p4[1]) + p4[3])
+            .collect();
+        let before = hits.len();
+        if test.find(&pixels, &model, &mut hits) == 0 {
             break;
         }
-        std::mem::swap(&mut pixels, &mut next);
-        info = ni;
+        passes += 1;
+        let new = &hits[before..];
+        pixels.retain(|px| !new.contains(&(px.x, px.y)));
     }
     let mut fl = 0;
     if !converged {
@@ -261,6 +282,9 @@ pub fn fit_star(
     }
     if info.masked > 0 {
         fl |= flags::MASKED;
+    }
+    if !hits.is_empty() {
+        fl |= flags::HITS_CLIPPED;
     }
     Ok(EpsfFit {
         x: p4[0],
@@ -285,6 +309,9 @@ pub struct FitStar {
     pub y: f64,
     /// None: measured in the annulus [R_f + 3, R_f + 8].
     pub background: Option<f64>,
+    /// The detection's flags: a `COSMIC` detection is the hit itself, so it is not looked for
+    /// hits (docs/method/centering.md#hit-pixels).
+    pub flags: u32,
 }
 
 /// Fits every star with the local ePSF of `field` (the `true_epsf` method with the generating
@@ -313,7 +340,11 @@ pub fn fit_all(
                 return failed(flags::FIT_TOO_FEW_PIXELS | flags::EDGE);
             };
             let psf = field.at(s.x, s.y);
-            match fit_star(image, psf.as_ref(), s.x, s.y, b, params) {
+            let own = FitParams {
+                clip_hits: params.clip_hits && s.flags & flags::COSMIC == 0,
+                ..*params
+            };
+            match fit_star(image, psf.as_ref(), s.x, s.y, b, &own) {
                 Ok(f) => f,
                 Err(FitError::Lsq {
                     source: lsq::LsqError::TooFewPixels { .. },

@@ -142,6 +142,9 @@ pub struct Params {
     pub chi2_drop_factor: f64,
     /// A fitted centre further than this from its start is a failure (px).
     pub max_shift_px: f64,
+    /// Set from `[center] clip_hits`, which serves every method.
+    #[serde(skip)]
+    pub clip_hits: bool,
 }
 
 impl Default for Params {
@@ -172,6 +175,7 @@ impl Default for Params {
             clip_passes: 10,
             chi2_drop_factor: 5.0,
             max_shift_px: 1.5,
+            clip_hits: true,
         }
     }
 }
@@ -221,6 +225,7 @@ impl Params {
         f.noise = *noise;
         f.background_free = self.background_free;
         f.max_shift_px = self.max_shift_px;
+        f.clip_hits = self.clip_hits;
         f
     }
 
@@ -385,6 +390,7 @@ pub fn run_frame(
             x: c.x,
             y: c.y,
             background: *b,
+            flags: c.flags,
         })
         .collect();
     let mut fits = fit_all(image, &fit_stars, &field, &bp.fit);

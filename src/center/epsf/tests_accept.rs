@@ -77,6 +77,7 @@ fn set1_level(
                 x: if c.x.is_finite() { c.x } else { d.x },
                 y: if c.y.is_finite() { c.y } else { d.y },
                 background: None,
+                flags: 0,
             })
             .collect();
         let tm = fit_all(&img, &starts, &truth_field, &fm);
@@ -233,6 +234,7 @@ fn item7_set4_t_and_e_do_not_drift() {
                 x: t.x + 0.2,
                 y: t.y - 0.2,
                 background: Some(1000.0),
+                flags: 0,
             })
             .collect();
         let t = fit_all(&img, &starts, &field, &fp);
@@ -346,6 +348,7 @@ fn item8_set5_variable_psf() {
             x: c.x,
             y: c.y,
             background: None,
+            flags: 0,
         })
         .collect();
     let t = fit_all(&img, &starts, &truth_field, &fp);

@@ -87,6 +87,7 @@ fn residuals(
             x: t.x + 0.3 * r.random_range(-1.0..1.0),
             y: t.y + 0.3 * r.random_range(-1.0..1.0),
             background: None,
+            flags: 0,
         })
         .collect();
     let e = fit_all(&img, &starts, built, fit);
