@@ -242,7 +242,46 @@ pub fn read(path: &Path, params: &Params) -> Result<Catalog, Error> {
         Format::Fits => fits_table::read_fits(path, params)?,
         Format::Votable => votable::read_votable(path, params)?,
     };
+    refuse_duplicate_ids(path, &stars)?;
+    if stars.is_empty() {
+        return Err(Error::Format {
+            path: path.to_path_buf(),
+            message: format!(
+                "no star passes the selection{}; five_or_six_param_only = false keeps stars \
+                 without proper motion at their catalogue position",
+                stats.dropped()
+            ),
+        });
+    }
     Ok(Catalog::new(stars, path, stats))
+}
+
+/// Two stars with one `source_id` would be one star to the match and the pair statistics (the
+/// premium pairs them by id): the file is refused with the first repeated id named.
+fn refuse_duplicate_ids(path: &Path, stars: &[CatalogStar]) -> Result<(), Error> {
+    let mut seen = std::collections::HashMap::with_capacity(stars.len());
+    for (k, s) in stars.iter().enumerate() {
+        if let Some(first) = seen.insert(s.source_id, k) {
+            return Err(Error::Format {
+                path: path.to_path_buf(),
+                message: format!(
+                    "source_id {} is given twice (stars {} and {} of those read): ids must be unique",
+                    s.source_id,
+                    first + 1,
+                    k + 1
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+impl Catalog {
+    /// Stars without a proper motion, which are used at their catalogue position with an assumed
+    /// motion error ([`UNKNOWN_PM_MAS_YR`]): the run says how many.
+    pub fn without_pm(&self) -> usize {
+        self.stars.iter().filter(|s| s.no_pm()).count()
+    }
 }
 
 fn check_params(path: &Path, p: &Params) -> Result<(), Error> {

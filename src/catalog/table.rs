@@ -427,6 +427,27 @@ pub struct ReadStats {
     pub kept_no_pm: usize,
 }
 
+impl ReadStats {
+    /// What the selection left out, as " (of 120 rows: 8 without a 5/6-parameter solution)";
+    /// empty when every row was kept.
+    pub fn dropped(&self) -> String {
+        let parts: Vec<String> = [
+            (self.dropped_magnitude, "outside the magnitude range"),
+            (self.dropped_solution, "without a 5/6-parameter solution"),
+            (self.dropped_ruwe, "above ruwe_max"),
+            (self.dropped_no_pm, "without proper motion"),
+        ]
+        .iter()
+        .filter(|(n, _)| *n > 0)
+        .map(|(n, why)| format!("{n} {why}"))
+        .collect();
+        match parts.is_empty() {
+            true => String::new(),
+            false => format!(" (of {} rows: {} left out)", self.rows, parts.join(", ")),
+        }
+    }
+}
+
 /// Turns rows of cells into filtered [`CatalogStar`]s.
 pub(crate) struct Builder<'p> {
     path: PathBuf,

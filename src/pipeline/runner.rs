@@ -93,10 +93,21 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
         (Some(_), Some(path)) => {
             let c = catalog::read(path, &file.catalog).map_err(|e| stage_err("match", e))?;
             log.line(format!(
-                "catalogue {}: {} stars",
+                "catalogue {}: {} stars{}",
                 path.display(),
-                c.stars.len()
+                c.stars.len(),
+                c.stats.dropped()
             ))?;
+            let no_pm = c.without_pm();
+            if no_pm > 0 {
+                log.warn(format!(
+                    "catalogue {}: {no_pm} of {} stars have no proper motion: they are used at the catalogue \
+                     epoch with {} mas/yr of unknown motion in their errors",
+                    path.display(),
+                    c.stars.len(),
+                    catalog::UNKNOWN_PM_MAS_YR
+                ))?;
+            }
             Some(c)
         }
         _ => None,

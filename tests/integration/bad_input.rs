@@ -172,3 +172,83 @@ fn threads_beyond_the_cores_are_capped_with_a_log_line() {
     let log = std::fs::read_to_string(dir.path().join("out/run.log")).unwrap();
     assert!(log.contains("threads: 100000 asked, "), "{log}");
 }
+
+/// A pipeline that simulates one small frame and matches it to `catalog.csv` of `dir`.
+fn match_pipeline(dir: &Path, catalog: &str, extra: &str) -> std::process::Output {
+    std::fs::write(dir.join("catalog.csv"), catalog).unwrap();
+    std::fs::write(
+        dir.join("p.toml"),
+        format!("{extra}[input]\ncatalog = \"catalog.csv\"\n\
+         [[stage]]\nstage = \"simulate\"\npreset = \"ynao-1m-m35\"\nframes = 1\nwidth = 200\nheight = 200\nn_stars = 20\n\
+         [[stage]]\nstage = \"detect\"\n[[stage]]\nstage = \"center\"\nmethods = [\"gauss\"]\n\
+         [[stage]]\nstage = \"match\"\n[output]\ndir = \"out\"\n"),
+    )
+    .unwrap();
+    astroplate(dir, &["run", "p.toml"])
+}
+
+const CATALOG_HEAD: &str = "source_id,ref_epoch,ra,dec,pmra,pmdec,phot_g_mean_mag\n";
+
+#[test]
+fn catalogue_stars_without_proper_motion_are_counted() {
+    // Without proper-motion columns the default selection (5/6-parameter solutions) keeps no
+    // star: one line says why and how to keep them (issue 15, "Quietly wrong").
+    let dir = tempfile::tempdir().unwrap();
+    let no_pm = "source_id,ref_epoch,ra,dec,phot_g_mean_mag\n1,2016.0,92.2,24.3,15.0\n\
+                 2,2016.0,92.21,24.3,15.0\n";
+    let o = match_pipeline(dir.path(), no_pm, "");
+    assert_run_failure(
+        &o,
+        &[
+            "catalog.csv",
+            "no star passes the selection (of 2 rows: 2 without a 5/6-parameter solution left out)",
+            "five_or_six_param_only = false",
+        ],
+    );
+    // Kept, they are used at their catalogue position, and a warning counts them.
+    let o = match_pipeline(
+        dir.path(),
+        no_pm,
+        "[catalog]\nfive_or_six_param_only = false\n",
+    );
+    // The match itself fails alone (these stars are not on the frame); the run goes on.
+    assert!(o.status.success(), "{}", stderr(&o));
+    let want = "catalog.csv: 2 of 2 stars have no proper motion";
+    assert!(stderr(&o).contains(want), "{}", stderr(&o));
+    let log = std::fs::read_to_string(dir.path().join("out/run.log")).unwrap();
+    assert!(log.contains(want), "{log}");
+    // Rows whose motion is empty are left out by the default selection, and the log says so.
+    let o = match_pipeline(
+        dir.path(),
+        &format!(
+            "{CATALOG_HEAD}1,2016.0,92.2,24.3,1.0,2.0,15.0\n2,2016.0,92.21,24.3,,,15.0\n\
+             3,2016.0,92.22,24.3,,,15.0\n"
+        ),
+        "",
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = std::fs::read_to_string(dir.path().join("out/run.log")).unwrap();
+    assert!(
+        log.contains(
+            "catalog.csv: 1 stars (of 3 rows: 2 without a 5/6-parameter solution left out)"
+        ),
+        "{log}"
+    );
+}
+
+#[test]
+fn a_catalogue_with_a_repeated_source_id_is_refused_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = match_pipeline(
+        dir.path(),
+        &format!(
+            "{CATALOG_HEAD}7,2016.0,92.2,24.3,1.0,2.0,15.0\n8,2016.0,92.21,24.3,1.0,2.0,15.0\n\
+             7,2016.0,92.22,24.3,1.0,2.0,15.0\n"
+        ),
+        "",
+    );
+    assert_run_failure(
+        &o,
+        &["catalog.csv", "source_id 7 is given twice (stars 1 and 3"],
+    );
+}
