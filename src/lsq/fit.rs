@@ -1,7 +1,7 @@
 //! The window loop of docs/method/centering.md#fitting-window shared by every analytic model: gather S around the current
 //! centre, fit, rebuild S around the new centre and refit until S no longer changes.
 
-use super::hits::HitTest;
+use super::hits::{HitTest, PASSES as HIT_PASSES};
 use super::window::{self, Weighting, WindowInfo};
 use super::{LsqError, Model, Options, Pixel, Solution, solve};
 use crate::image::Image;
@@ -40,9 +40,6 @@ impl Scratch {
         info
     }
 }
-
-/// Passes of the hit test per star: a second catches a hit the first fit's pull had hidden.
-const HIT_PASSES: usize = 2;
 
 /// A converged (or at least finished) fit with its final window.
 #[derive(Debug, Clone, Copy)]

@@ -13,6 +13,9 @@ use super::Pixel;
 use super::models::VarianceModel;
 use crate::stats::median;
 
+/// Passes of the test per star: a second catches a hit that the first fit's pull had hidden.
+pub const PASSES: usize = 2;
+
 /// The test's settings and the noise it measures residuals against.
 #[derive(Debug, Clone, Copy)]
 pub struct HitTest {

@@ -249,7 +249,10 @@ pub fn fit_star(
             continue;
         }
         // The window is final: a converged fit's hit pixels go and the star is fitted again.
-        let Some(test) = hit_test.as_ref().filter(|_| converged && passes < 2) else {
+        let Some(test) = hit_test
+            .as_ref()
+            .filter(|_| converged && passes < lsq::hits::PASSES)
+        else {
             break;
         };
         let model: Vec<f64> = pixels
