@@ -10,7 +10,8 @@
 //! Cases (preset + overrides, so that settings unlike the presets' are tried too): `1m` and
 //! `2.4m` (the presets' frames, smaller), `1m-wide` (beta 2.2-2.6 on the 1-m frames), `2.4m-vary`
 //! (FWHM and ellipticity +-25 % across the field), `1m-under` (FWHM 1.9-2.2 px). Z_FRAMES sets
-//! the frames per case (default 3). Figures: docs/center.md#centering-against-the-bound.
+//! the frames per case (default 3); Z_ALL=1 takes every star the detector left unflagged, isolated
+//! or not. Figures: docs/center.md#centering-against-the-bound.
 
 use astroplate::center::{self, FrameNoise, Method, NoiseModel, SimulatedTruth};
 use astroplate::detect;
@@ -107,7 +108,9 @@ fn run_case(name: &str, cfg: &NightConfig, params: &center::Params) -> Pulls {
                 let d = (u.0 - x).hypot(u.1 - y);
                 j == i || !((d < 2.0 * r_iso && u.2 > 0.01 * f) || (d < 4.0 * r_iso && u.2 > f))
             });
-            inside && alone
+            // Z_ALL: every star the detector left unflagged, crowded or not (what a window's
+            // neighbours cost).
+            inside && (alone || std::env::var("Z_ALL").is_ok())
         };
         for (mi, &m) in METHODS.iter().enumerate() {
             let Some(cs) = out.centers.get(m) else {
@@ -115,7 +118,8 @@ fn run_case(name: &str, cfg: &NightConfig, params: &center::Params) -> Pulls {
             };
             let mut per_cut: [Vec<f64>; SNR_CUTS.len()] = Default::default();
             for (d, c) in det.detections.iter().zip(cs) {
-                if c.flags & astroplate::flags::UNUSABLE != 0 && c.x.is_nan() {
+                let unusable = c.flags & astroplate::flags::UNUSABLE != 0;
+                if unusable && (c.x.is_nan() || std::env::var("Z_ALL").is_ok()) {
                     continue;
                 }
                 let Some(i) = (0..t.len()).find(|&i| (t[i].0 - d.x).hypot(t[i].1 - d.y) < 1.5)

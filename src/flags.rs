@@ -15,6 +15,9 @@ pub const COSMIC: u32 = 1 << 5;
 /// Pixels of the window were left out of the fit as cosmic-ray or hot-pixel hits
 /// (docs/method/centering.md#hit-pixels). Informational: the position is usable.
 pub const HITS_CLIPPED: u32 = 1 << 6;
+/// The star was fitted again with its neighbours' models subtracted
+/// (docs/method/centering.md#neighbours). Informational.
+pub const NEIGHBOURS_SUBTRACTED: u32 = 1 << 7;
 /// The centering fit did not converge.
 pub const FIT_NO_CONVERGENCE: u32 = 1 << 8;
 /// The fitted centre moved more than the allowed distance from the start.
@@ -35,7 +38,7 @@ pub const UNUSABLE: u32 = SATURATED | EDGE | NEIGHBOUR | BLENDED | MASKED | COSM
 
 /// Names of the set bits, `|`-separated, for logs and docs.
 pub fn describe(flags: u32) -> String {
-    const NAMES: [(u32, &str); 12] = [
+    const NAMES: [(u32, &str); 13] = [
         (SATURATED, "saturated"),
         (EDGE, "edge"),
         (NEIGHBOUR, "neighbour"),
@@ -43,6 +46,7 @@ pub fn describe(flags: u32) -> String {
         (MASKED, "masked"),
         (COSMIC, "cosmic"),
         (HITS_CLIPPED, "hits_clipped"),
+        (NEIGHBOURS_SUBTRACTED, "neighbours_subtracted"),
         (FIT_NO_CONVERGENCE, "no_convergence"),
         (FIT_MOVED, "moved"),
         (FIT_BAD_FLUX, "bad_flux"),

@@ -80,7 +80,19 @@ pub fn run(
             methods: vec![m],
             ..params.clone()
         };
-        super::run_analytic(image, &det.detections, sigma, &noise, &one)
+        let mut centers = super::run_analytic(image, &det.detections, sigma, &noise, &one)?;
+        if params.subtract_neighbours {
+            super::neighbours::refit_crowded(
+                image,
+                &det.detections,
+                &mut centers,
+                m,
+                sigma,
+                &noise,
+                &one,
+            );
+        }
+        Ok::<_, Error>(centers)
     };
     // The ePSF methods need the Gaussian fit before them; when `gauss` is not asked, or is
     // listed after an ePSF method, it is made here so that the method order changes nothing.

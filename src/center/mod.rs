@@ -9,10 +9,13 @@
 pub mod bound;
 pub mod epsf;
 mod frame;
+mod neighbours;
 mod truth;
 
 #[cfg(test)]
 mod tests_hits;
+#[cfg(test)]
+mod tests_neighbours;
 #[cfg(test)]
 mod tests_profiles;
 #[cfg(test)]
@@ -118,6 +121,9 @@ pub struct Params {
     /// Leave pixels hit by a cosmic ray or hot pixel out of every method's fit
     /// (docs/method/centering.md#hit-pixels); `false` fits every pixel, as the paper does.
     pub clip_hits: bool,
+    /// Fit a crowded star again with its neighbours' fitted models subtracted
+    /// (docs/method/centering.md#neighbours; gauss, wgauss, moffat); `false` as the paper.
+    pub subtract_neighbours: bool,
     /// The `epsf` and `true_epsf` methods' own parameters (`[stage.epsf]`).
     pub epsf: epsf::Params,
 }
@@ -136,6 +142,7 @@ impl Default for Params {
             sigma_range: [0.3, 3.0],
             crlb_background: true,
             clip_hits: true,
+            subtract_neighbours: true,
             epsf: epsf::Params::default(),
         }
     }

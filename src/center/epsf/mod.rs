@@ -249,7 +249,13 @@ impl Params {
         b.chi2_drop_factor = self.chi2_drop_factor;
         b.min_stars_per_ovs = self.min_stars_per_ovs;
         b.min_stars = self.min_stars;
-        b.fit = fit;
+        // The build's refits of its sampling stars never clip hits: its per-node clipping deals
+        // with them, and an early, rough ePSF would take its own misfit of bright cores for hits
+        // (measured: 1-m frames at R_f = 3.5 sigma, z 1.05 -> 5.6).
+        b.fit = FitParams {
+            clip_hits: false,
+            ..fit
+        };
         b
     }
 }
@@ -393,7 +399,11 @@ pub fn run_frame(
             flags: c.flags,
         })
         .collect();
-    let mut fits = fit_all(image, &fit_stars, &field, &bp.fit);
+    let final_fit = FitParams {
+        clip_hits: params.clip_hits,
+        ..bp.fit
+    };
+    let mut fits = fit_all(image, &fit_stars, &field, &final_fit);
     for (f, c) in fits.iter_mut().zip(candidates) {
         f.flags |= c.flags;
     }

@@ -1,0 +1,202 @@
+//! Neighbours subtracted before a crowded star is fitted again (docs/method/centering.md#neighbours).
+//!
+//! After the first pass every fitted star of a method is a model: its flux times its fitted
+//! profile. All of them are subtracted from a copy of the frame; a star with a neighbour whose
+//! model reaches its window is then fitted again on that copy with its own model added back, so
+//! that the fit sees the star and the noise but not the neighbours' light. Stars without such a
+//! neighbour keep their first fit to the last digit.
+
+use super::{Center, Method, NoiseModel, Params, center_one};
+use crate::detect::Detection;
+use crate::flags;
+use crate::image::Image;
+use crate::lsq::Scratch;
+use crate::lsq::window::disc;
+use crate::psf::Epsf;
+
+use super::bound::{SampledGaussian, SampledMoffat};
+
+/// A fitted star as a model of its light.
+struct Model {
+    x: f64,
+    y: f64,
+    flux: f64,
+    profile: Box<dyn Epsf>,
+}
+
+impl Model {
+    /// The star's light: its own fitted Moffat, or, for a Gaussian fit, the frame's Moffat
+    /// `wings` (r0, beta) scaled to the fitted peak, since a Gaussian has no wings and the
+    /// wings are what reaches a neighbour's window; the Gaussian itself without them.
+    fn of(c: &Center, wings: Option<(f64, f64)>) -> Option<Model> {
+        if c.flags & flags::FIT_FAILED != 0 || c.flux.is_nan() || c.flux <= 0.0 || !c.x.is_finite()
+        {
+            return None;
+        }
+        let (profile, flux): (Box<dyn Epsf>, f64) = match (c.sigma_px, c.beta, wings) {
+            (Some(s), _, Some((r0, beta))) => {
+                let peak = c.flux / (2.0 * std::f64::consts::PI * s * s);
+                let flux = peak * std::f64::consts::PI * r0 * r0 / (beta - 1.0);
+                (Box::new(SampledMoffat { r0, beta }), flux)
+            }
+            (Some(sigma), _, None) => (Box::new(SampledGaussian { sigma }), c.flux),
+            (None, Some(beta), _) if beta.is_finite() && beta > 1.0 => (
+                Box::new(SampledMoffat {
+                    r0: moffat_r0(c.fwhm_px, beta),
+                    beta,
+                }),
+                c.flux,
+            ),
+            (None, _, _) => (
+                Box::new(SampledGaussian {
+                    sigma: c.fwhm_px / crate::psf::FWHM_PER_SIGMA,
+                }),
+                c.flux,
+            ),
+        };
+        Some(Model {
+            x: c.x,
+            y: c.y,
+            flux,
+            profile,
+        })
+    }
+
+    /// Adds `sign` times the model to `img` within `radius` of its centre.
+    fn paint(&self, img: &mut Image, radius: f64, sign: f64) {
+        let (w, h) = (img.width as i64, img.height as i64);
+        for (i, j, dx, dy) in disc(self.x, self.y, radius) {
+            if i >= 0 && j >= 0 && i < w && j < h {
+                img.data[j as usize * img.width + i as usize] +=
+                    sign * self.flux * self.profile.value(dx, dy);
+            }
+        }
+    }
+}
+
+/// r0 of a Moffat of this FWHM and beta: FWHM = 2 r0 sqrt(2^(1/beta) - 1).
+fn moffat_r0(fwhm_px: f64, beta: f64) -> f64 {
+    fwhm_px / (2.0 * (2f64.powf(1.0 / beta) - 1.0).sqrt())
+}
+
+/// The stars measured for the frame's wings: the brightest usable ones.
+const WING_STARS: usize = 30;
+
+/// The frame's Moffat (r0, beta): the medians of Moffat fits of its brightest usable stars of
+/// `centers`. None with fewer than 5 such fits or a Gaussian-like median (beta > 20).
+fn frame_wings(
+    image: &Image,
+    detections: &[Detection],
+    centers: &[Center],
+    frame_sigma_px: f64,
+    noise: &NoiseModel,
+    params: &Params,
+) -> Option<(f64, f64)> {
+    let mut bright: Vec<usize> = (0..centers.len())
+        .filter(|&k| centers[k].flags & flags::UNUSABLE == 0 && centers[k].flux > 0.0)
+        .collect();
+    bright.sort_by(|&a, &b| centers[b].flux.total_cmp(&centers[a].flux));
+    let mut scratch = Scratch::default();
+    let (mut betas, mut fwhms) = (Vec::new(), Vec::new());
+    for &k in bright.iter().take(WING_STARS) {
+        let c = center_one(
+            image,
+            &detections[k],
+            Method::Moffat,
+            frame_sigma_px,
+            noise,
+            params,
+            &mut scratch,
+        );
+        if let Some(beta) = c
+            .beta
+            .filter(|b| c.flags & flags::FIT_FAILED == 0 && b.is_finite())
+        {
+            betas.push(beta);
+            fwhms.push(c.fwhm_px);
+        }
+    }
+    let beta = crate::stats::median(&betas);
+    let fwhm = crate::stats::median(&fwhms);
+    (betas.len() >= 5 && beta > 1.0 && beta <= 20.0 && fwhm > 0.0)
+        .then(|| (moffat_r0(fwhm, beta), beta))
+}
+
+/// Refits, on the frame with the neighbours' models subtracted, every star of `centers` (one
+/// analytic method's first pass, aligned with `detections`) that has a neighbour within the
+/// reach of its window, failed first fits included; flags the refitted ones
+/// `NEIGHBOURS_SUBTRACTED`. A refit that fails keeps the first fit (or failure).
+pub fn refit_crowded(
+    image: &Image,
+    detections: &[Detection],
+    centers: &mut [Center],
+    method: Method,
+    frame_sigma_px: f64,
+    noise: &NoiseModel,
+    params: &Params,
+) {
+    let fwhm = crate::psf::FWHM_PER_SIGMA * frame_sigma_px;
+    let window = params.fit_radius_sigma * frame_sigma_px;
+    // A model is painted out to where a star of the frame's width has < 1e-3 of its peak
+    // (Gaussian) or its Moffat wings are a few percent of the window's light.
+    let reach = 2.0 * fwhm + window;
+    let wings = match method {
+        Method::Gauss | Method::Wgauss => {
+            frame_wings(image, detections, centers, frame_sigma_px, noise, params)
+        }
+        _ => None,
+    };
+    let models: Vec<Option<Model>> = centers.iter().map(|c| Model::of(c, wings)).collect();
+    let mut order: Vec<usize> = (0..models.len()).filter(|&k| models[k].is_some()).collect();
+    order.sort_by(|&a, &b| centers[a].x.total_cmp(&centers[b].x));
+    // A star is crowded when a fitted neighbour's model reaches its window; one whose first fit
+    // failed is tried again too, at its detection (a neighbour may have made it fail), unless
+    // its detection is a cosmic ray or saturated, which no neighbour explains.
+    let hopeless = flags::COSMIC | flags::SATURATED;
+    let crowded: Vec<usize> = (0..centers.len())
+        .filter(|&k| models[k].is_some() || detections[k].flags & hopeless == 0)
+        .filter(|&k| {
+            let (x, y) = match &models[k] {
+                Some(m) => (m.x, m.y),
+                None => (detections[k].x, detections[k].y),
+            };
+            let lo = order.partition_point(|&l| centers[l].x < x - window - reach);
+            order[lo..]
+                .iter()
+                .take_while(|&&l| centers[l].x <= x + window + reach)
+                .any(|&l| l != k && (centers[l].x - x).hypot(centers[l].y - y) < window + reach)
+        })
+        .collect();
+    if crowded.is_empty() {
+        return;
+    }
+    let mut residual = image.clone();
+    for m in models.iter().flatten() {
+        m.paint(&mut residual, reach, -1.0);
+    }
+    let mut scratch = Scratch::default();
+    for k in crowded {
+        let own = &models[k];
+        if let Some(m) = own {
+            m.paint(&mut residual, reach, 1.0);
+        }
+        let again = center_one(
+            &residual,
+            &detections[k],
+            method,
+            frame_sigma_px,
+            noise,
+            params,
+            &mut scratch,
+        );
+        if let Some(m) = own {
+            m.paint(&mut residual, reach, -1.0);
+        }
+        if again.flags & flags::FIT_FAILED == 0 {
+            centers[k] = Center {
+                flags: again.flags | flags::NEIGHBOURS_SUBTRACTED,
+                ..again
+            };
+        }
+    }
+}

@@ -1,0 +1,108 @@
+//! docs/method/centering.md#neighbours: pairs of Moffat stars 1.6 FWHM apart, whose wings reach
+//! each other's window; with the neighbours' models subtracted gauss and wgauss come closer to
+//! the truth, and isolated stars keep their first fit.
+
+use super::*;
+use crate::simulate::profile::{Moffat as MoffatProfile, MoffatShape};
+use crate::testkit::{PEDESTAL, rng};
+use rand::RngExt;
+use rand_distr::{Distribution, Normal};
+
+const FWHM: f64 = 5.0;
+const CELL: usize = 48;
+const N: usize = 6;
+
+/// N x N cells, each with a star of flux 1e5 and a companion of 1e5 at 8 px in a random
+/// direction, except the first row, whose stars are alone. Gaussian noise sigma 5 on the pedestal.
+fn frame() -> (Image, Vec<(f64, f64, bool)>) {
+    let psf = MoffatProfile::new(MoffatShape::from_fwhm(FWHM, 2.5));
+    let mut r = rng(77);
+    let size = N * CELL;
+    let mut img = Image::filled(size, size, PEDESTAL);
+    let mut truth = Vec::new();
+    for cy in 0..N {
+        for cx in 0..N {
+            let x = (cx * CELL) as f64 + 20.0 + r.random_range(-0.5..0.5);
+            let y = (cy * CELL) as f64 + 20.0 + r.random_range(-0.5..0.5);
+            let a: f64 = r.random_range(0.0..std::f64::consts::TAU);
+            let mut stars = vec![(x, y, cy == 0)];
+            if cy > 0 {
+                stars.push((x + 8.0 * a.cos(), y + 8.0 * a.sin(), false));
+            }
+            for &(sx, sy, alone) in &stars {
+                truth.push((sx, sy, alone));
+                for j in 0..size {
+                    for i in 0..size {
+                        let (dx, dy) = (i as f64 - sx, j as f64 - sy);
+                        if dx.abs() < 24.0 && dy.abs() < 24.0 {
+                            img.data[j * size + i] += 1e5 * psf.value(dx, dy);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let noise = Normal::new(0.0, 5.0).unwrap();
+    for v in img.data.iter_mut() {
+        *v += noise.sample(&mut r);
+    }
+    (img, truth)
+}
+
+fn detections(img: &Image, truth: &[(f64, f64, bool)]) -> Vec<Detection> {
+    truth
+        .iter()
+        .enumerate()
+        .map(|(id, &(x, y, _))| Detection {
+            id,
+            x: x.round(),
+            y: y.round(),
+            flux: 1e5,
+            peak: img.get(x.round() as usize, y.round() as usize) - PEDESTAL,
+            background: PEDESTAL,
+            npix: 0,
+            segment: 0,
+            flags: 0,
+            snr: f64::INFINITY,
+        })
+        .collect()
+}
+
+#[test]
+fn subtracted_neighbours_bring_crowded_gaussian_fits_closer_to_the_truth() {
+    let (img, truth) = frame();
+    let dets = detections(&img, &truth);
+    let sigma = FWHM / FWHM_PER_SIGMA;
+    let noise = NoiseModel::synthetic(5.0);
+    for m in [Method::Gauss, Method::Wgauss] {
+        let params = Params {
+            methods: vec![m],
+            ..Default::default()
+        };
+        let first = run_analytic(&img, &dets, sigma, &noise, &params).unwrap();
+        let mut again = first.clone();
+        neighbours::refit_crowded(&img, &dets, &mut again, m, sigma, &noise, &params);
+        let rms = |cs: &[Center], alone: bool| {
+            let e: Vec<f64> = cs
+                .iter()
+                .zip(&truth)
+                .filter(|(_, t)| t.2 == alone)
+                .map(|(c, t)| (c.x - t.0).hypot(c.y - t.1))
+                .collect();
+            (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt()
+        };
+        let (before, after) = (rms(&first, false), rms(&again, false));
+        eprintln!("{}: pairs {before:.4} -> {after:.4} px", m.name());
+        assert!(after < 0.5 * before, "{}: {before} -> {after}", m.name());
+        for (k, t) in truth.iter().enumerate() {
+            // The first row's stars have no neighbour in reach: untouched, to the last digit.
+            assert_eq!(t.2, again[k] == first[k], "{} star {k}", m.name());
+            assert_eq!(
+                again[k].flags & flags::NEIGHBOURS_SUBTRACTED != 0,
+                !t.2,
+                "{} star {k}",
+                m.name()
+            );
+        }
+    }
+}
