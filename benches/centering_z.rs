@@ -118,8 +118,13 @@ fn run_case(name: &str, cfg: &NightConfig, params: &center::Params) -> Pulls {
             };
             let mut per_cut: [Vec<f64>; SNR_CUTS.len()] = Default::default();
             for (d, c) in det.detections.iter().zip(cs) {
-                let unusable = c.flags & astroplate::flags::UNUSABLE != 0;
-                if unusable && (c.x.is_nan() || std::env::var("Z_ALL").is_ok()) {
+                // A star the detector flagged (cosmic, edge, neighbour...) is no failure of the
+                // method's; with Z_ALL it is left out even when fitted. Failed fits of the
+                // others are counted below.
+                use astroplate::flags::{FIT_FAILED, UNUSABLE};
+                let flagged = c.flags & UNUSABLE & !FIT_FAILED != 0;
+                let failed_fit = c.flags & FIT_FAILED != 0;
+                if flagged && (failed_fit || std::env::var("Z_ALL").is_ok()) {
                     continue;
                 }
                 let Some(i) = (0..t.len()).find(|&i| (t[i].0 - d.x).hypot(t[i].1 - d.y) < 1.5)

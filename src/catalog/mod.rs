@@ -244,13 +244,18 @@ pub fn read(path: &Path, params: &Params) -> Result<Catalog, Error> {
     };
     refuse_duplicate_ids(path, &stars)?;
     if stars.is_empty() {
-        return Err(Error::Format {
-            path: path.to_path_buf(),
-            message: format!(
+        let hint = match (stats.rows, stats.dropped_solution) {
+            (0, _) => "the file has no data rows".to_string(),
+            (_, 0) => format!("no star passes the selection{}", stats.dropped()),
+            _ => format!(
                 "no star passes the selection{}; five_or_six_param_only = false keeps stars \
                  without proper motion at their catalogue position",
                 stats.dropped()
             ),
+        };
+        return Err(Error::Format {
+            path: path.to_path_buf(),
+            message: hint,
         });
     }
     Ok(Catalog::new(stars, path, stats))
@@ -265,7 +270,7 @@ fn refuse_duplicate_ids(path: &Path, stars: &[CatalogStar]) -> Result<(), Error>
             return Err(Error::Format {
                 path: path.to_path_buf(),
                 message: format!(
-                    "source_id {} is given twice (stars {} and {} of those read): ids must be unique",
+                    "source_id {} is given twice (stars {} and {} of those the selection kept): ids must be unique",
                     s.source_id,
                     first + 1,
                     k + 1

@@ -530,7 +530,7 @@ fn malformed_files_name_the_file_row_and_column() {
                <TR><TD>1</TD><TD>2</TD><TD>2016</TD></TR>\n</TABLEDATA></DATA></TABLE></RESOURCE></VOTABLE>";
     let (strict, all) = (Params::default(), all_rows());
     // (file, content, params, what the message must name besides the file)
-    let cases: [(&str, String, &Params, &[&str]); 11] = [
+    let cases: [(&str, String, &Params, &[&str]); 12] = [
         // Row 3 has a field too few.
         (
             "short_row.csv",
@@ -606,7 +606,17 @@ fn malformed_files_name_the_file_row_and_column() {
             "dup.csv",
             format!("{head}{good}2,2016.0,10.1,20.0,1.0,2.0,15.0\n{good}"),
             &strict,
-            &["source_id 1 is given twice", "stars 1 and 3"],
+            &[
+                "source_id 1 is given twice",
+                "stars 1 and 3 of those the selection kept",
+            ],
+        ),
+        // A header and no rows: said as such, not as a selection that kept nothing.
+        (
+            "empty.csv",
+            head.to_string(),
+            &strict,
+            &["the file has no data rows"],
         ),
     ];
     for (name, text, params, parts) in cases {

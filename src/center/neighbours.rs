@@ -29,8 +29,7 @@ impl Model {
     /// `wings` (r0, beta) scaled to the fitted peak, since a Gaussian has no wings and the
     /// wings are what reaches a neighbour's window; the Gaussian itself without them.
     fn of(c: &Center, wings: Option<(f64, f64)>) -> Option<Model> {
-        if c.flags & flags::FIT_FAILED != 0 || c.flux.is_nan() || c.flux <= 0.0 || !c.x.is_finite()
-        {
+        if !is_model(c) {
             return None;
         }
         let (profile, flux): (Box<dyn Epsf>, f64) = match (c.sigma_px, c.beta, wings) {
@@ -72,6 +71,13 @@ impl Model {
             }
         }
     }
+}
+
+/// Whether a first-pass centre is a star whose light can be modelled: a fit that succeeded, not
+/// on a cosmic ray, and not saturated (a saturated core's fitted peak is too low for its wings).
+fn is_model(c: &Center) -> bool {
+    let not_a_model = flags::FIT_FAILED | flags::COSMIC | flags::SATURATED;
+    c.flags & not_a_model == 0 && c.flux > 0.0 && c.x.is_finite()
 }
 
 /// r0 of a Moffat of this FWHM and beta: FWHM = 2 r0 sqrt(2^(1/beta) - 1).
@@ -140,25 +146,20 @@ pub fn refit_crowded(
     // A model is painted out to where a star of the frame's width has < 1e-3 of its peak
     // (Gaussian) or its Moffat wings are a few percent of the window's light.
     let reach = 2.0 * fwhm + window;
-    let wings = match method {
-        Method::Gauss | Method::Wgauss => {
-            frame_wings(image, detections, centers, frame_sigma_px, noise, params)
-        }
-        _ => None,
-    };
-    let models: Vec<Option<Model>> = centers.iter().map(|c| Model::of(c, wings)).collect();
-    let mut order: Vec<usize> = (0..models.len()).filter(|&k| models[k].is_some()).collect();
+    let mut order: Vec<usize> = (0..centers.len())
+        .filter(|&k| is_model(&centers[k]))
+        .collect();
     order.sort_by(|&a, &b| centers[a].x.total_cmp(&centers[b].x));
     // A star is crowded when a fitted neighbour's model reaches its window; one whose first fit
     // failed is tried again too, at its detection (a neighbour may have made it fail), unless
     // its detection is a cosmic ray or saturated, which no neighbour explains.
     let hopeless = flags::COSMIC | flags::SATURATED;
     let crowded: Vec<usize> = (0..centers.len())
-        .filter(|&k| models[k].is_some() || detections[k].flags & hopeless == 0)
+        .filter(|&k| is_model(&centers[k]) || detections[k].flags & hopeless == 0)
         .filter(|&k| {
-            let (x, y) = match &models[k] {
-                Some(m) => (m.x, m.y),
-                None => (detections[k].x, detections[k].y),
+            let (x, y) = match is_model(&centers[k]) {
+                true => (centers[k].x, centers[k].y),
+                false => (detections[k].x, detections[k].y),
             };
             let lo = order.partition_point(|&l| centers[l].x < x - window - reach);
             order[lo..]
@@ -170,6 +171,13 @@ pub fn refit_crowded(
     if crowded.is_empty() {
         return;
     }
+    let wings = match method {
+        Method::Gauss | Method::Wgauss => {
+            frame_wings(image, detections, centers, frame_sigma_px, noise, params)
+        }
+        _ => None,
+    };
+    let models: Vec<Option<Model>> = centers.iter().map(|c| Model::of(c, wings)).collect();
     let mut residual = image.clone();
     for m in models.iter().flatten() {
         m.paint(&mut residual, reach, -1.0);

@@ -79,16 +79,40 @@ pub fn fit_in_window<const N: usize, M: Model<N>>(
     let mut iterations = 0;
     let mut rebuilds = 0;
     let mut passes = 0;
+    // The fit before the last hit pass: what the star keeps if the refit without its hits
+    // fails (a converged fit is not given up for a pixel test).
+    let mut before_hits: Option<WindowFit<N>> = None;
     loop {
-        let sol = solve(model, &scratch.current, p, opts)?;
+        let sol = match (solve(model, &scratch.current, p, opts), before_hits) {
+            (Ok(sol), _) if sol.converged => sol,
+            (_, Some(prev)) => return Ok(prev),
+            (Ok(sol), None) => sol,
+            (Err(e), None) => return Err(e),
+        };
         iterations += sol.iterations;
         p = sol.params;
         if !(p[0].is_finite() && p[1].is_finite()) {
-            return Err(LsqError::NonFinite);
+            return before_hits.ok_or(LsqError::NonFinite);
         }
         let next_info = scratch.gather(true, image, p[0], p[1], radius_px, weighting);
         let settled = window::same_pixels(&scratch.current, &scratch.next);
         if settled || rebuilds >= max_rebuilds || !sol.converged {
+            // Hits that still lie in the final disc (the window may have moved since).
+            let r2 = radius_px * radius_px;
+            let inside = scratch
+                .hits
+                .iter()
+                .filter(|h| (h.0 - p[0]).powi(2) + (h.1 - p[1]).powi(2) <= r2)
+                .count();
+            let fit = WindowFit {
+                solution: sol,
+                iterations,
+                rebuilds,
+                window_unsettled: !settled,
+                info,
+                npix: scratch.current.len(),
+                hits: inside,
+            };
             if let Some(test) = hits.filter(|_| sol.converged && passes < HIT_PASSES) {
                 let mut grad = [0.0; N];
                 scratch.model.clear();
@@ -101,20 +125,13 @@ pub fn fit_in_window<const N: usize, M: Model<N>>(
                 let before = scratch.hits.len();
                 if test.find(&scratch.current, &scratch.model, &mut scratch.hits) > 0 {
                     passes += 1;
+                    before_hits = Some(fit);
                     let new = &scratch.hits[before..];
                     scratch.current.retain(|px| !new.contains(&(px.x, px.y)));
                     continue;
                 }
             }
-            return Ok(WindowFit {
-                solution: sol,
-                iterations,
-                rebuilds,
-                window_unsettled: !settled,
-                info,
-                npix: scratch.current.len(),
-                hits: scratch.hits.len(),
-            });
+            return Ok(fit);
         }
         std::mem::swap(&mut scratch.current, &mut scratch.next);
         info = next_info;

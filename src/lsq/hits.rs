@@ -102,7 +102,8 @@ impl HitTest {
             }
         }
         let found = hits.len() - before;
-        if found as f64 > self.max_fraction * n as f64 {
+        // At least one hit may go, however small the window (13 pixels at FWHM 2 px).
+        if found as f64 > (self.max_fraction * n as f64).floor().max(1.0) {
             hits.truncate(before);
             return 0;
         }

@@ -102,7 +102,8 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
             if no_pm > 0 {
                 log.warn(format!(
                     "catalogue {}: {no_pm} of {} stars have no proper motion: they are used at the catalogue \
-                     epoch with {} mas/yr of unknown motion in their errors",
+                     epoch, with {} mas/yr of unknown motion in their errors where the catalogue gives \
+                     position errors",
                     path.display(),
                     c.stars.len(),
                     catalog::UNKNOWN_PM_MAS_YR

@@ -249,6 +249,9 @@ fn a_catalogue_with_a_repeated_source_id_is_refused_naming_it() {
     );
     assert_run_failure(
         &o,
-        &["catalog.csv", "source_id 7 is given twice (stars 1 and 3"],
+        &[
+            "catalog.csv",
+            "source_id 7 is given twice (stars 1 and 3 of those the selection kept",
+        ],
     );
 }

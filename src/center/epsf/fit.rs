@@ -169,6 +169,10 @@ fn initial_flux(psf: &dyn Epsf, pixels: &[Pixel], x0: f64, y0: f64, b: f64) -> f
     if den > 0.0 { num / den } else { 0.0 }
 }
 
+/// A finished fit as the hit loop keeps it: (x, y, flux, background), their errors, the reduced
+/// chi2, the window's pixel count and how many hits had been taken.
+type Snapshot = ([f64; 4], [f64; 3], f64, usize, usize);
+
 /// Fits one star starting at (x0, y0) with background `background` (held, or the start of B).
 pub fn fit_star(
     image: &Image,
@@ -205,7 +209,6 @@ pub fn fit_star(
         source,
     };
     let mut p4 = [x0, y0, f0, background];
-    let mut windows = 0;
     let mut iterations = 0;
     let (mut cov, mut chi2r, mut converged);
     let m = EpsfModel {
@@ -222,30 +225,54 @@ pub fn fit_star(
         })
     });
     let mut passes = 0;
+    let mut rebuilds = 0;
+    // The fit before the last hit pass, (p4, errors, chi2, pixels, hits): what the star keeps
+    // if its refit without the hits fails.
+    let mut before_hits: Option<Snapshot> = None;
+    let mut npix;
     loop {
-        windows += 1;
-        if params.background_free {
-            let s = lsq::solve(&m, &pixels, p4, &params.lsq).map_err(lsq_err)?;
-            p4 = s.params;
-            cov = [s.error(0), s.error(1), s.error(2)];
-            chi2r = s.reduced_chi2();
-            converged = s.converged;
-            iterations += s.iterations;
+        let solved = if params.background_free {
+            lsq::solve(&m, &pixels, p4, &params.lsq).map(|s| {
+                (
+                    s.params,
+                    [s.error(0), s.error(1), s.error(2)],
+                    s.reduced_chi2(),
+                    s.converged,
+                    s.iterations,
+                )
+            })
         } else {
-            let s = lsq::solve(&m, &pixels, [p4[0], p4[1], p4[2]], &params.lsq).map_err(lsq_err)?;
-            p4 = [s.params[0], s.params[1], s.params[2], background];
-            cov = [s.error(0), s.error(1), s.error(2)];
-            chi2r = s.reduced_chi2();
-            converged = s.converged;
-            iterations += s.iterations;
+            lsq::solve(&m, &pixels, [p4[0], p4[1], p4[2]], &params.lsq).map(|s| {
+                let q = s.params;
+                (
+                    [q[0], q[1], q[2], background],
+                    [s.error(0), s.error(1), s.error(2)],
+                    s.reduced_chi2(),
+                    s.converged,
+                    s.iterations,
+                )
+            })
+        };
+        let refit_failed = match &solved {
+            Ok((q, _, _, ok, _)) => !ok || !q[0].is_finite() || !q[1].is_finite(),
+            Err(_) => true,
+        };
+        if let (true, Some((q, e, c, n, h))) = (refit_failed, before_hits) {
+            (p4, cov, chi2r, converged, npix) = (q, e, c, true, n);
+            hits.truncate(h);
+            break;
         }
+        let (q, e, c, ok, it) = solved.map_err(lsq_err)?;
+        (p4, cov, chi2r, converged, npix) = (q, e, c, ok, pixels.len());
+        iterations += it;
         if !p4[0].is_finite() || !p4[1].is_finite() {
             break;
         }
         let ni = gather_unhit(p4[0], p4[1], &mut next, &hits);
-        if windows <= params.max_window_rebuilds && !same_pixels(&pixels, &next) {
+        if rebuilds < params.max_window_rebuilds && !same_pixels(&pixels, &next) {
             std::mem::swap(&mut pixels, &mut next);
             info = ni;
+            rebuilds += 1;
             continue;
         }
         // The window is final: a converged fit's hit pixels go and the star is fitted again.
@@ -264,9 +291,16 @@ pub fn fit_star(
             break;
         }
         passes += 1;
+        before_hits = Some((p4, cov, chi2r, pixels.len(), before));
         let new = &hits[before..];
         pixels.retain(|px| !new.contains(&(px.x, px.y)));
     }
+    // Hits that still lie in the final disc (the window may have moved since).
+    let r2 = params.fit_radius_px * params.fit_radius_px;
+    let hits_inside = hits
+        .iter()
+        .filter(|h| (h.0 - p4[0]).powi(2) + (h.1 - p4[1]).powi(2) <= r2)
+        .count();
     let mut fl = 0;
     if !converged {
         fl |= flags::FIT_NO_CONVERGENCE;
@@ -286,7 +320,7 @@ pub fn fit_star(
     if info.masked > 0 {
         fl |= flags::MASKED;
     }
-    if !hits.is_empty() {
+    if hits_inside > 0 {
         fl |= flags::HITS_CLIPPED;
     }
     Ok(EpsfFit {
@@ -298,9 +332,9 @@ pub fn fit_star(
         y_err: cov[1],
         flux_err: cov[2],
         reduced_chi2: chi2r,
-        n_pixels: pixels.len(),
+        n_pixels: npix,
         iterations,
-        windows,
+        windows: rebuilds + 1,
         flags: fl,
     })
 }
