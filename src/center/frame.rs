@@ -166,7 +166,17 @@ pub fn run(
                     }
                 };
                 let rf = ep.fit_radius_sigma * sigma;
-                fitted.map(|(fits, psf)| {
+                fitted.map(|(mut fits, psf)| {
+                    if params.subtract_neighbours {
+                        super::neighbours::refit_crowded_epsf(
+                            image,
+                            &candidates,
+                            &mut fits,
+                            psf.as_ref(),
+                            &ep.fit_params(sigma, &noise),
+                            fwhm,
+                        );
+                    }
                     fits.iter()
                         .zip(&det.detections)
                         .map(|(f, d)| {

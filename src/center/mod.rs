@@ -122,7 +122,7 @@ pub struct Params {
     /// (docs/method/centering.md#hit-pixels); `false` fits every pixel, as the paper does.
     pub clip_hits: bool,
     /// Fit a crowded star again with its neighbours' fitted models subtracted
-    /// (docs/method/centering.md#neighbours; gauss, wgauss, moffat); `false` as the paper.
+    /// (docs/method/centering.md#neighbours; every method); `false` as the paper.
     pub subtract_neighbours: bool,
     /// The `epsf` and `true_epsf` methods' own parameters (`[stage.epsf]`).
     pub epsf: epsf::Params,

@@ -12,7 +12,10 @@ use crate::flags;
 use crate::image::Image;
 use crate::lsq::Scratch;
 use crate::lsq::window::disc;
-use crate::psf::Epsf;
+use crate::psf::{Epsf, PsfField};
+use std::sync::Arc;
+
+use super::epsf::{Candidate, EpsfFit, FitParams, fit_star};
 
 use super::bound::{SampledGaussian, SampledMoffat};
 
@@ -21,7 +24,7 @@ struct Model {
     x: f64,
     y: f64,
     flux: f64,
-    profile: Box<dyn Epsf>,
+    profile: Arc<dyn Epsf>,
 }
 
 impl Model {
@@ -32,22 +35,22 @@ impl Model {
         if !is_model(c) {
             return None;
         }
-        let (profile, flux): (Box<dyn Epsf>, f64) = match (c.sigma_px, c.beta, wings) {
+        let (profile, flux): (Arc<dyn Epsf>, f64) = match (c.sigma_px, c.beta, wings) {
             (Some(s), _, Some((r0, beta))) => {
                 let peak = c.flux / (2.0 * std::f64::consts::PI * s * s);
                 let flux = peak * std::f64::consts::PI * r0 * r0 / (beta - 1.0);
-                (Box::new(SampledMoffat { r0, beta }), flux)
+                (Arc::new(SampledMoffat { r0, beta }), flux)
             }
-            (Some(sigma), _, None) => (Box::new(SampledGaussian { sigma }), c.flux),
+            (Some(sigma), _, None) => (Arc::new(SampledGaussian { sigma }), c.flux),
             (None, Some(beta), _) if beta.is_finite() && beta > 1.0 => (
-                Box::new(SampledMoffat {
+                Arc::new(SampledMoffat {
                     r0: moffat_r0(c.fwhm_px, beta),
                     beta,
                 }),
                 c.flux,
             ),
             (None, _, _) => (
-                Box::new(SampledGaussian {
+                Arc::new(SampledGaussian {
                     sigma: c.fwhm_px / crate::psf::FWHM_PER_SIGMA,
                 }),
                 c.flux,
@@ -64,6 +67,8 @@ impl Model {
     /// Adds `sign` times the model to `img` within `radius` of its centre.
     fn paint(&self, img: &mut Image, radius: f64, sign: f64) {
         let (w, h) = (img.width as i64, img.height as i64);
+        // An ePSF is zero beyond its support: no need to evaluate it there.
+        let radius = radius.min(self.profile.support_radius());
         for (i, j, dx, dy) in disc(self.x, self.y, radius) {
             if i >= 0 && j >= 0 && i < w && j < h {
                 img.data[j as usize * img.width + i as usize] +=
@@ -146,28 +151,20 @@ pub fn refit_crowded(
     // A model is painted out to where a star of the frame's width has < 1e-3 of its peak
     // (Gaussian) or its Moffat wings are a few percent of the window's light.
     let reach = 2.0 * fwhm + window;
-    let mut order: Vec<usize> = (0..centers.len())
-        .filter(|&k| is_model(&centers[k]))
-        .collect();
-    order.sort_by(|&a, &b| centers[a].x.total_cmp(&centers[b].x));
-    // A star is crowded when a fitted neighbour's model reaches its window; one whose first fit
-    // failed is tried again too, at its detection (a neighbour may have made it fail), unless
-    // its detection is a cosmic ray or saturated, which no neighbour explains.
+    // A star whose first fit failed is tried again too, at its detection (a neighbour may have
+    // made it fail), unless its detection is a cosmic ray or saturated, which no neighbour
+    // explains.
     let hopeless = flags::COSMIC | flags::SATURATED;
-    let crowded: Vec<usize> = (0..centers.len())
-        .filter(|&k| is_model(&centers[k]) || detections[k].flags & hopeless == 0)
-        .filter(|&k| {
-            let (x, y) = match is_model(&centers[k]) {
-                true => (centers[k].x, centers[k].y),
-                false => (detections[k].x, detections[k].y),
-            };
-            let lo = order.partition_point(|&l| centers[l].x < x - window - reach);
-            order[lo..]
-                .iter()
-                .take_while(|&&l| centers[l].x <= x + window + reach)
-                .any(|&l| l != k && (centers[l].x - x).hypot(centers[l].y - y) < window + reach)
+    let at: Vec<(f64, f64)> = (0..centers.len())
+        .map(|k| match is_model(&centers[k]) {
+            true => (centers[k].x, centers[k].y),
+            false => (detections[k].x, detections[k].y),
         })
         .collect();
+    let modelled: Vec<bool> = centers.iter().map(is_model).collect();
+    let crowded = crowded(&at, &modelled, window + reach, |k| {
+        modelled[k] || detections[k].flags & hopeless == 0
+    });
     if crowded.is_empty() {
         return;
     }
@@ -178,10 +175,7 @@ pub fn refit_crowded(
         _ => None,
     };
     let models: Vec<Option<Model>> = centers.iter().map(|c| Model::of(c, wings)).collect();
-    let mut residual = image.clone();
-    for m in models.iter().flatten() {
-        m.paint(&mut residual, reach, -1.0);
-    }
+    let mut residual = subtracted(image, &models, reach);
     let mut scratch = Scratch::default();
     for k in crowded {
         let own = &models[k];
@@ -204,6 +198,91 @@ pub fn refit_crowded(
             centers[k] = Center {
                 flags: again.flags | flags::NEIGHBOURS_SUBTRACTED,
                 ..again
+            };
+        }
+    }
+}
+
+/// The stars `eligible` among `at` that have a modelled neighbour within `radius`.
+fn crowded(
+    at: &[(f64, f64)],
+    modelled: &[bool],
+    radius: f64,
+    eligible: impl Fn(usize) -> bool,
+) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..at.len()).filter(|&k| modelled[k]).collect();
+    order.sort_by(|&a, &b| at[a].0.total_cmp(&at[b].0));
+    (0..at.len())
+        .filter(|&k| eligible(k))
+        .filter(|&k| {
+            let (x, y) = at[k];
+            let lo = order.partition_point(|&l| at[l].0 < x - radius);
+            order[lo..]
+                .iter()
+                .take_while(|&&l| at[l].0 <= x + radius)
+                .any(|&l| l != k && (at[l].0 - x).hypot(at[l].1 - y) < radius)
+        })
+        .collect()
+}
+
+/// A copy of `image` with every model subtracted out to `reach` of its centre.
+fn subtracted(image: &Image, models: &[Option<Model>], reach: f64) -> Image {
+    let mut residual = image.clone();
+    for m in models.iter().flatten() {
+        m.paint(&mut residual, reach, -1.0);
+    }
+    residual
+}
+
+/// The ePSF methods' second pass: every fitted star of `fits` (aligned with `candidates`) is its
+/// flux times the local ePSF of `field`; a crowded star that fitted is fitted again on the frame
+/// without its neighbours, with the background it was fitted with. A refit that fails keeps
+/// the first fit.
+pub fn refit_crowded_epsf(
+    image: &Image,
+    candidates: &[Candidate],
+    fits: &mut [EpsfFit],
+    field: &dyn PsfField,
+    fit: &FitParams,
+    fwhm_px: f64,
+) {
+    let reach = 2.0 * fwhm_px + fit.fit_radius_px;
+    let not_a_model = flags::COSMIC | flags::SATURATED;
+    let modelled: Vec<bool> = fits
+        .iter()
+        .map(|f| f.ok() && f.flux > 0.0 && f.flags & not_a_model == 0)
+        .collect();
+    let at: Vec<(f64, f64)> = fits.iter().map(|f| (f.x, f.y)).collect();
+    let crowded = crowded(&at, &modelled, fit.fit_radius_px + reach, |k| modelled[k]);
+    if crowded.is_empty() {
+        return;
+    }
+    let models: Vec<Option<Model>> = fits
+        .iter()
+        .zip(&modelled)
+        .map(|(f, &ok)| {
+            ok.then(|| Model {
+                x: f.x,
+                y: f.y,
+                flux: f.flux,
+                profile: field.at(f.x, f.y),
+            })
+        })
+        .collect();
+    let mut residual = subtracted(image, &models, reach);
+    for k in crowded {
+        let Some(own) = &models[k] else { continue };
+        own.paint(&mut residual, reach, 1.0);
+        let c = &candidates[k];
+        let psf = field.at(c.x, c.y);
+        let again = fit_star(&residual, psf.as_ref(), c.x, c.y, fits[k].background, fit);
+        own.paint(&mut residual, reach, -1.0);
+        if let Ok(f) = again
+            && f.ok()
+        {
+            fits[k] = EpsfFit {
+                flags: f.flags | c.flags | flags::NEIGHBOURS_SUBTRACTED,
+                ..f
             };
         }
     }

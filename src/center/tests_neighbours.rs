@@ -106,3 +106,50 @@ fn subtracted_neighbours_bring_crowded_gaussian_fits_closer_to_the_truth() {
         }
     }
 }
+
+#[test]
+fn subtracted_neighbours_bring_crowded_epsf_fits_closer_to_the_truth() {
+    // The exact profile as the field (true_epsf): what is left is the neighbours' light.
+    let (img, truth) = frame();
+    let field = crate::psf::Constant(std::sync::Arc::new(MoffatProfile::new(
+        MoffatShape::from_fwhm(FWHM, 2.5),
+    )));
+    let mut fit = epsf::FitParams::new(2.5 * FWHM / FWHM_PER_SIGMA);
+    fit.noise = NoiseModel::synthetic(5.0);
+    let candidates: Vec<epsf::Candidate> = truth
+        .iter()
+        .map(|t| epsf::Candidate {
+            x: t.0.round(),
+            y: t.1.round(),
+            flags: 0,
+            background: Some(PEDESTAL),
+        })
+        .collect();
+    let stars: Vec<epsf::FitStar> = candidates
+        .iter()
+        .map(|c| epsf::FitStar {
+            x: c.x,
+            y: c.y,
+            background: c.background,
+            flags: 0,
+        })
+        .collect();
+    let first = epsf::fit_all(&img, &stars, &field, &fit);
+    let mut again = first.clone();
+    neighbours::refit_crowded_epsf(&img, &candidates, &mut again, &field, &fit, FWHM);
+    let rms = |fs: &[epsf::EpsfFit]| {
+        let e: Vec<f64> = fs
+            .iter()
+            .zip(&truth)
+            .filter(|(_, t)| !t.2)
+            .map(|(f, t)| (f.x - t.0).hypot(f.y - t.1))
+            .collect();
+        (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt()
+    };
+    let (before, after) = (rms(&first), rms(&again));
+    eprintln!("true_epsf: pairs {before:.4} -> {after:.4} px");
+    assert!(after < 0.5 * before, "{before} -> {after}");
+    for (k, t) in truth.iter().enumerate() {
+        assert_eq!(t.2, again[k] == first[k], "star {k}");
+    }
+}

@@ -106,7 +106,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("center", "max_shift_px", "px", "A centre that moves further than this from its detection is a failure"),
     ("center", "sigma_range", "", "Allowed fitted width, in units of the frame sigma"),
     ("center", "crlb_background", "", "Include the background as a nuisance parameter of the Cramer-Rao bound"),
-    ("center", "subtract_neighbours", "", "Fit a crowded star again with its neighbours' fitted models subtracted (gauss, wgauss, moffat; flag neighbours_subtracted); false as the paper"),
+    ("center", "subtract_neighbours", "", "Fit a crowded star again with its neighbours' fitted models subtracted (every method; flag neighbours_subtracted); false as the paper"),
     ("center", "clip_hits", "", "Leave pixels hit by a cosmic ray or hot pixel out of every method's fit (flag hits_clipped); false fits every pixel, as the paper does"),
     ("center", "epsf", "", "The epsf and true_epsf methods' own parameters ([stage.epsf])"),
     ("center", "epsf.ovs", "", "nodes per pixel; default 4, or 6 when FWHM < 2.5 px"),
