@@ -8,6 +8,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal, Poisson};
 use rand_pcg::Pcg64;
 
+use crate::detect::Detection;
 use crate::image::Image;
 use crate::psf::{Epsf, PsfField};
 use crate::simulate::render::{Placed, add_star};
@@ -35,6 +36,23 @@ pub fn real(rel: &str) -> PathBuf {
 
 /// B0 of the grid frames (ADU).
 pub const PEDESTAL: f64 = 1000.0;
+
+/// Detection `id` at (x, y) on a frame of pedestal `PEDESTAL`, as detection would hand it to
+/// centering: its peak above the pedestal at the nearest pixel, no flags.
+pub fn detection(img: &Image, id: usize, x: f64, y: f64) -> Detection {
+    Detection {
+        id,
+        x,
+        y,
+        flux: 0.0,
+        peak: img.get(x.round() as usize, y.round() as usize) - PEDESTAL,
+        background: PEDESTAL,
+        npix: 0,
+        segment: 0,
+        flags: 0,
+        snr: f64::INFINITY,
+    }
+}
 
 pub fn rng(seed: u64) -> Pcg64 {
     Pcg64::seed_from_u64(seed)

@@ -147,15 +147,8 @@ pub fn run(
                     match truth.and_then(|t| t.profile.clone()) {
                         Some(profile) => {
                             let fp = ep.fit_params(sigma, &noise);
-                            let stars: Vec<epsf::FitStar> = candidates
-                                .iter()
-                                .map(|c| epsf::FitStar {
-                                    x: c.x,
-                                    y: c.y,
-                                    background: c.background,
-                                    flags: c.flags,
-                                })
-                                .collect();
+                            let stars: Vec<epsf::FitStar> =
+                                candidates.iter().map(epsf::FitStar::from).collect();
                             let mut fits = epsf::fit_all(image, &stars, profile.as_ref(), &fp);
                             for (f, c) in fits.iter_mut().zip(&candidates) {
                                 f.flags |= c.flags;

@@ -24,18 +24,7 @@ fn frames() -> (Image, Image, Vec<(f64, f64)>) {
 }
 
 fn detection(img: &Image, x: f64, y: f64) -> Detection {
-    Detection {
-        id: 0,
-        x: x.round(),
-        y: y.round(),
-        flux: FLUX,
-        peak: img.get(x.round() as usize, y.round() as usize) - PEDESTAL,
-        background: PEDESTAL,
-        npix: 0,
-        segment: 0,
-        flags: 0,
-        snr: f64::INFINITY,
-    }
+    crate::testkit::detection(img, 0, x.round(), y.round())
 }
 
 /// rms x error (px) over the grid and how many stars carry `HITS_CLIPPED`.

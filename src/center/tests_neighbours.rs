@@ -53,18 +53,7 @@ fn detections(img: &Image, truth: &[(f64, f64, bool)]) -> Vec<Detection> {
     truth
         .iter()
         .enumerate()
-        .map(|(id, &(x, y, _))| Detection {
-            id,
-            x: x.round(),
-            y: y.round(),
-            flux: 1e5,
-            peak: img.get(x.round() as usize, y.round() as usize) - PEDESTAL,
-            background: PEDESTAL,
-            npix: 0,
-            segment: 0,
-            flags: 0,
-            snr: f64::INFINITY,
-        })
+        .map(|(id, &(x, y, _))| crate::testkit::detection(img, id, x.round(), y.round()))
         .collect()
 }
 
@@ -125,15 +114,7 @@ fn subtracted_neighbours_bring_crowded_epsf_fits_closer_to_the_truth() {
             background: Some(PEDESTAL),
         })
         .collect();
-    let stars: Vec<epsf::FitStar> = candidates
-        .iter()
-        .map(|c| epsf::FitStar {
-            x: c.x,
-            y: c.y,
-            background: c.background,
-            flags: 0,
-        })
-        .collect();
+    let stars: Vec<epsf::FitStar> = candidates.iter().map(epsf::FitStar::from).collect();
     let first = epsf::fit_all(&img, &stars, &field, &fit);
     let mut again = first.clone();
     neighbours::refit_crowded_epsf(&img, &candidates, &mut again, &field, &fit, FWHM);

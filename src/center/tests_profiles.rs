@@ -21,19 +21,7 @@ fn stamp(psf: &dyn Epsf, flux: f64, x: f64, y: f64, size: usize) -> Image {
 
 /// A detection at (x, y) as the pipeline would hand it over (peak above background).
 fn start(img: &Image, x: f64, y: f64) -> Detection {
-    let peak = img.get(x.round() as usize, y.round() as usize) - PEDESTAL;
-    Detection {
-        id: 0,
-        x,
-        y,
-        flux: 0.0,
-        peak,
-        background: PEDESTAL,
-        npix: 0,
-        segment: 0,
-        flags: 0,
-        snr: f64::INFINITY,
-    }
+    crate::testkit::detection(img, 0, x, y)
 }
 
 fn fit_x(img: &Image, det: &Detection, method: Method, sigma: f64, scratch: &mut Scratch) -> f64 {

@@ -1,7 +1,7 @@
 //! The window loop of docs/method/centering.md#fitting-window shared by every analytic model: gather S around the current
 //! centre, fit, rebuild S around the new centre and refit until S no longer changes.
 
-use super::hits::{HitTest, PASSES as HIT_PASSES};
+use super::hits::{HitTest, PASSES as HIT_PASSES, drop_hits, within as hits_within};
 use super::window::{self, Weighting, WindowInfo};
 use super::{LsqError, Model, Options, Pixel, Solution, solve};
 use crate::image::Image;
@@ -34,9 +34,7 @@ impl Scratch {
             &mut self.current
         };
         let info = window::gather(image, xc, yc, radius_px, weighting, out);
-        if !self.hits.is_empty() {
-            out.retain(|p| !self.hits.contains(&(p.x, p.y)));
-        }
+        drop_hits(out, &self.hits);
         info
     }
 }
@@ -97,13 +95,6 @@ pub fn fit_in_window<const N: usize, M: Model<N>>(
         let next_info = scratch.gather(true, image, p[0], p[1], radius_px, weighting);
         let settled = window::same_pixels(&scratch.current, &scratch.next);
         if settled || rebuilds >= max_rebuilds || !sol.converged {
-            // Hits that still lie in the final disc (the window may have moved since).
-            let r2 = radius_px * radius_px;
-            let inside = scratch
-                .hits
-                .iter()
-                .filter(|h| (h.0 - p[0]).powi(2) + (h.1 - p[1]).powi(2) <= r2)
-                .count();
             let fit = WindowFit {
                 solution: sol,
                 iterations,
@@ -111,7 +102,7 @@ pub fn fit_in_window<const N: usize, M: Model<N>>(
                 window_unsettled: !settled,
                 info,
                 npix: scratch.current.len(),
-                hits: inside,
+                hits: hits_within(&scratch.hits, p[0], p[1], radius_px),
             };
             if let Some(test) = hits.filter(|_| sol.converged && passes < HIT_PASSES) {
                 let mut grad = [0.0; N];
@@ -126,8 +117,7 @@ pub fn fit_in_window<const N: usize, M: Model<N>>(
                 if test.find(&scratch.current, &scratch.model, &mut scratch.hits) > 0 {
                     passes += 1;
                     before_hits = Some(fit);
-                    let new = &scratch.hits[before..];
-                    scratch.current.retain(|px| !new.contains(&(px.x, px.y)));
+                    drop_hits(&mut scratch.current, &scratch.hits[before..]);
                     continue;
                 }
             }

@@ -13,6 +13,22 @@ use super::Pixel;
 use super::models::VarianceModel;
 use crate::stats::median;
 
+/// Leaves the pixels whose centres are in `hits` out of `pixels`.
+pub fn drop_hits(pixels: &mut Vec<Pixel>, hits: &[(f64, f64)]) {
+    if !hits.is_empty() {
+        pixels.retain(|p| !hits.contains(&(p.x, p.y)));
+    }
+}
+
+/// How many of `hits` lie within `radius` of (x, y): those of the final window (it may have
+/// moved since they were found).
+pub fn within(hits: &[(f64, f64)], x: f64, y: f64, radius: f64) -> usize {
+    let r2 = radius * radius;
+    hits.iter()
+        .filter(|h| (h.0 - x).powi(2) + (h.1 - y).powi(2) <= r2)
+        .count()
+}
+
 /// Passes of the test per star: a second catches a hit that the first fit's pull had hidden.
 pub const PASSES: usize = 2;
 

@@ -6,6 +6,7 @@ use super::stats::clipped_median_std;
 use crate::center::bound::NoiseModel;
 use crate::flags;
 use crate::image::Image;
+use crate::lsq::hits::{drop_hits, within as hits_within};
 use crate::lsq::models::VarianceModel;
 use crate::lsq::window::{gather, same_pixels};
 use crate::lsq::{self, HitTest, Model, Options, Pixel, Weighting};
@@ -187,9 +188,7 @@ pub fn fit_star(
     let mut hits: Vec<(f64, f64)> = Vec::new();
     let gather_unhit = |x: f64, y: f64, out: &mut Vec<Pixel>, hits: &[(f64, f64)]| {
         let info = gather(image, x, y, params.fit_radius_px, params.weighting, out);
-        if !hits.is_empty() {
-            out.retain(|p| !hits.contains(&(p.x, p.y)));
-        }
+        drop_hits(out, hits);
         info
     };
     let mut info = gather_unhit(x0, y0, &mut pixels, &hits);
@@ -292,15 +291,8 @@ pub fn fit_star(
         }
         passes += 1;
         before_hits = Some((p4, cov, chi2r, pixels.len(), before));
-        let new = &hits[before..];
-        pixels.retain(|px| !new.contains(&(px.x, px.y)));
+        drop_hits(&mut pixels, &hits[before..]);
     }
-    // Hits that still lie in the final disc (the window may have moved since).
-    let r2 = params.fit_radius_px * params.fit_radius_px;
-    let hits_inside = hits
-        .iter()
-        .filter(|h| (h.0 - p4[0]).powi(2) + (h.1 - p4[1]).powi(2) <= r2)
-        .count();
     let mut fl = 0;
     if !converged {
         fl |= flags::FIT_NO_CONVERGENCE;
@@ -320,7 +312,7 @@ pub fn fit_star(
     if info.masked > 0 {
         fl |= flags::MASKED;
     }
-    if hits_inside > 0 {
+    if hits_within(&hits, p4[0], p4[1], params.fit_radius_px) > 0 {
         fl |= flags::HITS_CLIPPED;
     }
     Ok(EpsfFit {
@@ -349,6 +341,18 @@ pub struct FitStar {
     /// The detection's flags: a `COSMIC` detection is the hit itself, so it is not looked for
     /// hits (docs/method/centering.md#hit-pixels).
     pub flags: u32,
+}
+
+impl From<&super::Candidate> for FitStar {
+    /// A candidate fitted where it is, with its known background (if any) and flags.
+    fn from(c: &super::Candidate) -> Self {
+        FitStar {
+            x: c.x,
+            y: c.y,
+            background: c.background,
+            flags: c.flags,
+        }
+    }
 }
 
 /// Fits every star with the local ePSF of `field` (the `true_epsf` method with the generating

@@ -393,10 +393,8 @@ pub fn run_frame(
         .iter()
         .zip(&backgrounds)
         .map(|(c, b)| FitStar {
-            x: c.x,
-            y: c.y,
             background: *b,
-            flags: c.flags,
+            ..c.into()
         })
         .collect();
     let final_fit = FitParams {
