@@ -97,6 +97,7 @@ fn main() {
         scale_arcsec_per_px: Some(0.58),
         orientation: None,
         wcs: None,
+        fwhm_px: None,
     };
     let params = crossmatch::Params::default();
     let plate_params = plate::Params::default();

@@ -29,6 +29,11 @@ pub const FIT_BAD_WIDTH: u32 = 1 << 11;
 /// Too few pixels in the window to fit.
 pub const FIT_TOO_FEW_PIXELS: u32 = 1 << 12;
 
+/// Catalogue stars that the frame did not resolve are predicted to move the centre by more than
+/// its centering error (docs/method/plate.md#catalogue-blends); the star's position errors carry
+/// that shift. Set by the plate stage, so it shows in astrometry.csv only. Informational.
+pub const CATALOGUE_BLEND: u32 = 1 << 13;
+
 /// Any flag that means the fit gave no usable position.
 pub const FIT_FAILED: u32 =
     FIT_NO_CONVERGENCE | FIT_MOVED | FIT_BAD_FLUX | FIT_BAD_WIDTH | FIT_TOO_FEW_PIXELS;
@@ -38,7 +43,7 @@ pub const UNUSABLE: u32 = SATURATED | EDGE | NEIGHBOUR | BLENDED | MASKED | COSM
 
 /// Names of the set bits, `|`-separated, for logs and docs.
 pub fn describe(flags: u32) -> String {
-    const NAMES: [(u32, &str); 13] = [
+    const NAMES: [(u32, &str); 14] = [
         (SATURATED, "saturated"),
         (EDGE, "edge"),
         (NEIGHBOUR, "neighbour"),
@@ -52,6 +57,7 @@ pub fn describe(flags: u32) -> String {
         (FIT_BAD_FLUX, "bad_flux"),
         (FIT_BAD_WIDTH, "bad_width"),
         (FIT_TOO_FEW_PIXELS, "too_few_pixels"),
+        (CATALOGUE_BLEND, "catalogue_blend"),
     ];
     let names: Vec<&str> = NAMES
         .iter()

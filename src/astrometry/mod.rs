@@ -6,6 +6,7 @@
 //! come through [`match_frame`] / [`FrameMatch::plate`] (or [`solve_frame`], which chains them).
 //! Pixels are 0-based throughout; FITS coordinates are made only when products are written.
 
+mod blend;
 mod error;
 #[cfg(test)]
 mod tests;
@@ -41,6 +42,8 @@ pub struct FrameInfo<'a> {
     pub orientation: Option<(f64, Parity)>,
     /// The header's celestial WCS: its linear part near the centre starts the match.
     pub wcs: Option<&'a Wcs>,
+    /// The frame's stellar FWHM (px), for the shifts of catalogue blends; None: not estimated.
+    pub fwhm_px: Option<f64>,
 }
 
 /// A frame's measured stars. Index `i` of every slice is star (detection) `i`.
@@ -85,6 +88,9 @@ pub struct MatchedStar {
     /// The catalogue star's standard coordinates about the tangent point, radians (None when
     /// it does not project); computed once for all methods.
     pub standard_rad: Option<(f64, f64)>,
+    /// The shift (px, on x and y) that catalogue stars without a detection of their own are
+    /// predicted to give this star's centre (docs/method/plate.md#catalogue-blends).
+    pub blend_px: [f64; 2],
 }
 
 /// A matched star that entered a method's plate fit.
@@ -103,6 +109,8 @@ pub struct FittedStar {
     /// ([`PlateSolution::position_error_mas`]).
     pub ra_err_mas: f64,
     pub dec_err_mas: f64,
+    /// Flags the solve adds to the centre's (`flags::CATALOGUE_BLEND`).
+    pub flags: u32,
 }
 
 /// One method's plate.
@@ -177,10 +185,15 @@ pub fn match_frame<'a>(
         a0,
         d0,
     );
+    let blends = frame.fwhm_px.map_or_else(
+        || vec![[0.0; 2]; matching.pairs.len()],
+        |f| blend::shifts_px(&refs, catalogue, &matching, &dets, f),
+    );
     let pairs = matching
         .pairs
         .iter()
-        .map(|p| {
+        .zip(blends)
+        .map(|(p, blend_px)| {
             let (ra, dec) = at_epoch_deg[p.ref_index];
             let std = project(
                 ra.to_radians(),
@@ -192,6 +205,7 @@ pub fn match_frame<'a>(
                 star: p.det,
                 catalog_index: p.ref_index,
                 standard_rad: std,
+                blend_px,
             }
         })
         .collect();
@@ -255,6 +269,7 @@ impl FrameMatch<'_> {
             star,
             catalog_index: cat,
             standard_rad: std,
+            blend_px,
         } in &self.pairs
         {
             let Some(c) = centers.get(star) else {
@@ -282,16 +297,27 @@ impl FrameMatch<'_> {
             let catalog_var_mas2 = cat_star
                 .position_covariance_mas2(self.epoch_jyear)
                 .map(|c| [c[0][0], c[1][1]]);
+            let mut center_err = center_err_px(c);
+            let mut extra_flags = 0;
+            if params.catalogue_blends {
+                if let Some(e) = center_err.as_mut() {
+                    if blend_px[0].abs() > e[0] || blend_px[1].abs() > e[1] {
+                        extra_flags |= flags::CATALOGUE_BLEND;
+                    }
+                    *e = [e[0].hypot(blend_px[0]), e[1].hypot(blend_px[1])];
+                }
+            }
             inputs.push(PlateInput {
                 x: c.x,
                 y: c.y,
                 xi_rad: xi,
                 eta_rad: eta,
                 mag,
-                center_err_px: center_err_px(c),
+                center_err_px: center_err,
                 catalog_var_mas2,
             });
             fitted.push(FittedStar {
+                flags: extra_flags,
                 star,
                 catalog_index: cat,
                 mag,

@@ -91,6 +91,7 @@ impl FrameContext {
             scale_arcsec_per_px: self.scale_arcsec_per_px,
             orientation: None,
             wcs: self.wcs.as_ref(),
+            fwhm_px: None,
         }
     }
 }

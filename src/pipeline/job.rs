@@ -195,7 +195,11 @@ pub fn process(
             .map(|(m, c)| (m.name(), c))
             .collect(),
     };
-    solve(plan, frame, &ctx.info(), &stars, log, &mut result)?;
+    let info = FrameInfo {
+        fwhm_px: Some(det.fwhm_px),
+        ..ctx.info()
+    };
+    solve(plan, frame, &info, &stars, log, &mut result)?;
     write_parts(&plan.parts_dir, frame, &result)?;
     Ok(result)
 }
@@ -224,6 +228,7 @@ pub fn process_loaded(
         scale_arcsec_per_px: plan.overrides.scale_arcsec_per_px,
         orientation: None,
         wcs: None,
+        fwhm_px: None,
     };
     log.info(
         "load_centers",
@@ -432,7 +437,7 @@ fn astrometry_rows(
                 deta_mas: res.deta_mas,
                 used: res.used,
                 mag_inst: c.instrumental_mag(),
-                flags: c.flags,
+                flags: c.flags | f.flags,
                 ra_err_mas: f.ra_err_mas,
                 dec_err_mas: f.dec_err_mas,
             }

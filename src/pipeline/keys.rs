@@ -166,6 +166,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("plate", "weights", "", "\"inverse_variance\": 1 / (centering + catalogue at the epoch + sigma_extra^2) per star and axis, sigma_extra fitted so that the normalised residuals have unit variance; \"unit\": every star 1 (the founding paper)"),
     ("plate", "ref_mag_min", "mag", "reference stars need catalogue G >= this (absent: no limit)"),
     ("plate", "ref_mag_max", "mag", "reference stars need catalogue G <= this (absent: no limit)"),
+    ("plate", "catalogue_blends", "", "add to each star's centering error the shift predicted from catalogue stars without a detection of their own within 3 FWHM (flag catalogue_blend where it exceeds that error)"),
     ("premium", "g_max", "mag", "only stars brighter than this Gaia G form pairs"),
     ("premium", "bin_width_arcsec", "arcsec", "width of the separation bins"),
     ("premium", "min_pairs_per_bin", "", "bins with fewer pairs are not reported"),

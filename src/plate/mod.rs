@@ -64,6 +64,9 @@ pub struct Params {
     pub ref_mag_min: Option<f64>,
     /// Reference stars need catalogue G <= this (None: no limit).
     pub ref_mag_max: Option<f64>,
+    /// Add to each star's centering error the shift predicted from catalogue stars the frame did
+    /// not resolve (docs/method/plate.md#catalogue-blends).
+    pub catalogue_blends: bool,
 }
 
 impl Default for Params {
@@ -77,6 +80,7 @@ impl Default for Params {
             weights: Weights::InverseVariance,
             ref_mag_min: None,
             ref_mag_max: None,
+            catalogue_blends: true,
         }
     }
 }

@@ -191,7 +191,9 @@ scale_arcsec_per_px = 0.209
     let (mut d2, mut e2, mut n) = (0.0, 0.0, 0usize);
     for r in read_csv(&out.join("astrometry.csv")) {
         let (snr, x_err) = centers[&(r["frame"].clone(), r["star"].clone())];
-        if r["used"] != "true" || snr.is_nan() || snr <= 100.0 || !x_err.is_finite() {
+        // A catalogue blend's position is biased by its unresolved neighbour, and its errors say so.
+        let blend = r["flags"].parse::<u32>().unwrap() & 8192 != 0;
+        if r["used"] != "true" || blend || snr.is_nan() || snr <= 100.0 || !x_err.is_finite() {
             continue;
         }
         let (ra_t, dec_t) = truth[&(r["frame"].clone(), r["source_id"].clone())];
@@ -417,8 +419,14 @@ fn weighted_plate_reaches_the_centering_limit_and_its_errors_are_honest() {
             "{method}: pull std {:.3}",
             w.pull_std
         );
-        // Over every matched star the clipped blends (4 %) take the plain std to 1.6-1.8; the
-        // robust std shows the errors hold for the rest (measured 0.92-0.94).
+        // Issue 10: over every matched star, the clipped ones included. Before the catalogue
+        // blends entered the errors, the unresolved pairs (4 % of the stars, offsets of
+        // 0.2-0.8 px) took this std to 1.6-1.8 (docs/method/plate.md#catalogue-blends).
+        assert!(
+            (0.9..=1.1).contains(&w.pull_std_with_clipped),
+            "{method}: pull std of all matched stars {:.3}",
+            w.pull_std_with_clipped
+        );
         assert!(
             (0.9..=1.1).contains(&w.pull_robust_std_all),
             "{method}: robust pull std of all matched stars {:.3}",
@@ -431,8 +439,7 @@ fn weighted_plate_reaches_the_centering_limit_and_its_errors_are_honest() {
             w.rms_bright_mas,
             u.rms_bright_mas
         );
-        // The fit clips under a tenth of the stars (blends the detection did not flag, with
-        // offsets of 0.2-0.8 px that repeat on every frame; fewer than unit weights clip).
+        // The fit clips under a tenth of the stars (fewer than unit weights clip).
         assert!(
             w.n_clipped * 10 < w.n_used,
             "{method}: {} clipped",

@@ -79,6 +79,7 @@ impl M67 {
             scale_arcsec_per_px: Some(0.58),
             orientation: None,
             wcs: None,
+            fwhm_px: None,
         }
     }
 

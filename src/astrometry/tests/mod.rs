@@ -1,6 +1,7 @@
 //! The astrometry path on synthetic frames with known truth (this file) and on the real
 //! 72-frame M67 centroid set against Gaia DR3 (`m67_*`, one file per claim).
 
+mod blends;
 mod m67;
 mod m67_failures;
 mod m67_frame1;
@@ -49,6 +50,7 @@ fn frame_2048(pointing_deg: (f64, f64), scale: f64) -> FrameInfo<'static> {
         scale_arcsec_per_px: Some(scale),
         orientation: None,
         wcs: None,
+        fwhm_px: None,
     }
 }
 
