@@ -42,3 +42,42 @@ fn twomass_tiles_fwhm_within_10_percent_of_an_independent_estimate() {
         assert!(out.fwhm_stars >= 40, "{scan}: {} stars", out.fwhm_stars);
     }
 }
+
+/// The M13 frames by the same script: too faint for its 8 sigma one by one, so the sum of
+/// frames 1-3 (no shift between them), stars from 3.5 sigma: 40 stars, median 2.155 px,
+/// quartiles 1.77-2.54 px (run on 2026-12-18). Frames 4 and 5 are the same night 30 s later.
+const M13_REFERENCE_PX: f64 = 2.155;
+
+/// Each frame alone rests on 10-23 G fits whose own FWHM errors are 0.2-2 px (most stars sit
+/// in the cluster's unresolved core), so frames 1-3, one field under one seeing, give 2.02,
+/// 2.27 and 2.76 px: the five frames' median is held to 10 % of the reference, each frame to
+/// 35 % (docs/method/detection.md#frame-fwhm).
+#[test]
+fn m13_frames_fwhm_against_an_independent_estimate_of_their_sum() {
+    let mut fwhm = Vec::new();
+    for k in 1..=5 {
+        let f = format!("m13_amateur_5frames_astropy_data/M13_blue_000{k}.fits");
+        let fr = read_frame(&real(&f), None, &MetaOverrides::default()).unwrap();
+        let out = run(&fr.image, fr.meta.saturation_adu, &Params::default()).unwrap();
+        eprintln!(
+            "M13 {k}: FWHM {:.3} px from {} of {} stars (independent {M13_REFERENCE_PX})",
+            out.fwhm_px,
+            out.fwhm_source.describe(),
+            out.fwhm_stars
+        );
+        assert_eq!(out.fwhm_source, FwhmSource::GaussFits, "frame {k}");
+        assert!(out.fwhm_stars >= 10, "frame {k}: {} stars", out.fwhm_stars);
+        assert!(
+            (out.fwhm_px / M13_REFERENCE_PX - 1.0).abs() < 0.35,
+            "frame {k}: FWHM {} px",
+            out.fwhm_px
+        );
+        fwhm.push(out.fwhm_px);
+    }
+    fwhm.sort_by(f64::total_cmp);
+    assert!(
+        (fwhm[2] / M13_REFERENCE_PX - 1.0).abs() < 0.10,
+        "median of the five frames {} px",
+        fwhm[2]
+    );
+}

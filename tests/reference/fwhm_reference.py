@@ -19,6 +19,8 @@ pixel's 1/12 px^2).
     centroid, M = sum(w I r^2) / (2 sum(w I)); for a Gaussian of sigma t, M = t^2 s^2 / (t^2 + s^2),
     and the iteration s^2 <- 2 M converges to s = t. Summed within 4 s; at most 50 iterations.
   * The frame's FWHM: 2.35482 x the median sigma of the 40 highest-peak stars that converged.
+  * The M13 frames are too faint for 8 sigma one by one: the last row is the sum of frames 1-3
+    (the data README: no shift between them), with stars from 3.5 sigma.
 Prints one tab-separated row per file: file, stars used, median FWHM (px), and the quartiles.
 """
 import gzip
@@ -111,8 +113,11 @@ def adaptive_sigma(data, nx, ny, i, j, sky):
     return None
 
 
-def frame_fwhm(path):
+def frame_fwhm(path, also=(), significance=SIGNIFICANCE):
     data, nx, ny = read_fits(path)
+    for other in also:
+        more, _, _ = read_fits(other)
+        data = [a + b for a, b in zip(data, more)]
     top = max(data)
     edge = 20
     # 3 x 3 box sums: stars are chosen by them rather than by their peak pixel, which on faint
@@ -133,7 +138,7 @@ def frame_fwhm(path):
     stars = []
     for v, i, j in maxima:
         sky, noise = sky_of(data, nx, i, j)
-        if noise > 0 and (v - 9 * sky) >= SIGNIFICANCE * 3 * noise:
+        if noise > 0 and (v - 9 * sky) >= significance * 3 * noise:
             stars.append((v - 9 * sky, i, j, sky))
     kept = []
     for p, i, j, sky in stars:
@@ -170,3 +175,6 @@ if __name__ == "__main__":
     for name in files:
         n, med, q1, q3 = frame_fwhm(root / name)
         print(f"{name}\t{n}\t{med:.3f}\t{q1:.3f}\t{q3:.3f}", flush=True)
+    m13 = [root / f"m13_amateur_5frames_astropy_data/M13_blue_000{k}.fits" for k in range(1, 4)]
+    n, med, q1, q3 = frame_fwhm(m13[0], m13[1:], 3.5)
+    print(f"m13 frames 1-3 summed, 3.5 sigma\t{n}\t{med:.3f}\t{q1:.3f}\t{q3:.3f}", flush=True)
