@@ -152,13 +152,16 @@ pub struct Params {
     pub offset_search_arcsec: f64,
     /// Bin size of the offset vote, pixels.
     pub offset_bin_px: f64,
-    /// Fewest matches accepted for a frame.
+    /// Fewest matches accepted for a frame (at least [`MIN_MATCHES`]).
     pub min_matches: usize,
     /// Largest accepted probability that the matches found are chance coincidences.
     pub max_false_match_probability: f64,
     /// Order of the plate model used for the final match (1..=4).
     pub plate_order: u8,
 }
+
+/// The fewest matches any frame can be accepted with: a linear plate fit's 3 stars per term.
+pub const MIN_MATCHES: usize = 9;
 
 impl Default for Params {
     fn default() -> Self {
@@ -241,8 +244,13 @@ impl Params {
                 "must be > 0",
             );
         }
-        if self.min_matches < 3 {
-            return bad("min_matches", self.min_matches.to_string(), "must be >= 3");
+        // The match's linear fit, like every plate fit, needs 3 stars per term and axis.
+        if self.min_matches < MIN_MATCHES {
+            return bad(
+                "min_matches",
+                self.min_matches.to_string(),
+                "must be >= 9 (the linear fit that places the catalogue needs 3 stars per term)",
+            );
         }
         if !(self.max_false_match_probability > 0.0 && self.max_false_match_probability <= 1.0) {
             return bad(

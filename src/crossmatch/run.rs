@@ -283,7 +283,7 @@ fn check_inputs(
             });
         }
     }
-    let needed = params.min_matches.max(9);
+    let needed = params.min_matches;
     if detections.len() < needed {
         return Err(Error::TooFewDetections {
             n: detections.len(),
@@ -406,7 +406,7 @@ struct Verified {
 
 impl Verified {
     fn accepted(&self, params: &Params) -> bool {
-        self.n_matches >= params.min_matches.max(9)
+        self.n_matches >= params.min_matches
             && self.false_match_probability <= params.max_false_match_probability
     }
 }
@@ -608,7 +608,7 @@ fn pattern_hypotheses(
 /// model, one more match. Returns (full model, final pairs, final radius).
 fn refine(ctx: &Ctx, start: PlateSolution) -> Result<(PlateSolution, Vec<Pair>, f64), Error> {
     let p = ctx.params;
-    let needed = p.min_matches.max(9);
+    let needed = p.min_matches;
     let too_few = |n: usize| Error::NoMatch {
         n_matches: n,
         n_detections: ctx.det_px.len(),

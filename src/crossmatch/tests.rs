@@ -280,6 +280,18 @@ fn params_parse_with_defaults_and_reject_unknown_keys() {
             .to_string()
             .contains("plate_order")
     );
+    // Issue 15: fewer than the linear fit can place is refused, not silently raised to 9.
+    let few = Params {
+        min_matches: 5,
+        ..Params::default()
+    };
+    let e = few.validate().unwrap_err().to_string();
+    assert!(e.contains("min_matches = 5") && e.contains(">= 9"), "{e}");
+    let nine = Params {
+        min_matches: MIN_MATCHES,
+        ..Params::default()
+    };
+    assert!(nine.validate().is_ok());
 }
 
 #[test]

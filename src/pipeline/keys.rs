@@ -6,7 +6,7 @@
 pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("run", "name", "", "names the run in outputs and plots"),
     ("run", "on_frame_error", "", "\"skip\": log a failed frame and go on; \"fail\": stop the run"),
-    ("input", "frames", "", "globs or paths of FITS frames, relative to the pipeline file"),
+    ("input", "frames", "", "globs or paths of FITS frames, relative to the pipeline file; files inside the output folder are left out; a frame is named by its file name, or, where two share one, by as many trailing folders as tell them apart (`n1/f001.fits`)"),
     ("input", "catalog", "", "reference catalogue: Gaia archive CSV, ECSV, FITS table or VOTable"),
     ("input", "epoch", "UTC", "observation epoch that overrides every frame header date: ISO UTC date/time (the exposure start), Julian year or JD"),
     ("input", "hdu", "", "HDU number (0 = primary) or EXTNAME; default the first 2-D image"),
@@ -155,7 +155,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("match", "search_radius_frac", "", "Radius of the catalogue area searched by the pattern match around the pointing, in units of the frame's half-diagonal (1.5 covers a pointing error of half the half-diagonal)"),
     ("match", "offset_search_arcsec", "arcsec", "Half-width of the offset vote box, arcsec"),
     ("match", "offset_bin_px", "px", "Bin size of the offset vote, pixels"),
-    ("match", "min_matches", "", "Fewest matches accepted for a frame"),
+    ("match", "min_matches", "", "Fewest matches accepted for a frame (at least 9: the linear fit that places the catalogue needs 3 stars per term)"),
     ("match", "max_false_match_probability", "", "Largest accepted probability that the matches found are chance coincidences"),
     ("match", "plate_order", "", "Order of the plate model used for the final match (1..=4)"),
     ("plate", "order", "", "Polynomial order 1..=4 (6, 12, 20 or 30 constants)"),

@@ -1,5 +1,7 @@
-//! `run.log`: what each stage did, per frame, and every warning and failure. Per-frame lines are
-//! buffered and written in frame order, so the log does not depend on the thread count.
+//! `run.log`: what each stage did, per frame, and every warning and failure. A frame's lines are
+//! written together as soon as it finishes, so a run that stops leaves the record of every frame
+//! it finished; when all frames are done the file is rewritten with the frames in frame order,
+//! so the finished log does not depend on the thread count.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -29,7 +31,13 @@ impl FrameLog {
 /// The run's log file.
 pub struct RunLog {
     path: PathBuf,
-    file: Mutex<std::fs::File>,
+    state: Mutex<State>,
+}
+
+struct State {
+    file: std::fs::File,
+    /// Every line so far, with the index of the frame it belongs to.
+    lines: Vec<(Option<usize>, String)>,
 }
 
 impl RunLog {
@@ -40,19 +48,34 @@ impl RunLog {
         })?;
         Ok(RunLog {
             path: path.to_path_buf(),
-            file: Mutex::new(file),
+            state: Mutex::new(State {
+                file,
+                lines: Vec::new(),
+            }),
         })
     }
 
-    /// Appends a line (flushed at once, so a crash keeps what was logged).
+    fn write_err(&self, source: std::io::Error) -> PipelineError {
+        PipelineError::Write {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Appends lines (flushed at once, so a crash keeps what was logged).
+    fn append(&self, frame: Option<usize>, lines: &[String]) -> Result<(), PipelineError> {
+        let mut st = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        for l in lines {
+            writeln!(st.file, "{l}").map_err(|e| self.write_err(e))?;
+        }
+        st.file.flush().map_err(|e| self.write_err(e))?;
+        st.lines.extend(lines.iter().map(|l| (frame, l.clone())));
+        Ok(())
+    }
+
+    /// Appends a line.
     pub fn line(&self, text: impl AsRef<str>) -> Result<(), PipelineError> {
-        let mut f = self.file.lock().unwrap_or_else(|p| p.into_inner());
-        writeln!(f, "{}", text.as_ref())
-            .and_then(|_| f.flush())
-            .map_err(|source| PipelineError::Write {
-                path: self.path.clone(),
-                source,
-            })
+        self.append(None, &[text.as_ref().to_string()])
     }
 
     /// A warning: to the log and to stderr.
@@ -61,14 +84,95 @@ impl RunLog {
         self.line(format!("warning: {}", text.as_ref()))
     }
 
-    /// A frame's buffered lines, each prefixed with the frame name.
-    pub fn frame(&self, frame: &str, log: &FrameLog) -> Result<(), PipelineError> {
-        for l in &log.lines {
-            self.line(format!("{frame}: {l}"))?;
-        }
+    /// A finished frame's lines, each prefixed with the frame name, and its failure if it
+    /// failed; its warnings go to stderr.
+    pub fn frame(
+        &self,
+        index: usize,
+        frame: &str,
+        log: &FrameLog,
+        failure: Option<&str>,
+    ) -> Result<(), PipelineError> {
+        let mut lines: Vec<String> = log.lines.iter().map(|l| format!("{frame}: {l}")).collect();
         for w in &log.warnings {
             eprintln!("astroplate: {frame}: {w}");
         }
+        if let Some(f) = failure {
+            eprintln!("astroplate: warning: failed: {f}");
+            lines.push(format!("warning: failed: {f}"));
+        }
+        self.append(Some(index), &lines)
+    }
+
+    /// Rewrites the file with the frames' lines in frame order (each frame's lines in their
+    /// own order, the run's lines where they were), through a temporary file renamed over it.
+    pub fn order_frames(&self) -> Result<(), PipelineError> {
+        let mut st = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        let first = st.lines.iter().position(|(f, _)| f.is_some());
+        let Some(first) = first else {
+            return Ok(());
+        };
+        let mut frames: Vec<(usize, String)> = st
+            .lines
+            .iter()
+            .filter_map(|(f, l)| f.map(|f| (f, l.clone())))
+            .collect();
+        frames.sort_by_key(|(f, _)| *f);
+        let run_lines = st.lines.iter().filter(|(f, _)| f.is_none()).cloned();
+        let (before, after): (Vec<_>, Vec<_>) =
+            run_lines.enumerate().partition(|(k, _)| *k < first);
+        let ordered: Vec<(Option<usize>, String)> = before
+            .into_iter()
+            .map(|(_, l)| l)
+            .chain(frames.into_iter().map(|(f, l)| (Some(f), l)))
+            .chain(after.into_iter().map(|(_, l)| l))
+            .collect();
+        let tmp = self.path.with_extension("log.tmp");
+        let text: String = ordered.iter().map(|(_, l)| format!("{l}\n")).collect();
+        std::fs::write(&tmp, text).map_err(|e| self.write_err(e))?;
+        std::fs::rename(&tmp, &self.path).map_err(|e| self.write_err(e))?;
+        st.file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&self.path)
+            .map_err(|e| self.write_err(e))?;
+        st.lines = ordered;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 15: a frame's lines are on disk as soon as it finishes (a run killed after it
+    /// keeps them); the finished log has the frames in frame order.
+    #[test]
+    fn frames_are_logged_as_they_finish_and_ordered_at_the_end() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.log");
+        let log = RunLog::create(&path).unwrap();
+        log.line("start").unwrap();
+        let mut late = FrameLog::default();
+        late.info("detect", "12 stars");
+        log.frame(1, "b.fits", &late, None).unwrap();
+        let read = || std::fs::read_to_string(&path).unwrap();
+        assert_eq!(read(), "start\nb.fits: detect: 12 stars\n");
+        let mut early = FrameLog::default();
+        early.info("read", "64 x 64 px");
+        log.frame(
+            0,
+            "a.fits",
+            &early,
+            Some("frame a.fits: stage `detect`: no stars"),
+        )
+        .unwrap();
+        log.order_frames().unwrap();
+        log.line("done").unwrap();
+        assert_eq!(
+            read(),
+            "start\na.fits: read: 64 x 64 px\nwarning: failed: frame a.fits: stage `detect`: no stars\n\
+             b.fits: detect: 12 stars\ndone\n"
+        );
+        assert!(!dir.path().join("run.log.tmp").exists());
     }
 }

@@ -65,7 +65,13 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
     let mut inputs = if file.input.frames.is_empty() {
         Vec::new()
     } else {
-        frames::expand(file)?
+        let (inputs, left_out) = frames::expand(file, out)?;
+        if left_out > 0 {
+            log.line(format!(
+                "[input] frames: {left_out} matching files inside the output folder left out (products of an earlier run)"
+            ))?;
+        }
+        inputs
     };
     let mut catalog_path = file.input.catalog.as_ref().map(|c| file.resolve(c));
     let find = |name: &str| file.stages.iter().find(|s| s.name() == name);
@@ -181,7 +187,7 @@ fn run_frames(
     log: &RunLog,
 ) -> Result<Vec<Option<FrameResult>>, PipelineError> {
     let progress = super::progress::Progress::new(inputs.len());
-    let outcomes: Vec<(FrameLog, Result<FrameResult, PipelineError>)> = inputs
+    let outcomes: Vec<Result<Result<FrameResult, String>, PipelineError>> = inputs
         .par_iter()
         .map(|f| {
             let mut flog = FrameLog::default();
@@ -196,19 +202,24 @@ fn run_frames(
                 None => job::process(plan, f, &mut flog),
             };
             progress.done(&f.name, r.is_ok());
-            (flog, r)
+            let r = r.map_err(|e| one_line(&e));
+            log.frame(
+                f.index,
+                &f.name,
+                &flog,
+                r.as_ref().err().map(String::as_str),
+            )?;
+            Ok(r)
         })
         .collect();
     progress.finish();
+    log.order_frames()?;
     let mut results = Vec::with_capacity(inputs.len());
     let mut failures = Vec::new();
-    for (f, (flog, r)) in inputs.iter().zip(outcomes) {
-        log.frame(&f.name, &flog)?;
-        match r {
+    for r in outcomes {
+        match r? {
             Ok(res) => results.push(Some(res)),
-            Err(e) => {
-                let text = one_line(&e);
-                log.warn(format!("failed: {text}"))?;
+            Err(text) => {
                 failures.push(text);
                 results.push(None);
             }

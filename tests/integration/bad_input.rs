@@ -255,3 +255,34 @@ fn a_catalogue_with_a_repeated_source_id_is_refused_naming_it() {
         ],
     );
 }
+
+/// Issue 15, lost or mixed work: two frames of one file name in two folders keep their own
+/// names (and so their own `frames/<name>/` products), and a rerun whose glob reaches into the output folder does not read it back.
+#[test]
+fn same_named_frames_keep_their_own_products_and_the_output_folder_is_not_read_back() {
+    use astroplate::image::{Image, write_image};
+    let dir = tempfile::tempdir().unwrap();
+    for (night, level) in [("n1", 1000.0), ("n2", 2000.0)] {
+        std::fs::create_dir(dir.path().join(night)).unwrap();
+        let f = dir.path().join(night).join("f001.fits");
+        write_image(&f, &Image::filled(64, 64, level), &[]).unwrap();
+    }
+    let o = detect_pipeline(dir.path(), "**/*.fits");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("out");
+    let log = std::fs::read_to_string(out.join("run.log")).unwrap();
+    assert!(
+        log.contains("n1/f001.fits: ") && log.contains("n2/f001.fits: "),
+        "{log}"
+    );
+    // A FITS file among the products: the same glob now reaches it, and leaves it out.
+    write_image(&out.join("stray.fits"), &Image::filled(64, 64, 5.0), &[]).unwrap();
+    let o = detect_pipeline(dir.path(), "**/*.fits");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = std::fs::read_to_string(out.join("run.log")).unwrap();
+    assert!(
+        log.contains("1 matching files inside the output folder left out")
+            && !log.contains("stray"),
+        "{log}"
+    );
+}
