@@ -76,6 +76,8 @@ pub const RANGES: &[(&str, &str, f64, f64)] = &[
     ("center", "epsf.fit_radius_sigma", 0.1, 20.0),
     ("center", "epsf.clip_passes", 0.0, 100.0),
     ("match", "n_brightest", 5.0, 10_000.0),
+    // Each draw recomputes every pair's std: 10^4 draws of the 72-frame M67 run take minutes.
+    ("premium", "bootstrap", 0.0, 10_000.0),
     ("match", "offset_search_arcsec", 0.1, 36_000.0),
     ("match", "offset_bin_px", 0.01, 1000.0),
     ("plate", "max_passes", 0.0, 1000.0),

@@ -4,20 +4,25 @@
 //! A profile fitted by least squares to a star of flux 1 and an unresolved neighbour of flux q at
 //! offset d moves, to first order, by q e d with e = exp(-|d|^2 / (4 sigma^2)) the overlap of two
 //! Gaussians of the frame's width; with several neighbours and to all orders of q e the centre is
-//! the weighted mean sum(q e d) / (1 + sum(q e)). Neighbours that were matched to a detection of
-//! their own are left out: the centering stage modelled (subtracted) or flagged them.
+//! the weighted mean sum(q e d) / (1 + sum(q e)). Neighbours with a detection of their own (matched,
+//! or a detection within half a FWHM of where they fall) are left out: the centering stage
+//! modelled (subtracted) or flagged them.
 
 use std::collections::HashSet;
 
 use crate::catalog::{CatalogStar, KdTree};
-use crate::crossmatch::{Detection, MatchResult, RefStar};
+use crate::crossmatch::{Detection, MatchResult, PointTree, RefStar};
 use crate::psf::FWHM_PER_SIGMA;
 use nalgebra::Matrix2;
 
 const RAD_PER_ARCSEC: f64 = std::f64::consts::PI / 180.0 / 3600.0;
 
-/// Beyond this many FWHM a neighbour's overlap e is below 2e-6: it moves no centre.
+/// Beyond this many FWHM a neighbour's overlap e is below 4e-6: it moves no centre unless it is
+/// some 10 mag brighter, and a star that bright is detected.
 const REACH_FWHM: f64 = 3.0;
+
+/// A detection this close (in FWHM) to where a catalogue neighbour falls is taken as its own.
+const OWN_DETECTION_FWHM: f64 = 0.5;
 
 /// For each pair of `matching` (in its order), the predicted shift (px, on x and y) of the
 /// detection's centre from its catalogue star's position. Zero where the star has no G; a
@@ -67,6 +72,8 @@ pub(super) fn shifts_px(
         return out;
     };
     let sigma = fwhm_px / FWHM_PER_SIGMA;
+    let det_points: Vec<[f64; 2]> = detected.iter().map(|d| [d.x, d.y]).collect();
+    let det_tree = PointTree::new(&det_points);
     for (shift, p) in out.iter_mut().zip(&matching.pairs) {
         let own = &refs[p.cat];
         let (Some(g0), Some(det)) = (g(own), detected.get(p.det)) else {
@@ -86,6 +93,14 @@ pub(super) fn shifts_px(
             let (dxi, deta) = (r.xi_rad - own.xi_rad, r.eta_rad - own.eta_rad);
             let d = to_px * nalgebra::Vector2::new(dxi, deta);
             let d = [d[0], d[1]];
+            let at = [det.x + d[0], det.y + d[1]];
+            let detected_itself = det_tree
+                .within(&at, OWN_DETECTION_FWHM * fwhm_px)
+                .into_iter()
+                .any(|k| k != p.det);
+            if detected_itself {
+                continue;
+            }
             let overlap = (-(d[0] * d[0] + d[1] * d[1]) / (4.0 * sigma * sigma)).exp();
             let w = 10f64.powf(-0.4 * (gn - g0)) * overlap;
             sum_w += w;

@@ -18,15 +18,11 @@ pub struct FrameInput {
 }
 
 /// Expands `[input] frames`. A pattern that matches nothing is an error naming it; a frame listed
-/// twice is kept once; files inside the output folder `out` (the products of an earlier run,
-/// e.g. its `*.wcs.fits`) are never frames. Returns the frames and how many files were left out
-/// for lying in `out`.
+/// twice is kept once; the FITS products of an earlier run into the output folder `out` (its
+/// `frames/*/*.wcs.fits`, ePSF tables) are never frames. Returns the frames and how many files
+/// were left out as such products.
 pub fn expand(file: &PipelineFile, out: &Path) -> Result<(Vec<FrameInput>, usize), PipelineError> {
     let out = out.canonicalize().ok();
-    let inside_out = |p: &Path| match (&out, p.canonicalize()) {
-        (Some(o), Ok(p)) => p.starts_with(o),
-        _ => false,
-    };
     let mut left_out = 0;
     let mut paths = Vec::new();
     for pattern in &file.input.frames {
@@ -42,11 +38,14 @@ pub fn expand(file: &PipelineFile, out: &Path) -> Result<(Vec<FrameInput>, usize
             .filter(|p| p.is_file())
             .collect();
         let n_matched = matches.len();
-        let matches: Vec<PathBuf> = matches.into_iter().filter(|p| !inside_out(p)).collect();
+        let matches: Vec<PathBuf> = matches
+            .into_iter()
+            .filter(|p| !is_product(p, out.as_deref()))
+            .collect();
         left_out += n_matched - matches.len();
         if matches.is_empty() {
             let why = if n_matched > 0 {
-                format!(" outside the output folder ({n_matched} inside it)")
+                format!(" but products of an earlier run in the output folder ({n_matched})")
             } else {
                 String::new()
             };
@@ -72,46 +71,79 @@ pub fn from_paths(mut paths: Vec<PathBuf>) -> Vec<FrameInput> {
         .collect()
 }
 
-/// Each path's file name; where several share one, the fewest trailing components (joined by
-/// `/`) that differ between all of them, so that per-frame products never replace each other.
+/// Each path's file name; where several share one (letter case aside, for file systems that
+/// ignore it), the fewest trailing folder names (joined by `/`) that tell all of them apart, so
+/// that per-frame products never replace each other. Only names enter: a root, `.` or `..`
+/// would make the product folder leave `frames/`; paths that still cannot be told apart get
+/// `~2`, `~3`, ...
 fn unique_names(paths: &[PathBuf]) -> Vec<String> {
     let parts: Vec<Vec<String>> = paths
         .iter()
         .map(|p| {
             p.components()
                 .rev()
-                .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                .filter_map(|c| match c {
+                    std::path::Component::Normal(n) => Some(n.to_string_lossy().into_owned()),
+                    _ => None,
+                })
                 .collect()
         })
         .collect();
     let suffix = |k: usize, n: usize| -> String {
-        let p = &parts[k];
-        let mut v: Vec<&str> = p.iter().take(n.min(p.len())).map(String::as_str).collect();
+        let mut v: Vec<&str> = parts[k].iter().take(n).map(String::as_str).collect();
         v.reverse();
         v.join("/")
     };
     let mut by_name: HashMap<String, Vec<usize>> = HashMap::new();
     for k in 0..paths.len() {
-        by_name.entry(suffix(k, 1)).or_default().push(k);
+        by_name
+            .entry(suffix(k, 1).to_lowercase())
+            .or_default()
+            .push(k);
     }
     let mut names: Vec<String> = (0..paths.len()).map(|k| suffix(k, 1)).collect();
     for group in by_name.values().filter(|g| g.len() > 1) {
         let longest = group.iter().map(|&k| parts[k].len()).max().unwrap_or(1);
-        // Distinct (deduplicated) paths differ somewhere, so some depth tells them apart.
-        let depth = (2..=longest)
-            .find(|&n| {
-                let mut seen: Vec<String> = group.iter().map(|&k| suffix(k, n)).collect();
-                seen.sort();
-                seen.dedup();
-                seen.len() == group.len()
-            })
-            .unwrap_or(longest);
-        for &k in group {
-            names[k] = suffix(k, depth);
+        let distinct = |n: usize| {
+            let mut seen: Vec<String> =
+                group.iter().map(|&k| suffix(k, n).to_lowercase()).collect();
+            seen.sort();
+            seen.dedup();
+            seen.len() == group.len()
+        };
+        match (2..=longest).find(|&n| distinct(n)) {
+            Some(depth) => {
+                for &k in group {
+                    names[k] = suffix(k, depth);
+                }
+            }
+            None => {
+                for (i, &k) in group.iter().enumerate() {
+                    names[k] = format!("{}~{}", suffix(k, longest), i + 1);
+                }
+            }
         }
     }
     names
 }
+
+/// Whether `path` is a FITS product of an earlier run into `out`: a plate header or an ePSF
+/// table in a frame's folder under `out/frames/`. Nothing else in `out` is left out, so frames
+/// kept beside (or below) the output folder are still read.
+fn is_product(path: &Path, out: Option<&Path>) -> bool {
+    let (Some(out), Ok(p)) = (out, path.canonicalize()) else {
+        return false;
+    };
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let product = PRODUCT_ENDINGS.iter().any(|e| name.ends_with(e));
+    product && p.starts_with(out.join("frames"))
+}
+
+/// How the FITS products of `frames/<frame>/` end (docs/products.md).
+const PRODUCT_ENDINGS: [&str; 3] = [".wcs.fits", "_epsf.fits", "_epsf_counts.fits"];
 
 #[cfg(test)]
 mod tests {
@@ -140,6 +172,34 @@ mod tests {
                 "f002.fits",
                 "data/x/n1/f003.fits",
                 "other/x/n1/f003.fits",
+            ]
+        );
+        // Names only (no root or `..`, which would lead the product folder out of frames/),
+        // letter case ignored.
+        let frames = from_paths(
+            [
+                "/f.fits",
+                "/mnt/f.fits",
+                "x/F.FITS",
+                "y/f.fits",
+                "../h.fits",
+                "z/h.fits",
+            ]
+            .iter()
+            .map(PathBuf::from)
+            .collect(),
+        );
+        let mut names: Vec<&str> = frames.iter().map(|f| f.name.as_str()).collect();
+        names.sort();
+        assert_eq!(
+            names,
+            [
+                "f.fits",
+                "h.fits",
+                "mnt/f.fits",
+                "x/F.FITS",
+                "y/f.fits",
+                "z/h.fits"
             ]
         );
     }

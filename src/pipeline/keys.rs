@@ -6,7 +6,7 @@
 pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("run", "name", "", "names the run in outputs and plots"),
     ("run", "on_frame_error", "", "\"skip\": log a failed frame and go on; \"fail\": stop the run"),
-    ("input", "frames", "", "globs or paths of FITS frames, relative to the pipeline file; files inside the output folder are left out; a frame is named by its file name, or, where two share one, by as many trailing folders as tell them apart (`n1/f001.fits`)"),
+    ("input", "frames", "", "globs or paths of FITS frames, relative to the pipeline file; the FITS products of an earlier run in the output folder (`frames/*/*.wcs.fits`, ePSF tables) are left out; a frame is named by its file name, or, where two share one, by as many trailing folders as tell them apart (`n1/f001.fits`)"),
     ("input", "catalog", "", "reference catalogue: Gaia archive CSV, ECSV, FITS table or VOTable"),
     ("input", "epoch", "UTC", "observation epoch that overrides every frame header date: ISO UTC date/time (the exposure start), Julian year or JD"),
     ("input", "hdu", "", "HDU number (0 = primary) or EXTNAME; default the first 2-D image"),
@@ -172,6 +172,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("premium", "min_pairs_per_bin", "", "bins with fewer pairs are not reported"),
     ("premium", "min_frames", "", "frames both stars need; 0 = max(5, N_frames/2)"),
     ("premium", "fit_curve", "", "fit the logistic precision-premium curve"),
+    ("premium", "bootstrap", "", "draws of the bootstrap over frames that gives each bin its error (`std_err_mas`); 0: none"),
     ("catalog", "format", "", "auto, csv, ecsv, fits, votable"),
     ("catalog", "fits_hdu", "", "FITS only: the HDU holding the table (0-based, as cfitsio counts; 1 = first extension). Default: the first binary or ASCII table"),
     ("catalog", "data_release", "", "Release whose epoch applies to rows without a ref_epoch value"),

@@ -184,6 +184,8 @@ pub struct PremiumRow {
     pub mean_mas: f64,
     pub std_xi_mas: f64,
     pub std_eta_mas: f64,
+    /// The bootstrap error of `std_mas` (added last: scripts reading by position keep working).
+    pub std_err_mas: f64,
 }
 
 pub const PREMIUM_COLUMNS: &[&str] = &[
@@ -195,6 +197,7 @@ pub const PREMIUM_COLUMNS: &[&str] = &[
     "mean_mas",
     "std_xi_mas",
     "std_eta_mas",
+    "std_err_mas",
 ];
 
 #[cfg(test)]
@@ -269,6 +272,7 @@ mod tests {
             mean_mas: 0.0,
             std_xi_mas: 0.0,
             std_eta_mas: 0.0,
+            std_err_mas: 0.0,
         };
         assert_eq!(serde_header(&q), PREMIUM_COLUMNS);
     }

@@ -68,7 +68,7 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
         let (inputs, left_out) = frames::expand(file, out)?;
         if left_out > 0 {
             log.line(format!(
-                "[input] frames: {left_out} matching files inside the output folder left out (products of an earlier run)"
+                "[input] frames: {left_out} matching files left out: FITS products of an earlier run in the output folder"
             ))?;
         }
         inputs
@@ -300,11 +300,17 @@ fn run_premium(
             p.pairs.len(),
             p.bins.len(),
             match (&p.curve, p.bins.first()) {
-                (Some(c), _) => format!(
-                    ", curve S_0 {:.2} mas, S_inf {:.2} mas, s_0 {:.0}\", w {:.0}\"",
-                    c.s_0_mas, c.s_inf_mas, c.s0_arcsec, c.w_arcsec
+                (Ok(f), _) => {
+                    let c = &f.curve;
+                    format!(
+                        ", curve S_0 {:.2} mas, S_inf {:.2} mas, s_0 {:.0}\", w {:.0}\", chi2 {:.2} over {} bins",
+                        c.s_0_mas, c.s_inf_mas, c.s0_arcsec, c.w_arcsec, f.chi2, f.n_bins
+                    )
+                }
+                (Err(why), Some(b)) => format!(
+                    ", first bin {:.2} mas, no curve: {why}",
+                    b.median_mas
                 ),
-                (None, Some(b)) => format!(", first bin {:.2} mas", b.median_mas),
                 _ => String::new(),
             }
         ))?;
@@ -322,6 +328,20 @@ fn run_premium(
                 .map(|b| (0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec), b.median_mas))
                 .collect(),
         });
+        // The fitted curve as its own line, over the bins' range.
+        if let (Ok(f), Some(first), Some(last)) = (&p.curve, p.bins.first(), p.bins.last()) {
+            let (lo, hi) = (
+                0.5 * (first.sep_lo_arcsec + first.sep_hi_arcsec),
+                0.5 * (last.sep_lo_arcsec + last.sep_hi_arcsec),
+            );
+            series.push(crate::report::lines::Series {
+                label: format!("{m} fit"),
+                points: (0..=100)
+                    .map(|k| lo + (hi - lo) * k as f64 / 100.0)
+                    .map(|s| (s, f.curve.eval(s)))
+                    .collect(),
+            });
+        }
         rows.extend(p.bins.iter().map(|b| PremiumRow {
             method: m.clone(),
             sep_lo_arcsec: b.sep_lo_arcsec,
@@ -331,6 +351,7 @@ fn run_premium(
             mean_mas: b.mean_mas,
             std_xi_mas: b.median_xi_mas,
             std_eta_mas: b.median_eta_mas,
+            std_err_mas: b.err_mas,
         }));
     }
     products::write_csv(&out.join("premium.csv"), PREMIUM_COLUMNS, &rows)?;

@@ -1,7 +1,9 @@
 //! The logistic precision-premium curve of docs/method/premium.md#curve:
 //! sigma(s) = S_inf + (S_0 - S_inf) / (1 + exp((s - s_0) / w)), fitted by weighted least squares
 //! to the binned medians, each bin weighted by its number of pairs over its value squared
-//! (the relative error of a median of n values falls as 1/sqrt(n)).
+//! (the relative error of a median of n values falls as 1/sqrt(n)). The levels are linear
+//! parameters, so a grid over (s_0, w) with the levels solved exactly finds the global minimum
+//! that a start-value fit can miss.
 
 use super::Bin;
 use crate::lsq::{self, Model, Pixel};
@@ -27,11 +29,13 @@ impl Curve {
     }
 }
 
-/// The logistic model, restricted to transitions inside the sampled separations and positive
-/// levels: outside them the four parameters are not determined by the bins.
+/// The logistic model, restricted to transitions inside the sampled separations, widths inside
+/// the grid's and positive levels: outside them the bins do not determine the four parameters.
 struct Logistic {
     s_lo: f64,
     s_hi: f64,
+    w_lo: f64,
+    w_hi: f64,
 }
 
 impl Model<4> for Logistic {
@@ -49,22 +53,103 @@ impl Model<4> for Logistic {
     }
 
     fn admissible(&self, p: &[f64; 4]) -> bool {
-        let span = self.s_hi - self.s_lo;
         p.iter().all(|v| v.is_finite())
-            && p[0] >= self.s_lo - 0.5 * span
-            && p[0] <= self.s_hi + 0.5 * span
-            && p[1] > 1e-3 * span
-            && p[1] < 2.0 * span
+            && (self.s_lo..=self.s_hi).contains(&p[0])
+            && (self.w_lo..=self.w_hi).contains(&p[1])
             && p[2] > 0.0
             && p[3] > 0.0
     }
 }
 
-/// Fits the curve; None when there are fewer than five bins or the fit does not converge
-/// inside the admissible region (a flat run of bins does not fix s_0 and w).
-pub fn fit_curve(bins: &[Bin]) -> Option<Curve> {
-    if bins.len() < 5 {
+/// Why a run has no curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NoCurve {
+    /// `fit_curve = false`.
+    NotAsked,
+    /// Fewer than [`MIN_BINS`] bins.
+    TooFewBins(usize),
+    /// A constant describes the bins as well: the F statistic of the three extra parameters
+    /// is below [`MIN_F`].
+    Flat { f: f64 },
+    /// The best transition lies at the end of the sampled separations: the bins show one side
+    /// of it only.
+    AtEdge { s0_arcsec: f64 },
+    /// A level of the best fit is not positive.
+    NonPositive,
+}
+
+impl std::fmt::Display for NoCurve {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NoCurve::NotAsked => write!(f, "fit_curve = false"),
+            NoCurve::TooFewBins(n) => write!(f, "{n} bins (a curve needs {MIN_BINS})"),
+            NoCurve::Flat { f: v } => write!(
+                f,
+                "the bins are flat: a constant fits them as well (F = {v:.1}, a curve needs {MIN_F})"
+            ),
+            NoCurve::AtEdge { s0_arcsec } => write!(
+                f,
+                "the best transition, s_0 = {s0_arcsec:.0}\", is at the end of the sampled separations"
+            ),
+            NoCurve::NonPositive => write!(f, "the best fit has a level <= 0"),
+        }
+    }
+}
+
+/// A fitted curve and its weighted chi2 (weights n_pairs / value^2) over `n_bins` bins.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurveFit {
+    pub curve: Curve,
+    pub chi2: f64,
+    pub n_bins: usize,
+}
+
+/// Four parameters and at least one degree of freedom.
+pub const MIN_BINS: usize = 5;
+/// The F statistic (3 and n - 4 degrees of freedom) a curve needs over a constant: about the
+/// 1 % point for 10 or more bins, stricter for fewer.
+pub const MIN_F: f64 = 5.0;
+/// Grid nodes over s_0 (inside the sampled separations) and over w (log-spaced from half the
+/// bin spacing to twice the span).
+const GRID_S0: usize = 81;
+const GRID_W: usize = 61;
+
+/// The levels (S_inf, S_0) that minimise the weighted chi2 for a given (s_0, w), and that chi2:
+/// the model is linear in them, y = S_inf + (S_0 - S_inf) f with f = 1 / (1 + exp((s - s_0)/w)).
+fn levels(pts: &[Pixel], s0: f64, w: f64) -> Option<(f64, f64, f64)> {
+    let (mut sw, mut sf, mut sff, mut sy, mut sfy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for p in pts {
+        let f = 1.0 / (1.0 + ((p.x - s0) / w).exp());
+        sw += p.weight;
+        sf += p.weight * f;
+        sff += p.weight * f * f;
+        sy += p.weight * p.value;
+        sfy += p.weight * f * p.value;
+    }
+    let det = sw * sff - sf * sf;
+    if det.is_nan() || det <= 1e-12 * sw * sw {
         return None;
+    }
+    let a = (sff * sy - sf * sfy) / det;
+    let b = (sw * sfy - sf * sy) / det;
+    let chi2 = pts
+        .iter()
+        .map(|p| {
+            let f = 1.0 / (1.0 + ((p.x - s0) / w).exp());
+            p.weight * (p.value - a - b * f).powi(2)
+        })
+        .sum();
+    Some((a, a + b, chi2))
+}
+
+/// Fits the curve: the weighted chi2 is minimised over a grid of (s_0, w) with the two levels
+/// solved exactly at each node, then refined by Levenberg-Marquardt from the best node (kept
+/// only where it lowers the chi2 inside the grid's bounds). No curve, with the reason, when the
+/// bins are too few, flat, or show one side of the transition only
+/// (docs/method/premium.md#curve).
+pub fn fit_curve(bins: &[Bin]) -> Result<CurveFit, NoCurve> {
+    if bins.len() < MIN_BINS {
+        return Err(NoCurve::TooFewBins(bins.len()));
     }
     let pts: Vec<Pixel> = bins
         .iter()
@@ -75,36 +160,85 @@ pub fn fit_curve(bins: &[Bin]) -> Option<Curve> {
             weight: b.n_pairs as f64 / b.median_mas.max(1e-6).powi(2),
         })
         .collect();
-    let lo = pts.first()?;
-    let hi = pts.last()?;
-    let span = hi.x - lo.x;
-    let p0 = [lo.x + span / 4.0, span / 8.0, hi.value, lo.value];
-    let opts = lsq::Options {
-        max_iter: 200,
-        tol_position_px: 1e-6,
-        tol_chi2_rel: 1e-12,
-    };
-    let model = Logistic {
-        s_lo: lo.x,
-        s_hi: hi.x,
-    };
-    let sol = lsq::solve(&model, &pts, p0, &opts).ok()?;
-    let p = sol.params;
-    // A fit that stopped against the admissible region (a step in the data sharper than a bin,
-    // a level at zero) describes no transition the bins can show.
+    let (lo, hi) = (pts[0].x, pts[pts.len() - 1].x);
+    let span = hi - lo;
     let spacing = pts
         .windows(2)
         .map(|w| w[1].x - w[0].x)
         .fold(f64::INFINITY, f64::min);
-    let min_value = pts.iter().map(|q| q.value).fold(f64::INFINITY, f64::min);
-    let curve = Curve {
-        s0_arcsec: p[0],
-        w_arcsec: p[1],
-        s_inf_mas: p[2],
-        s_0_mas: p[3],
-    };
-    if !sol.converged || p[1] < 0.5 * spacing || curve.eval(lo.x) < 0.5 * min_value {
-        return None;
+    let (w_lo, w_hi) = (0.5 * spacing, 2.0 * span);
+    let mut best: Option<(f64, f64, f64, f64, f64)> = None;
+    for i in 0..GRID_S0 {
+        let s0 = lo + span * i as f64 / (GRID_S0 - 1) as f64;
+        for j in 0..GRID_W {
+            let w = w_lo * (w_hi / w_lo).powf(j as f64 / (GRID_W - 1) as f64);
+            if let Some((s_inf, s_0, chi2)) = levels(&pts, s0, w) {
+                if best.is_none_or(|b| chi2 < b.4) {
+                    best = Some((s0, w, s_inf, s_0, chi2));
+                }
+            }
+        }
     }
-    Some(curve)
+    let Some((s0, w, s_inf, s_0, mut chi2)) = best else {
+        return Err(NoCurve::Flat { f: 0.0 });
+    };
+    let mut curve = Curve {
+        s0_arcsec: s0,
+        w_arcsec: w,
+        s_inf_mas: s_inf,
+        s_0_mas: s_0,
+    };
+    let model = Logistic {
+        s_lo: lo,
+        s_hi: hi,
+        w_lo,
+        w_hi,
+    };
+    let opts = lsq::Options {
+        max_iter: 200,
+        tol_position_px: 1e-9,
+        tol_chi2_rel: 1e-14,
+    };
+    if let Ok(sol) = lsq::solve(&model, &pts, [s0, w, s_inf, s_0], &opts) {
+        if sol.chi2 < chi2 && model.admissible(&sol.params) {
+            let p = sol.params;
+            chi2 = sol.chi2;
+            curve = Curve {
+                s0_arcsec: p[0],
+                w_arcsec: p[1],
+                s_inf_mas: p[2],
+                s_0_mas: p[3],
+            };
+        }
+    }
+    let wsum: f64 = pts.iter().map(|p| p.weight).sum();
+    let mean = pts.iter().map(|p| p.weight * p.value).sum::<f64>() / wsum;
+    let chi2_const: f64 = pts
+        .iter()
+        .map(|p| p.weight * (p.value - mean).powi(2))
+        .sum();
+    let dof = (pts.len() - 4) as f64;
+    let f = if chi2 > 0.0 {
+        (chi2_const - chi2) / 3.0 / (chi2 / dof)
+    } else {
+        f64::INFINITY
+    };
+    if f < MIN_F {
+        return Err(NoCurve::Flat { f });
+    }
+    // A minimum on the bound of s_0: the chi2 would fall further outside the data.
+    let on_bound = 1e-9 * span;
+    if curve.s0_arcsec <= lo + on_bound || curve.s0_arcsec >= hi - on_bound {
+        return Err(NoCurve::AtEdge {
+            s0_arcsec: curve.s0_arcsec,
+        });
+    }
+    if !(curve.s_0_mas > 0.0 && curve.s_inf_mas > 0.0) {
+        return Err(NoCurve::NonPositive);
+    }
+    Ok(CurveFit {
+        curve,
+        chi2,
+        n_bins: pts.len(),
+    })
 }

@@ -4,12 +4,13 @@
 //! Differences over small separations cancel most of the turbulence, differential refraction
 //! and distortion errors, so centering differences show at the small-separation end.
 
+mod bootstrap;
 mod curve;
 mod pairs;
 
-use crate::params_check::{positive, require};
+use crate::params_check::{positive, require, within_count};
 
-pub use curve::{Curve, fit_curve};
+pub use curve::{Curve, CurveFit, MIN_BINS, MIN_F, NoCurve, fit_curve};
 pub use pairs::{Bin, PairStat, Residual, StarInfo, bin_pairs, pair_statistics, separation_arcsec};
 
 /// Parameters of stage `premium`.
@@ -26,6 +27,8 @@ pub struct Params {
     pub min_frames: usize,
     /// Fit the logistic precision-premium curve to the binned medians.
     pub fit_curve: bool,
+    /// Draws of the bootstrap over frames that gives each bin its error; 0: none.
+    pub bootstrap: usize,
 }
 
 impl Default for Params {
@@ -36,6 +39,7 @@ impl Default for Params {
             min_pairs_per_bin: 20,
             min_frames: 0,
             fit_curve: true,
+            bootstrap: 200,
         }
     }
 }
@@ -61,6 +65,7 @@ impl Params {
             "min_pairs_per_bin",
             "must be >= 1",
         )?;
+        within_count("premium", "bootstrap", self.bootstrap)?;
         Ok(())
     }
 }
@@ -82,7 +87,8 @@ crate::params_check::refusal_is_invalid_param!(Error);
 pub struct Premium {
     pub pairs: Vec<PairStat>,
     pub bins: Vec<Bin>,
-    pub curve: Option<Curve>,
+    /// The fitted curve, or why there is none.
+    pub curve: Result<CurveFit, NoCurve>,
 }
 
 /// The catalogue as the premium sees it: every star at the run's mean epoch (pairs are
@@ -112,12 +118,17 @@ pub fn run(
     n_frames: usize,
     params: &Params,
 ) -> Premium {
-    let pairs = pair_statistics(residuals, stars, n_frames, params);
-    let bins = bin_pairs(&pairs, params);
+    let series = pairs::series(residuals, stars, n_frames, params);
+    let pairs = pairs::pairs_of(&series, stars, n_frames, params);
+    let mut bins = bin_pairs(&pairs, params);
+    let errors = bootstrap::bin_errors(&series, &pairs, &bins, n_frames, params, params.bootstrap);
+    for (b, e) in bins.iter_mut().zip(errors) {
+        b.err_mas = e;
+    }
     let curve = if params.fit_curve {
         fit_curve(&bins)
     } else {
-        None
+        Err(NoCurve::NotAsked)
     };
     Premium { pairs, bins, curve }
 }

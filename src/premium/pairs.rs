@@ -42,6 +42,8 @@ pub struct Bin {
     pub n_pairs: usize,
     /// Median of sigma over the pairs (the bin's value, `std_mas` in premium.csv).
     pub median_mas: f64,
+    /// Its standard error by the bootstrap over frames (`std_err_mas`); NaN when not computed.
+    pub err_mas: f64,
     pub mean_mas: f64,
     pub median_xi_mas: f64,
     pub median_eta_mas: f64,
@@ -79,14 +81,17 @@ fn pair_std(a: &[Option<(f64, f64)>], b: &[Option<(f64, f64)>]) -> (usize, f64, 
     (n, (sx / d).sqrt(), (sy / d).sqrt())
 }
 
-/// All unordered pairs of stars brighter than `g_max` measured together on enough frames.
-pub fn pair_statistics(
+/// Each star's residual on every frame (None where it was not measured), for the stars brighter
+/// than `g_max` with a catalogue entry.
+pub(super) type Series = HashMap<i64, Vec<Option<(f64, f64)>>>;
+
+pub(super) fn series(
     residuals: &[Residual],
     stars: &HashMap<i64, StarInfo>,
     n_frames: usize,
     params: &Params,
-) -> Vec<PairStat> {
-    let mut series: HashMap<i64, Vec<Option<(f64, f64)>>> = HashMap::new();
+) -> Series {
+    let mut series: Series = HashMap::new();
     for r in residuals {
         let Some(info) = stars.get(&r.source_id) else {
             continue;
@@ -98,6 +103,31 @@ pub fn pair_statistics(
             .entry(r.source_id)
             .or_insert_with(|| vec![None; n_frames])[r.frame] = Some((r.dxi_mas, r.deta_mas));
     }
+    series
+}
+
+/// All unordered pairs of stars brighter than `g_max` measured together on enough frames.
+pub fn pair_statistics(
+    residuals: &[Residual],
+    stars: &HashMap<i64, StarInfo>,
+    n_frames: usize,
+    params: &Params,
+) -> Vec<PairStat> {
+    pairs_of(
+        &series(residuals, stars, n_frames, params),
+        stars,
+        n_frames,
+        params,
+    )
+}
+
+/// [`pair_statistics`] from the stars' series.
+pub(super) fn pairs_of(
+    series: &Series,
+    stars: &HashMap<i64, StarInfo>,
+    n_frames: usize,
+    params: &Params,
+) -> Vec<PairStat> {
     let mut ids: Vec<i64> = series.keys().copied().collect();
     ids.sort_unstable();
     let min_frames = params.min_frames_for(n_frames);
@@ -122,16 +152,18 @@ pub fn pair_statistics(
     out
 }
 
+/// The bin a pair falls in: separations from k to k + 1 times `bin_width_arcsec`.
+pub(super) fn bin_index(p: &PairStat, params: &Params) -> usize {
+    (p.sep_arcsec / params.bin_width_arcsec) as usize
+}
+
 /// Bins of separation `bin_width_arcsec` wide from 0 to the largest separation; only bins with
 /// at least `min_pairs_per_bin` pairs are returned.
 pub fn bin_pairs(pairs: &[PairStat], params: &Params) -> Vec<Bin> {
     let w = params.bin_width_arcsec;
     let mut groups: std::collections::BTreeMap<usize, Vec<&PairStat>> = Default::default();
     for p in pairs {
-        groups
-            .entry((p.sep_arcsec / w) as usize)
-            .or_default()
-            .push(p);
+        groups.entry(bin_index(p, params)).or_default().push(p);
     }
     groups
         .into_iter()
@@ -146,6 +178,7 @@ pub fn bin_pairs(pairs: &[PairStat], params: &Params) -> Vec<Bin> {
                 sep_hi_arcsec: (k + 1) as f64 * w,
                 n_pairs: g.len(),
                 median_mas: median(&s),
+                err_mas: f64::NAN,
                 mean_mas: mean,
                 median_xi_mas: median(&sx),
                 median_eta_mas: median(&se),

@@ -80,7 +80,7 @@ fn small_separation_level_is_sqrt2_times_centering() {
 fn curve_rises_from_the_smallest_bin() {
     let (res, stars) = synthetic_run(30, 11);
     let p = run(&res, &stars, 30, &Params::default());
-    let c = p.curve.expect("curve fitted");
+    let c = p.curve.expect("curve fitted").curve;
     assert!(c.s_0_mas < c.s_inf_mas, "{c:?}");
     assert!(c.eval(0.0) < c.eval(300.0));
     // docs/method/premium.md#expected-shape: non-decreasing on average from the smallest bin.
@@ -126,4 +126,202 @@ fn separation_of_known_points() {
     };
     // 2" of RA at Dec 60 is 1" on the sky (to second order in the separation).
     assert!((separation_arcsec(&a, &b) - 1.0).abs() < 1e-6);
+}
+
+/// The bins of the shipped M67 run (`data/golden/m67/premium.csv.gz`, 72 real frames).
+fn m67_bins() -> Vec<Bin> {
+    use std::io::Read;
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/golden/m67/premium.csv.gz"
+    );
+    let mut text = String::new();
+    flate2::read::GzDecoder::new(std::fs::File::open(path).unwrap())
+        .read_to_string(&mut text)
+        .unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            let f = |k: usize| v[k].parse::<f64>().unwrap();
+            Bin {
+                sep_lo_arcsec: f(1),
+                sep_hi_arcsec: f(2),
+                n_pairs: v[3].parse().unwrap(),
+                median_mas: f(4),
+                err_mas: f64::NAN,
+                mean_mas: f(5),
+                median_xi_mas: f(6),
+                median_eta_mas: f(7),
+            }
+        })
+        .collect()
+}
+
+/// The test's own minimum of the same weighted chi2 (weights n / value^2): a dense grid, s_0 in
+/// 2" steps over the bin centres' range and w in 1" steps from 1" to twice the span,
+/// the two levels from their 2 x 2 normal equations at each node.
+fn grid_minimum(bins: &[Bin]) -> f64 {
+    let pts: Vec<(f64, f64, f64)> = bins
+        .iter()
+        .map(|b| {
+            let x = 0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec);
+            (
+                x,
+                b.median_mas,
+                b.n_pairs as f64 / (b.median_mas * b.median_mas),
+            )
+        })
+        .collect();
+    let (lo, hi) = (pts[0].0, pts[pts.len() - 1].0);
+    let mut best = f64::INFINITY;
+    let mut s0 = lo;
+    while s0 <= hi {
+        let mut w = 1.0;
+        while w <= 2.0 * (hi - lo) {
+            let f: Vec<f64> = pts
+                .iter()
+                .map(|p| 1.0 / (1.0 + ((p.0 - s0) / w).exp()))
+                .collect();
+            let mut m = [[0.0; 2]; 2];
+            let mut r = [0.0; 2];
+            for (p, fi) in pts.iter().zip(&f) {
+                let basis = [1.0 - fi, *fi];
+                for i in 0..2 {
+                    r[i] += p.2 * basis[i] * p.1;
+                    for j in 0..2 {
+                        m[i][j] += p.2 * basis[i] * basis[j];
+                    }
+                }
+            }
+            let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+            if det.abs() > 1e-12 {
+                let s_inf = (r[0] * m[1][1] - r[1] * m[0][1]) / det;
+                let s_zero = (m[0][0] * r[1] - m[1][0] * r[0]) / det;
+                let chi2: f64 = pts
+                    .iter()
+                    .zip(&f)
+                    .map(|(p, fi)| p.2 * (p.1 - s_inf - (s_zero - s_inf) * fi).powi(2))
+                    .sum();
+                best = best.min(chi2);
+            }
+            w += 1.0;
+        }
+        s0 += 2.0;
+    }
+    best
+}
+
+/// Issue 12: on the real M67 bins the fit once stopped at S_0 0.00 mas, s_0 -240" (chi2 26.8
+/// where a plain least-squares fit reaches 5.7). Now it finds the minimum a dense grid finds.
+#[test]
+fn the_m67_curve_reaches_the_minimum_of_an_independent_grid() {
+    let bins = m67_bins();
+    let fit = fit_curve(&bins).expect("a curve");
+    let grid = grid_minimum(&bins);
+    eprintln!("M67: {fit:?}; the test's grid minimum chi2 {grid:.4}");
+    assert!(
+        fit.chi2 <= grid * (1.0 + 1e-6),
+        "chi2 {} vs grid {grid}",
+        fit.chi2
+    );
+    let c = fit.curve;
+    let centre = |b: &Bin| 0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec);
+    let (first, last) = (&bins[0], bins.last().unwrap());
+    assert!(
+        c.s0_arcsec > centre(first) && c.s0_arcsec < centre(last),
+        "{c:?}"
+    );
+    assert!(c.s_0_mas > 0.0 && c.s_0_mas < c.s_inf_mas, "{c:?}");
+    // It describes the bins: the first within 5 %, the plateau (the last bin) within 3 %.
+    let off = |b: &Bin| c.eval(centre(b)) / b.median_mas - 1.0;
+    assert!(off(first).abs() < 0.05 && off(last).abs() < 0.03, "{c:?}");
+}
+
+/// Issue 12: flat bins (the demo's 5.2-5.9 mas) get no curve, and the reason says why; too few
+/// bins likewise.
+#[test]
+fn flat_bins_and_too_few_bins_get_no_curve() {
+    let mut rng = Pcg64::seed_from_u64(4);
+    let noise = Normal::new(0.0, 0.15).unwrap();
+    let flat: Vec<Bin> = (1..22)
+        .map(|k| {
+            let v = 5.5 + noise.sample(&mut rng);
+            Bin {
+                sep_lo_arcsec: 10.0 * k as f64,
+                sep_hi_arcsec: 10.0 * (k + 1) as f64,
+                n_pairs: 40,
+                median_mas: v,
+                err_mas: f64::NAN,
+                mean_mas: v,
+                median_xi_mas: v,
+                median_eta_mas: v,
+            }
+        })
+        .collect();
+    let e = fit_curve(&flat).unwrap_err();
+    assert!(matches!(e, NoCurve::Flat { .. }), "{e:?}");
+    assert!(e.to_string().contains("flat"), "{e}");
+    assert_eq!(fit_curve(&flat[..4]).unwrap_err(), NoCurve::TooFewBins(4));
+    // The same bins on a logistic rise of 3 mas are a curve, found where it was put.
+    let truth = Curve {
+        s_inf_mas: 8.5,
+        s_0_mas: 5.5,
+        s0_arcsec: 80.0,
+        w_arcsec: 20.0,
+    };
+    let rising: Vec<Bin> = flat
+        .iter()
+        .map(|b| {
+            let s = 0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec);
+            let v = b.median_mas - 5.5 + truth.eval(s);
+            Bin {
+                median_mas: v,
+                ..*b
+            }
+        })
+        .collect();
+    let c = fit_curve(&rising).expect("a curve").curve;
+    assert!(
+        (c.s0_arcsec - 80.0).abs() < 10.0 && (c.s_inf_mas - 8.5).abs() < 0.3,
+        "{c:?}"
+    );
+}
+
+/// Issue 12: each bin's bootstrap error (frames drawn with replacement) against the spread of
+/// that bin's median over 20 independent nights (same generator, other seeds), pooled over the
+/// bins. Measured: the normalised deviations have a std of 0.71 and 84 % lie within one error,
+/// so the errors are about 1.4 x the spread (conservative; docs/method/premium.md#bin-errors).
+/// Asserted: never too small (coverage >= 68 %, std <= 1.1) and not more than twice too large.
+#[test]
+fn bootstrap_bin_errors_match_the_spread_over_nights() {
+    let params = Params {
+        g_max: 12.0,
+        bootstrap: 100,
+        ..Params::default()
+    };
+    let mut by_bin: HashMap<usize, Vec<(f64, f64)>> = HashMap::new();
+    for seed in 0..20 {
+        let (res, stars) = synthetic_run(30, 100 + seed);
+        for b in run(&res, &stars, 30, &params).bins {
+            assert!(b.err_mas > 0.0, "{b:?}");
+            let k = (b.sep_lo_arcsec / params.bin_width_arcsec).round() as usize;
+            by_bin.entry(k).or_default().push((b.median_mas, b.err_mas));
+        }
+    }
+    let mut z = Vec::new();
+    for v in by_bin.values().filter(|v| v.len() >= 15) {
+        let mean = v.iter().map(|p| p.0).sum::<f64>() / v.len() as f64;
+        let shrink = (v.len() as f64 / (v.len() - 1) as f64).sqrt();
+        z.extend(v.iter().map(|p| shrink * (p.0 - mean) / p.1));
+    }
+    let std = (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt();
+    let within = z.iter().filter(|x| x.abs() < 1.0).count() as f64 / z.len() as f64;
+    eprintln!(
+        "{} bin-nights: std of the normalised deviations {std:.3}, {within:.3} within one error",
+        z.len()
+    );
+    assert!(z.len() >= 200, "{} bin-nights", z.len());
+    assert!((0.5..=1.1).contains(&std), "std {std}");
+    assert!((0.68..=0.95).contains(&within), "coverage {within}");
 }

@@ -275,14 +275,19 @@ fn same_named_frames_keep_their_own_products_and_the_output_folder_is_not_read_b
         log.contains("n1/f001.fits: ") && log.contains("n2/f001.fits: "),
         "{log}"
     );
-    // A FITS file among the products: the same glob now reaches it, and leaves it out.
-    write_image(&out.join("stray.fits"), &Image::filled(64, 64, 5.0), &[]).unwrap();
+    // A plate header among the products: the same glob now reaches it, and leaves it out; a
+    // frame kept in the output folder itself is still read.
+    let product = out.join("frames/n1/f001.fits/gauss.wcs.fits");
+    std::fs::create_dir_all(product.parent().unwrap()).unwrap();
+    write_image(&product, &Image::filled(1, 1, 0.0), &[]).unwrap();
+    write_image(&out.join("kept.fits"), &Image::filled(64, 64, 5.0), &[]).unwrap();
     let o = detect_pipeline(dir.path(), "**/*.fits");
     assert!(o.status.success(), "{}", stderr(&o));
     let log = std::fs::read_to_string(out.join("run.log")).unwrap();
     assert!(
-        log.contains("1 matching files inside the output folder left out")
-            && !log.contains("stray"),
+        log.contains("1 matching files left out: FITS products")
+            && !log.contains("gauss.wcs.fits: ")
+            && log.contains("kept.fits: read"),
         "{log}"
     );
 }

@@ -5,7 +5,7 @@
 use super::*;
 
 /// 400 stars through a rotated 0.5"/px TAN frame; stars 0-9 get an undetected catalogue
-/// neighbour 1 mag fainter at 2.5 px, each in another direction.
+/// neighbour 1 mag fainter at 2.5 px, each in another direction; star 10 a detected one.
 #[test]
 fn an_undetected_catalogue_neighbour_predicts_the_shift_and_widens_the_errors() {
     let mut rng = Pcg64::seed_from_u64(31);
@@ -29,6 +29,13 @@ fn an_undetected_catalogue_neighbour_predicts_the_shift_and_widens_the_errors() 
         let g = sky[i].g_mag.unwrap() + 1.0;
         sky.push(star(1000 + i as i64, ra, dec, g));
     }
+    // Star 10's neighbour, 6 px away, was detected (1.5 px off its catalogue place, too far to
+    // be matched): the centering stage modelled it, so it predicts no shift.
+    let (x10, y10, f10) = xyf[10];
+    let (ra, dec) = wcs.pixel_to_world(x10 + 6.0, y10);
+    sky.push(star(2000, ra, dec, sky[10].g_mag.unwrap() + 1.0));
+    let mut xyf = xyf;
+    xyf.push((x10 + 7.5, y10, f10 * 10f64.powf(-0.4)));
     let (dets, mut centers) = measured(&xyf);
     for c in centers.iter_mut() {
         (c.x_err, c.y_err) = (0.01, 0.01);
@@ -65,6 +72,11 @@ fn an_undetected_catalogue_neighbour_predicts_the_shift_and_widens_the_errors() 
         }
     }
     assert_eq!(seen, 10, "the blended stars are matched");
+    assert!(m.pairs.iter().any(|p| p.star == 10), "star 10 is matched");
+    assert!(
+        m.pairs.iter().all(|p| p.star != 400),
+        "the neighbour's own detection is not matched"
+    );
     let on = m.plate(&centers, &plate::Params::default()).expect("plate");
     let off = m
         .plate(
