@@ -5,6 +5,7 @@
 
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
+use rayon::prelude::*;
 
 use super::pairs::{Series, bin_index};
 use super::{Bin, PairStat, Params};
@@ -36,28 +37,39 @@ pub(super) fn bin_errors(
         .iter()
         .filter_map(|p| slot(p).map(|b| (b, p)))
         .collect();
+    // The draws first, in one seeded sequence, so that the parallel replicates repeat.
     let mut rng = Pcg64::seed_from_u64(SEED);
-    let mut counts = vec![0u32; n_frames];
-    let mut medians: Vec<Vec<f64>> = vec![Vec::with_capacity(replicates); bins.len()];
-    let mut per_bin: Vec<Vec<f64>> = vec![Vec::new(); bins.len()];
-    for _ in 0..replicates {
-        counts.iter_mut().for_each(|c| *c = 0);
-        for _ in 0..n_frames {
-            counts[rng.random_range(0..n_frames)] += 1;
-        }
-        per_bin.iter_mut().for_each(Vec::clear);
-        for &(b, p) in &members {
-            if let Some(s) = drawn_sigma(&series[&p.a], &series[&p.b], &counts) {
-                per_bin[b].push(s);
+    let draws: Vec<Vec<u32>> = (0..replicates)
+        .map(|_| {
+            let mut counts = vec![0u32; n_frames];
+            for _ in 0..n_frames {
+                counts[rng.random_range(0..n_frames)] += 1;
             }
-        }
-        for (m, v) in medians.iter_mut().zip(&per_bin) {
-            if !v.is_empty() {
-                m.push(median(v));
+            counts
+        })
+        .collect();
+    let replicate_medians: Vec<Vec<f64>> = draws
+        .par_iter()
+        .map(|counts| {
+            let mut per_bin: Vec<Vec<f64>> = vec![Vec::new(); bins.len()];
+            for &(b, p) in &members {
+                if let Some(s) = drawn_sigma(&series[&p.a], &series[&p.b], counts) {
+                    per_bin[b].push(s);
+                }
             }
-        }
-    }
-    medians.iter().map(|m| sample_std(m)).collect()
+            per_bin.iter().map(|v| median(v)).collect()
+        })
+        .collect();
+    (0..bins.len())
+        .map(|b| {
+            let m: Vec<f64> = replicate_medians
+                .iter()
+                .map(|r| r[b])
+                .filter(|v| v.is_finite())
+                .collect();
+            sample_std(&m)
+        })
+        .collect()
 }
 
 /// sqrt((sigma_xi^2 + sigma_eta^2) / 2) of the pair on the drawn frames, each frame counted as
