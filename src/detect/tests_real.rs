@@ -20,19 +20,26 @@ const TWOMASS_REFERENCE: [(&str, f64); 8] = [
     ("1440198", 3.248),
 ];
 
+/// Detection with the defaults on a file of ../shared/data/real, its FWHM printed.
+fn detect_real(name: &str) -> DetectOutput {
+    let fr = read_frame(&real(name), None, &MetaOverrides::default()).unwrap();
+    let out = run(&fr.image, fr.meta.saturation_adu, &Params::default()).unwrap();
+    eprintln!(
+        "{name}: FWHM {:.3} px from {} of {} stars",
+        out.fwhm_px,
+        out.fwhm_source.describe(),
+        out.fwhm_stars
+    );
+    out
+}
+
 #[test]
 fn twomass_tiles_fwhm_within_10_percent_of_an_independent_estimate() {
     for (scan, want) in TWOMASS_REFERENCE {
-        let f = format!("2mass_m17_ks_tiles_astropy_data/aK_asky_990502s{scan}.fits.gz");
-        let fr = read_frame(&real(&f), None, &MetaOverrides::default()).unwrap();
-        let out = run(&fr.image, fr.meta.saturation_adu, &Params::default()).unwrap();
-        eprintln!(
-            "{scan}: FWHM {:.3} px from {} of {} stars (independent {want:.3}); {:?}",
-            out.fwhm_px,
-            out.fwhm_source.describe(),
-            out.fwhm_stars,
-            out.warnings
-        );
+        let out = detect_real(&format!(
+            "2mass_m17_ks_tiles_astropy_data/aK_asky_990502s{scan}.fits.gz"
+        ));
+        eprintln!("{scan}: independent {want:.3}; {:?}", out.warnings);
         assert!(
             (out.fwhm_px / want - 1.0).abs() < 0.10,
             "{scan}: FWHM {} vs {want}",
@@ -56,15 +63,9 @@ const M13_REFERENCE_PX: f64 = 2.155;
 fn m13_frames_fwhm_against_an_independent_estimate_of_their_sum() {
     let mut fwhm = Vec::new();
     for k in 1..=5 {
-        let f = format!("m13_amateur_5frames_astropy_data/M13_blue_000{k}.fits");
-        let fr = read_frame(&real(&f), None, &MetaOverrides::default()).unwrap();
-        let out = run(&fr.image, fr.meta.saturation_adu, &Params::default()).unwrap();
-        eprintln!(
-            "M13 {k}: FWHM {:.3} px from {} of {} stars (independent {M13_REFERENCE_PX})",
-            out.fwhm_px,
-            out.fwhm_source.describe(),
-            out.fwhm_stars
-        );
+        let out = detect_real(&format!(
+            "m13_amateur_5frames_astropy_data/M13_blue_000{k}.fits"
+        ));
         assert_eq!(out.fwhm_source, FwhmSource::GaussFits, "frame {k}");
         assert!(out.fwhm_stars >= 10, "frame {k}: {} stars", out.fwhm_stars);
         assert!(
