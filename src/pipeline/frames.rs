@@ -131,15 +131,15 @@ fn unique_names(paths: &[PathBuf]) -> Vec<String> {
 /// table in a frame's folder under `out/frames/`. Nothing else in `out` is left out, so frames
 /// kept beside (or below) the output folder are still read.
 fn is_product(path: &Path, out: Option<&Path>) -> bool {
-    let (Some(out), Ok(p)) = (out, path.canonicalize()) else {
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    // The name first: most frames are not products, and need no file-system call.
+    if !PRODUCT_ENDINGS.iter().any(|e| name.ends_with(e)) {
         return false;
-    };
-    let name = p
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let product = PRODUCT_ENDINGS.iter().any(|e| name.ends_with(e));
-    product && p.starts_with(out.join("frames"))
+    }
+    match (out, path.canonicalize()) {
+        (Some(out), Ok(p)) => p.starts_with(out.join("frames")),
+        _ => false,
+    }
 }
 
 /// How the FITS products of `frames/<frame>/` end (docs/products.md).

@@ -105,37 +105,23 @@ impl RunLog {
     }
 
     /// Rewrites the file with the frames' lines in frame order (each frame's lines in their
-    /// own order, the run's lines where they were), through a temporary file renamed over it.
+    /// own order), through a temporary file renamed over it.
     pub fn order_frames(&self) -> Result<(), PipelineError> {
         let mut st = self.state.lock().unwrap_or_else(|p| p.into_inner());
-        let first = st.lines.iter().position(|(f, _)| f.is_some());
-        let Some(first) = first else {
+        // The run's lines before the first frame's stay first; the rest is frames' lines (and
+        // any run line logged among them, which goes after them), sorted stably by frame.
+        let Some(first) = st.lines.iter().position(|(f, _)| f.is_some()) else {
             return Ok(());
         };
-        let mut frames: Vec<(usize, String)> = st
-            .lines
-            .iter()
-            .filter_map(|(f, l)| f.map(|f| (f, l.clone())))
-            .collect();
-        frames.sort_by_key(|(f, _)| *f);
-        let run_lines = st.lines.iter().filter(|(f, _)| f.is_none()).cloned();
-        let (before, after): (Vec<_>, Vec<_>) =
-            run_lines.enumerate().partition(|(k, _)| *k < first);
-        let ordered: Vec<(Option<usize>, String)> = before
-            .into_iter()
-            .map(|(_, l)| l)
-            .chain(frames.into_iter().map(|(f, l)| (Some(f), l)))
-            .chain(after.into_iter().map(|(_, l)| l))
-            .collect();
+        st.lines[first..].sort_by_key(|(f, _)| f.unwrap_or(usize::MAX));
         let tmp = self.path.with_extension("log.tmp");
-        let text: String = ordered.iter().map(|(_, l)| format!("{l}\n")).collect();
+        let text: String = st.lines.iter().map(|(_, l)| format!("{l}\n")).collect();
         std::fs::write(&tmp, text).map_err(|e| self.write_err(e))?;
         std::fs::rename(&tmp, &self.path).map_err(|e| self.write_err(e))?;
         st.file = std::fs::OpenOptions::new()
             .append(true)
             .open(&self.path)
             .map_err(|e| self.write_err(e))?;
-        st.lines = ordered;
         Ok(())
     }
 }

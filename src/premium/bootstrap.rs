@@ -7,7 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
-use super::pairs::{Series, bin_index};
+use super::pairs::{Series, bin_index, pair_sigma, pair_std};
 use super::{Bin, PairStat, Params};
 use crate::stats::median;
 
@@ -27,15 +27,20 @@ pub(super) fn bin_errors(
     if replicates < 2 || bins.is_empty() || n_frames == 0 {
         return vec![f64::NAN; bins.len()];
     }
-    let w = params.bin_width_arcsec;
-    let slot = |p: &PairStat| {
-        let k = bin_index(p, params);
-        bins.iter()
-            .position(|b| ((b.sep_lo_arcsec / w).round() as usize) == k)
-    };
+    // Bin k starts at k bin widths; each pair goes to its bin's position in `bins`.
+    let slot: std::collections::HashMap<usize, usize> = bins
+        .iter()
+        .enumerate()
+        .map(|(i, b)| {
+            (
+                (b.sep_lo_arcsec / params.bin_width_arcsec).round() as usize,
+                i,
+            )
+        })
+        .collect();
     let members: Vec<(usize, &PairStat)> = pairs
         .iter()
-        .filter_map(|p| slot(p).map(|b| (b, p)))
+        .filter_map(|p| slot.get(&bin_index(p, params)).map(|&b| (b, p)))
         .collect();
     // The draws first, in one seeded sequence, so that the parallel replicates repeat.
     let mut rng = Pcg64::seed_from_u64(SEED);
@@ -53,8 +58,9 @@ pub(super) fn bin_errors(
         .map(|counts| {
             let mut per_bin: Vec<Vec<f64>> = vec![Vec::new(); bins.len()];
             for &(b, p) in &members {
-                if let Some(s) = drawn_sigma(&series[&p.a], &series[&p.b], counts) {
-                    per_bin[b].push(s);
+                let (n, sxi, seta) = pair_std(&series[&p.a], &series[&p.b], Some(counts));
+                if n >= 2 {
+                    per_bin[b].push(pair_sigma(sxi, seta));
                 }
             }
             per_bin.iter().map(|v| median(v)).collect()
@@ -70,29 +76,6 @@ pub(super) fn bin_errors(
             sample_std(&m)
         })
         .collect()
-}
-
-/// sqrt((sigma_xi^2 + sigma_eta^2) / 2) of the pair on the drawn frames, each frame counted as
-/// often as it was drawn; None with fewer than two frames in common.
-fn drawn_sigma(a: &[Option<(f64, f64)>], b: &[Option<(f64, f64)>], counts: &[u32]) -> Option<f64> {
-    let (mut n, mut mx, mut my, mut sx, mut sy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for ((ra, rb), &c) in a.iter().zip(b).zip(counts) {
-        if c == 0 {
-            continue;
-        }
-        if let (Some(p), Some(q)) = (ra, rb) {
-            // Weighted Welford: the pair's mean is large against its scatter.
-            let c = f64::from(c);
-            let (dx, dy) = (p.0 - q.0, p.1 - q.1);
-            n += c;
-            let (ex, ey) = (dx - mx, dy - my);
-            mx += c * ex / n;
-            my += c * ey / n;
-            sx += c * ex * (dx - mx);
-            sy += c * ey * (dy - my);
-        }
-    }
-    (n >= 2.0).then(|| ((sx + sy) / (2.0 * (n - 1.0))).sqrt())
 }
 
 fn sample_std(v: &[f64]) -> f64 {

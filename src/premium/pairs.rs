@@ -58,20 +58,31 @@ pub fn separation_arcsec(a: &StarInfo, b: &StarInfo) -> f64 {
     2.0 * h.sqrt().min(1.0).asin().to_degrees() * 3600.0
 }
 
-/// Sample std (N - 1) of the differences a_k - b_k over the frames where both exist.
-fn pair_std(a: &[Option<(f64, f64)>], b: &[Option<(f64, f64)>]) -> (usize, f64, f64) {
+/// Sample std (N - 1) per axis of the differences a_k - b_k over the frames where both exist,
+/// frame k counted `counts[k]` times (once each without `counts`, as the bootstrap's draws
+/// need); N is the frames so counted.
+pub(super) fn pair_std(
+    a: &[Option<(f64, f64)>],
+    b: &[Option<(f64, f64)>],
+    counts: Option<&[u32]>,
+) -> (usize, f64, f64) {
     let (mut n, mut mx, mut my, mut sx, mut sy) = (0usize, 0.0, 0.0, 0.0, 0.0);
-    for (ra, rb) in a.iter().zip(b) {
+    for (k, (ra, rb)) in a.iter().zip(b).enumerate() {
+        let c = counts.map_or(1, |c| c[k]);
+        if c == 0 {
+            continue;
+        }
         if let (Some(p), Some(q)) = (ra, rb) {
-            n += 1;
+            n += c as usize;
+            let c = f64::from(c);
             let (dx, dy) = (p.0 - q.0, p.1 - q.1);
-            // Welford: the per-pair mean (catalogue and static errors) is large against the
-            // scatter, so a one-pass sum of squares would lose digits.
+            // Welford (weighted by the count): the per-pair mean (catalogue and static errors)
+            // is large against the scatter, so a one-pass sum of squares would lose digits.
             let (ex, ey) = (dx - mx, dy - my);
-            mx += ex / n as f64;
-            my += ey / n as f64;
-            sx += ex * (dx - mx);
-            sy += ey * (dy - my);
+            mx += c * ex / n as f64;
+            my += c * ey / n as f64;
+            sx += c * ex * (dx - mx);
+            sy += c * ey * (dy - my);
         }
     }
     if n < 2 {
@@ -134,7 +145,7 @@ pub(super) fn pairs_of(
     let mut out = Vec::new();
     for (ia, &a) in ids.iter().enumerate() {
         for &b in &ids[ia + 1..] {
-            let (n, sxi, seta) = pair_std(&series[&a], &series[&b]);
+            let (n, sxi, seta) = pair_std(&series[&a], &series[&b], None);
             if n < min_frames || n < 2 {
                 continue;
             }
@@ -145,11 +156,16 @@ pub(super) fn pairs_of(
                 n_frames: n,
                 sigma_xi_mas: sxi,
                 sigma_eta_mas: seta,
-                sigma_mas: ((sxi * sxi + seta * seta) / 2.0).sqrt(),
+                sigma_mas: pair_sigma(sxi, seta),
             });
         }
     }
     out
+}
+
+/// A pair's sigma from its two axes: sqrt((sigma_xi^2 + sigma_eta^2) / 2).
+pub(super) fn pair_sigma(sigma_xi: f64, sigma_eta: f64) -> f64 {
+    ((sigma_xi * sigma_xi + sigma_eta * sigma_eta) / 2.0).sqrt()
 }
 
 /// The bin a pair falls in: separations from k to k + 1 times `bin_width_arcsec`.
