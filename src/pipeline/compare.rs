@@ -2,21 +2,11 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
+use super::rows::PremiumRow;
 use super::{PipelineError, products};
 use crate::report::lines::{self, Labels, Series};
-
-/// A row of `premium.csv`: only the interface's required columns, so that `compare` also reads
-/// tables written by other tools or older runs (the run's own rows are `rows::PremiumRow`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct PremiumRow {
-    pub method: String,
-    pub sep_lo_arcsec: f64,
-    pub sep_hi_arcsec: f64,
-    pub n_pairs: usize,
-    pub std_mas: f64,
-}
 
 #[derive(Debug, Clone, Serialize)]
 struct CompareRow<'a> {
@@ -108,4 +98,48 @@ pub fn run(dirs: &[PathBuf], out: &Path) -> Result<(), PipelineError> {
         out.join("compare.csv").display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A table with only the required columns (another tool's) and one with the run's full set
+    /// both read; the rows come out in run order with their values.
+    #[test]
+    fn reads_tables_with_and_without_the_optional_columns() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (a, b, out) = (
+            tmp.path().join("a"),
+            tmp.path().join("b"),
+            tmp.path().join("c"),
+        );
+        std::fs::create_dir_all(&a).unwrap();
+        std::fs::create_dir_all(&b).unwrap();
+        std::fs::write(
+            a.join("premium.csv"),
+            "method,sep_lo_arcsec,sep_hi_arcsec,n_pairs,std_mas\ngauss,0,10,40,5.5\n",
+        )
+        .unwrap();
+        std::fs::write(
+            b.join("premium.csv"),
+            "method,sep_lo_arcsec,sep_hi_arcsec,n_pairs,std_mas,mean_mas,std_xi_mas,std_eta_mas,std_err_mas\n\
+             epsf,10,20,90,4.25,0.1,3.0,3.0,0.4\n",
+        )
+        .unwrap();
+        run(&[a, b], &out).unwrap();
+        let text = std::fs::read_to_string(out.join("compare.csv")).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 3, "{text}");
+        assert_eq!(lines[1], "a,gauss,0.0,10.0,40,5.5");
+        assert_eq!(lines[2], "b,epsf,10.0,20.0,90,4.25");
+        assert!(out.join("compare.png").is_file());
+    }
+
+    #[test]
+    fn a_folder_without_premium_csv_is_named() {
+        let tmp = tempfile::tempdir().unwrap();
+        let err = run(&[tmp.path().to_path_buf()], &tmp.path().join("o")).unwrap_err();
+        assert!(err.to_string().contains("no premium.csv"), "{err}");
+    }
 }

@@ -174,6 +174,9 @@ pub const PLATE_COLUMNS: &[&str] = &[
     "chi2_reduced",
 ];
 
+/// A row of `premium.csv`. The columns after `std_mas` are optional on reading (NaN where a
+/// table written by another tool or an older run lacks them), so `compare` reads any table that
+/// has the interface's required columns.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PremiumRow {
     pub method: String,
@@ -181,11 +184,19 @@ pub struct PremiumRow {
     pub sep_hi_arcsec: f64,
     pub n_pairs: usize,
     pub std_mas: f64,
+    #[serde(default = "nan")]
     pub mean_mas: f64,
+    #[serde(default = "nan")]
     pub std_xi_mas: f64,
+    #[serde(default = "nan")]
     pub std_eta_mas: f64,
     /// The bootstrap error of `std_mas` (added last: scripts reading by position keep working).
+    #[serde(default = "nan")]
     pub std_err_mas: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 pub const PREMIUM_COLUMNS: &[&str] = &[
