@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use astroplate::pipeline::outdir::OutputMode;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -29,6 +30,13 @@ enum Command {
         /// Worker threads for per-frame work (default and most: the machine's cores). Outputs do not depend on it.
         #[arg(long)]
         threads: Option<usize>,
+        /// The output folder holds an earlier run's products: remove them first.
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
+        /// The output folder holds an unfinished run of the same pipeline: keep its finished
+        /// frames and redo the rest (the products are those of an uninterrupted run).
+        #[arg(long)]
+        resume: bool,
     },
     /// Validate FILE (keys, types, ranges, paths, stage order) without running; print every
     /// stage with its resolved parameters and units.
@@ -38,6 +46,9 @@ enum Command {
         file: PathBuf,
         #[arg(long)]
         out: Option<PathBuf>,
+        /// The output folder holds an earlier run's products: remove them first.
+        #[arg(long)]
+        force: bool,
     },
     /// Overlay the precision-premium curves of several finished runs in one table and one plot.
     Compare {
@@ -48,12 +59,28 @@ enum Command {
     },
 }
 
+fn mode(force: bool, resume: bool) -> OutputMode {
+    match (force, resume) {
+        (true, _) => OutputMode::Force,
+        (_, true) => OutputMode::Resume,
+        _ => OutputMode::Fresh,
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run { file, out, threads } => astroplate::pipeline::cli::run(&file, out, threads),
+        Command::Run {
+            file,
+            out,
+            threads,
+            force,
+            resume,
+        } => astroplate::pipeline::cli::run(&file, out, threads, mode(force, resume)),
         Command::Check { file } => astroplate::pipeline::cli::check(&file),
-        Command::Simulate { file, out } => astroplate::pipeline::cli::simulate(&file, out),
+        Command::Simulate { file, out, force } => {
+            astroplate::pipeline::cli::simulate(&file, out, mode(force, false))
+        }
         Command::Compare { dirs, out } => astroplate::pipeline::cli::compare(&dirs, out),
     };
     match result {

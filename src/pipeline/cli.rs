@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::outdir::OutputMode;
 use super::{PipelineError, PipelineFile, describe, runner, validate};
 
 fn load(file: &Path) -> Result<PipelineFile, PipelineError> {
@@ -17,15 +18,20 @@ pub fn check(file: &Path) -> Result<(), PipelineError> {
     Ok(())
 }
 
-/// `astroplate run FILE [--out DIR] [--threads N]`.
-pub fn run(file: &Path, out: Option<PathBuf>, threads: Option<usize>) -> Result<(), PipelineError> {
+/// `astroplate run FILE [--out DIR] [--threads N] [--force | --resume]`.
+pub fn run(
+    file: &Path,
+    out: Option<PathBuf>,
+    threads: Option<usize>,
+    mode: OutputMode,
+) -> Result<(), PipelineError> {
     let f = load(file)?;
     let out = out.unwrap_or_else(|| f.resolve(&f.output.dir));
-    runner::run(&f, &out, threads)
+    runner::run(&f, &out, threads, mode)
 }
 
-/// `astroplate simulate FILE [--out DIR]`: only the file's `simulate` stage.
-pub fn simulate(file: &Path, out: Option<PathBuf>) -> Result<(), PipelineError> {
+/// `astroplate simulate FILE [--out DIR] [--force]`: only the file's `simulate` stage.
+pub fn simulate(file: &Path, out: Option<PathBuf>, mode: OutputMode) -> Result<(), PipelineError> {
     let mut f = load(file)?;
     if f.stages.first().map(|s| s.name()) != Some("simulate") {
         return Err(PipelineError::Invalid {
@@ -35,7 +41,7 @@ pub fn simulate(file: &Path, out: Option<PathBuf>) -> Result<(), PipelineError> 
     }
     f.stages.truncate(1);
     let out = out.unwrap_or_else(|| f.resolve(&f.output.dir));
-    runner::run(&f, &out, None)
+    runner::run(&f, &out, None, mode)
 }
 
 /// `astroplate compare DIR... [--out DIR]`.

@@ -18,9 +18,9 @@ pub struct FrameInput {
 }
 
 /// Expands `[input] frames`. A pattern that matches nothing is an error naming it; a frame listed
-/// twice is kept once; the FITS products of an earlier run into the output folder `out` (its
-/// `frames/*/*.wcs.fits`, ePSF tables) are never frames. Returns the frames and how many files
-/// were left out as such products.
+/// twice is kept once; the products of an earlier run into the output folder `out` (anything
+/// under its `frames/` and `sim/`) are never frames. Returns the frames and how many files were
+/// left out as such products.
 pub fn expand(file: &PipelineFile, out: &Path) -> Result<(Vec<FrameInput>, usize), PipelineError> {
     let out = out.canonicalize().ok();
     let mut left_out = 0;
@@ -127,23 +127,15 @@ fn unique_names(paths: &[PathBuf]) -> Vec<String> {
     names
 }
 
-/// Whether `path` is a FITS product of an earlier run into `out`: a plate header or an ePSF
-/// table in a frame's folder under `out/frames/`. Nothing else in `out` is left out, so frames
-/// kept beside (or below) the output folder are still read.
+/// Whether `path` is a product of an earlier run into `out`: anything under its `frames/` (plate
+/// headers, ePSF tables) or `sim/` (simulated frames). Nothing else in `out` is left out, so
+/// frames kept beside the output folder's products are still read.
 fn is_product(path: &Path, out: Option<&Path>) -> bool {
-    let name = path.file_name().unwrap_or_default().to_string_lossy();
-    // The name first: most frames are not products, and need no file-system call.
-    if !PRODUCT_ENDINGS.iter().any(|e| name.ends_with(e)) {
-        return false;
-    }
     match (out, path.canonicalize()) {
-        (Some(out), Ok(p)) => p.starts_with(out.join("frames")),
+        (Some(out), Ok(p)) => p.starts_with(out.join("frames")) || p.starts_with(out.join("sim")),
         _ => false,
     }
 }
-
-/// How the FITS products of `frames/<frame>/` end (docs/products.md).
-const PRODUCT_ENDINGS: [&str; 3] = [".wcs.fits", "_epsf.fits", "_epsf_counts.fits"];
 
 #[cfg(test)]
 mod tests {

@@ -6,7 +6,7 @@
 pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("run", "name", "", "names the run in outputs and plots"),
     ("run", "on_frame_error", "", "\"skip\": log a failed frame and go on; \"fail\": stop the run"),
-    ("input", "frames", "", "globs or paths of FITS frames, relative to the pipeline file; the FITS products of an earlier run in the output folder (`frames/*/*.wcs.fits`, ePSF tables) are left out; a frame is named by its file name, or, where two share one, by as many trailing folders as tell them apart (`n1/f001.fits`)"),
+    ("input", "frames", "", "globs or paths of FITS frames, relative to the pipeline file; the products of an earlier run in the output folder (anything under its `frames/` and `sim/`) are left out; a frame is named by its file name, or, where two share one, by as many trailing folders as tell them apart (`n1/f001.fits`)"),
     ("input", "catalog", "", "reference catalogue: Gaia archive CSV, ECSV, FITS table or VOTable"),
     ("input", "epoch", "UTC", "observation epoch that overrides every frame header date: ISO UTC date/time (the exposure start), Julian year or JD"),
     ("input", "hdu", "", "HDU number (0 = primary) or EXTNAME; default the first 2-D image"),

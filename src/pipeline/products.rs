@@ -29,8 +29,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PipelineError> {
         std::fs::create_dir_all(dir).map_err(|e| write_err(dir, e))?;
     }
     let tmp = temp_name(path);
-    std::fs::write(&tmp, bytes).map_err(|e| write_err(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| write_err(path, e))
+    let r = std::fs::write(&tmp, bytes)
+        .map_err(|e| write_err(&tmp, e))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| write_err(path, e)));
+    if r.is_err() {
+        // A full disk leaves no half-written temporary behind.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
 }
 
 /// Writes serialisable rows as CSV with a header row, atomically. With no rows, `header` is

@@ -1,7 +1,7 @@
 //! Runs a validated pipeline file: run-level stages (simulate, premium) around one parallel pass
 //! over the frames for the per-frame stages.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
@@ -10,21 +10,29 @@ use super::error::{StageError, one_line};
 use super::frames::{self, FrameInput};
 use super::job::{self, FrameResult};
 use super::log::{FrameLog, RunLog};
+use super::outdir::{self, OutputMode};
 use super::plan::Plan;
+use super::resume;
 use super::rows::{ASTROMETRY_COLUMNS, CENTER_COLUMNS, PLATE_COLUMNS, PREMIUM_COLUMNS, PremiumRow};
 use super::{PipelineError, PipelineFile, products};
 use crate::{catalog, premium};
 
-/// Runs `file` with outputs in `out`.
-pub fn run(file: &PipelineFile, out: &Path, threads: Option<usize>) -> Result<(), PipelineError> {
-    std::fs::create_dir_all(out).map_err(|source| PipelineError::Write {
-        path: out.to_path_buf(),
-        source,
-    })?;
-    products::write_atomic(
-        &out.join("pipeline.resolved.toml"),
-        file.to_resolved_toml()?.as_bytes(),
-    )?;
+/// Runs `file` with outputs in `out`; `mode` says what to do with an earlier run's products
+/// there (docs/products.md#the-output-folder).
+pub fn run(
+    file: &PipelineFile,
+    out: &Path,
+    threads: Option<usize>,
+    mode: OutputMode,
+) -> Result<(), PipelineError> {
+    let resolved = file.to_resolved_toml()?;
+    let frames = if file.input.frames.is_empty() {
+        (Vec::new(), 0)
+    } else {
+        frames::expand(file, out)?
+    };
+    let lock = outdir::prepare(out, mode, &resolved, &inputs_of(file, &frames.0))?;
+    products::write_atomic(&out.join("pipeline.resolved.toml"), resolved.as_bytes())?;
     let log = RunLog::create(&out.join("run.log"))?;
     log.line(format!(
         "astroplate {} run `{}` from {}",
@@ -32,6 +40,11 @@ pub fn run(file: &PipelineFile, out: &Path, threads: Option<usize>) -> Result<()
         file.run.name,
         file.source.display()
     ))?;
+    if let Some(pid) = lock.stale_pid {
+        log.line(format!(
+            "lock: taken over from process {pid}, which no longer runs"
+        ))?;
+    }
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(asked) = threads {
         // More threads than cores only costs memory and stacks (100000 never started, issue 15).
@@ -47,7 +60,7 @@ pub fn run(file: &PipelineFile, out: &Path, threads: Option<usize>) -> Result<()
     let pool = builder
         .build()
         .map_err(|source| stage_err("run", StageError::Threads { threads, source }))?;
-    let result = pool.install(|| execute(file, out, &log));
+    let result = pool.install(|| execute(file, out, frames, mode, &log));
     if let Err(e) = &result {
         let _ = log.line(format!("failed: {}", one_line(e)));
     }
@@ -61,18 +74,32 @@ fn stage_err(stage: &str, source: impl Into<StageError>) -> PipelineError {
     }
 }
 
-fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), PipelineError> {
-    let mut inputs = if file.input.frames.is_empty() {
-        Vec::new()
-    } else {
-        let (inputs, left_out) = frames::expand(file, out)?;
-        if left_out > 0 {
-            log.line(format!(
-                "[input] frames: {left_out} matching files left out: FITS products of an earlier run in the output folder"
-            ))?;
+/// Every file the run reads, which its products must not be.
+fn inputs_of(file: &PipelineFile, frames: &[FrameInput]) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = frames.iter().map(|f| f.path.clone()).collect();
+    v.push(file.source.clone());
+    v.extend(file.input.catalog.iter().map(|c| file.resolve(c)));
+    for s in &file.stages {
+        if let Stage::LoadCenters(p) = s {
+            v.push(file.resolve(&p.path));
+            v.extend(p.frames_path.iter().map(|f| file.resolve(f)));
         }
-        inputs
-    };
+    }
+    v
+}
+
+fn execute(
+    file: &PipelineFile,
+    out: &Path,
+    (mut inputs, left_out): (Vec<FrameInput>, usize),
+    mode: OutputMode,
+    log: &RunLog,
+) -> Result<(), PipelineError> {
+    if left_out > 0 {
+        log.line(format!(
+            "[input] frames: {left_out} matching files left out: products of an earlier run (the output folder's frames/ and sim/)"
+        ))?;
+    }
     let mut catalog_path = file.input.catalog.as_ref().map(|c| file.resolve(c));
     let find = |name: &str| file.stages.iter().find(|s| s.name() == name);
 
@@ -148,10 +175,19 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
     if plan.detect.is_none() && loaded.is_none() {
         return Ok(());
     }
+    let source = match find("load_centers") {
+        Some(Stage::LoadCenters(p)) => {
+            let mut tables = vec![file.resolve(&p.path)];
+            tables.extend(p.frames_path.iter().map(|f| file.resolve(f)));
+            resume::tables_fingerprint(&tables)?
+        }
+        _ => String::new(),
+    };
     let results = run_frames(
         &plan,
         &inputs,
         loaded.as_ref(),
+        (mode == OutputMode::Resume, &source),
         file.run.on_frame_error,
         log,
     )?;
@@ -178,28 +214,48 @@ fn execute(file: &PipelineFile, out: &Path, log: &RunLog) -> Result<(), Pipeline
     Ok(())
 }
 
-/// The per-frame pass, in parallel; results in frame order (None for a failed frame).
+/// The per-frame pass, in parallel; results in frame order (None for a failed frame). With
+/// `resume`, a frame whose checkpoint matches its input is taken from its products.
 fn run_frames(
     plan: &Plan,
     inputs: &[FrameInput],
     loaded: Option<&crate::load_centers::LoadedCenters>,
+    (resume, source): (bool, &str),
     policy: OnFrameError,
     log: &RunLog,
 ) -> Result<Vec<Option<FrameResult>>, PipelineError> {
     let progress = super::progress::Progress::new(inputs.len());
+    let reused = std::sync::atomic::AtomicUsize::new(0);
     let outcomes: Vec<Result<Result<FrameResult, String>, PipelineError>> = inputs
         .par_iter()
         .map(|f| {
-            let mut flog = FrameLog::default();
-            let r = match loaded {
-                Some(l) => job::process_loaded(
-                    plan,
-                    f,
-                    &l.frames[f.index],
-                    (l.width_px, l.height_px),
-                    &mut flog,
-                ),
-                None => job::process(plan, f, &mut flog),
+            let input = resume::fingerprint(f, source)?;
+            let earlier = match resume {
+                true => resume::load(&plan.parts_dir, f, &input)?,
+                false => None,
+            };
+            let (r, flog) = match earlier {
+                Some((r, flog)) => {
+                    reused.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    (Ok(r), flog)
+                }
+                None => {
+                    let mut flog = FrameLog::default();
+                    let r = match loaded {
+                        Some(l) => job::process_loaded(
+                            plan,
+                            f,
+                            &l.frames[f.index],
+                            (l.width_px, l.height_px),
+                            &mut flog,
+                        ),
+                        None => job::process(plan, f, &mut flog),
+                    };
+                    if let Ok(r) = &r {
+                        resume::save(&plan.parts_dir, f, input, r, &flog)?;
+                    }
+                    (r, flog)
+                }
             };
             progress.done(&f.name, r.is_ok());
             let r = r.map_err(|e| one_line(&e));
@@ -214,6 +270,13 @@ fn run_frames(
         .collect();
     progress.finish();
     log.order_frames()?;
+    if resume {
+        log.line(format!(
+            "resume: {} of {} frames taken from the earlier run's products",
+            reused.into_inner(),
+            inputs.len()
+        ))?;
+    }
     let mut results = Vec::with_capacity(inputs.len());
     let mut failures = Vec::new();
     for r in outcomes {

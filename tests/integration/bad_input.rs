@@ -18,7 +18,8 @@ fn detect_pipeline(dir: &Path, frame: &str) -> std::process::Output {
         ),
     )
     .unwrap();
-    astroplate(dir, &["run", "p.toml"])
+    // Rerun into the same folder on purpose: the earlier run's products are replaced.
+    astroplate(dir, &["run", "p.toml", "--force"])
 }
 
 #[test]
@@ -184,7 +185,8 @@ fn match_pipeline(dir: &Path, catalog: &str, extra: &str) -> std::process::Outpu
          [[stage]]\nstage = \"match\"\n[output]\ndir = \"out\"\n"),
     )
     .unwrap();
-    astroplate(dir, &["run", "p.toml"])
+    // Rerun into the same folder on purpose: the earlier run's products are replaced.
+    astroplate(dir, &["run", "p.toml", "--force"])
 }
 
 const CATALOG_HEAD: &str = "source_id,ref_epoch,ra,dec,pmra,pmdec,phot_g_mean_mag\n";
@@ -285,7 +287,7 @@ fn same_named_frames_keep_their_own_products_and_the_output_folder_is_not_read_b
     assert!(o.status.success(), "{}", stderr(&o));
     let log = std::fs::read_to_string(out.join("run.log")).unwrap();
     assert!(
-        log.contains("1 matching files left out: FITS products")
+        log.contains("1 matching files left out: products of an earlier run")
             && !log.contains("gauss.wcs.fits: ")
             && log.contains("kept.fits: read"),
         "{log}"

@@ -7,4 +7,5 @@ mod epochs;
 mod fail_alone;
 mod golden;
 mod pipelines;
+mod resume;
 mod support;

@@ -1,0 +1,153 @@
+//! Issue 15, lost or mixed work: the output folder's guard, and a run killed half-way and
+//! finished with `--resume` (docs/products.md#the-output-folder).
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use crate::support::*;
+
+const NIGHT: &str = "[run]\nname = \"resume\"\n\
+    [[stage]]\nstage = \"simulate\"\npreset = \"ynao-1m-m35\"\nframes = 6\nwidth = 384\nheight = 384\nn_stars = 60\nseed = 3\n\
+    [[stage]]\nstage = \"detect\"\n[[stage]]\nstage = \"center\"\nmethods = [\"gauss\", \"epsf\"]\n\
+    [[stage]]\nstage = \"match\"\n[[stage]]\nstage = \"plate\"\norder = 2\n\
+    [[stage]]\nstage = \"premium\"\ng_max = 18.0\n\
+    [instrument]\nscale_arcsec_per_px = 0.209\n";
+
+/// Every file below `dir`, by its path relative to `dir`.
+fn files(dir: &Path) -> Vec<(String, PathBuf)> {
+    let mut v = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                v.push((rel, p));
+            }
+        }
+    }
+    v.sort();
+    v
+}
+
+fn finished_frames(out: &Path) -> usize {
+    std::fs::read_dir(out.join("frames")).map_or(0, |d| {
+        d.filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.path().join("frame.done.toml").is_file())
+        })
+        .count()
+    })
+}
+
+/// The acceptance: kill -9 half-way, then `--resume`: every product is byte-identical to an
+/// uninterrupted run's; run.log too, but for the lines that say a lock was taken over and how
+/// many frames were reused.
+#[test]
+fn a_run_killed_half_way_resumes_to_the_products_of_an_uninterrupted_run() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("night.toml"), NIGHT).unwrap();
+    let o = astroplate(dir.path(), &["run", "night.toml", "--out", "run_whole"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let cut = dir.path().join("run_cut");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_astroplate"))
+        .current_dir(dir.path())
+        .args(["run", "night.toml", "--out", "run_cut", "--threads", "1"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while finished_frames(&cut) < 2 {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it could be killed"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "no frame finished"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL: nothing is cleaned up.
+    child.wait().unwrap();
+    let done = finished_frames(&cut);
+    assert!((2..6).contains(&done), "{done} frames done when killed");
+    assert!(!cut.join("premium.csv").exists());
+
+    let o = astroplate(
+        dir.path(),
+        &["run", "night.toml", "--out", "run_cut", "--resume"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let whole = dir.path().join("run_whole");
+    let (a, b) = (files(&whole), files(&cut));
+    let names = |v: &[(String, PathBuf)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&a), names(&b));
+    for ((rel, pa), (_, pb)) in a.iter().zip(&b) {
+        let (x, y) = (std::fs::read(pa).unwrap(), std::fs::read(pb).unwrap());
+        if rel == "run.log" {
+            let text = |b: Vec<u8>, name: &str| String::from_utf8(b).unwrap().replace(name, "OUT");
+            let (x, y) = (text(x, "run_whole"), text(y, "run_cut"));
+            let kept: String = y
+                .lines()
+                .filter(|l| !l.starts_with("lock: ") && !l.starts_with("resume: "))
+                .map(|l| format!("{l}\n"))
+                .collect();
+            assert_eq!(x, kept, "run.log");
+            let reused =
+                format!("resume: {done} of 6 frames taken from the earlier run's products");
+            assert!(y.contains(&reused), "{y}");
+            assert!(y.contains("lock: taken over from process"), "{y}");
+        } else {
+            assert!(x == y, "{rel} differs from the uninterrupted run's");
+        }
+    }
+    assert!(!cut.join(".astroplate.lock").exists());
+    let o = astroplate(dir.path(), &["run", "night.toml", "--out", "run_cut"]);
+    assert_one_line_failure(&o, &["run_cut", "--resume"]);
+}
+
+/// A rerun into a folder with products is refused unless `--force`; `--force` keeps what is no
+/// product; an input among the products is refused even then; `--resume` of another
+/// configuration is refused.
+#[test]
+fn the_output_folder_is_never_overwritten_unasked() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("p.toml"),
+        "[[stage]]\nstage = \"simulate\"\npreset = \"ynao-1m-m35\"\nframes = 1\nwidth = 64\nheight = 64\nn_stars = 5\n",
+    )
+    .unwrap();
+    let o = astroplate(d, &["simulate", "p.toml", "--out", "o"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::write(d.join("o/notes.txt"), "mine").unwrap();
+    let o = astroplate(d, &["simulate", "p.toml", "--out", "o"]);
+    assert_one_line_failure(&o, &["o: holds the products of an earlier run", "--force"]);
+    let o = astroplate(d, &["simulate", "p.toml", "--out", "o", "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read_to_string(d.join("o/notes.txt")).unwrap(),
+        "mine"
+    );
+
+    let changed = std::fs::read_to_string(d.join("p.toml")).unwrap() + "seed = 9\n";
+    std::fs::write(d.join("p.toml"), changed).unwrap();
+    let o = astroplate(d, &["run", "p.toml", "--out", "o", "--resume"]);
+    assert_one_line_failure(&o, &["pipeline.resolved.toml", "another configuration"]);
+
+    // A centroid table named like a product, in the output folder: never overwritten.
+    std::fs::write(
+        d.join("l.toml"),
+        "[[stage]]\nstage = \"load_centers\"\npath = \"o/centers.csv\"\n[output]\ndir = \"o\"\n",
+    )
+    .unwrap();
+    std::fs::write(d.join("o/centers.csv"), "frame,x,y,flux\n1,10,10,100\n").unwrap();
+    let o = astroplate(d, &["run", "l.toml", "--force"]);
+    assert_one_line_failure(&o, &["o/centers.csv", "the run's product `centers.csv`"]);
+    assert!(d.join("o/centers.csv").is_file());
+}
