@@ -12,7 +12,7 @@ use clap::{Parser, Subcommand};
     version,
     about = "Precise star positions from runs of CCD frames: detection, least-squares centering \
              (gauss, wgauss, moffat, epsf), Gaia cross-match, plate models and the precision premium.",
-    after_help = "Examples:\n  astroplate run pipelines/demo.toml\n  astroplate run my-night.toml --out out/night1 --threads 2\n  astroplate check my-night.toml\n  astroplate simulate pipelines/paper/set1.toml --out sim/\n  astroplate compare out/m35 out/ngc1664 --out out/compare"
+    after_help = "Examples:\n  astroplate run pipelines/demo.toml\n  astroplate run my-night.toml --out out/night1 --threads 2\n  astroplate run my-night.toml --resume      # finish an interrupted run\n  astroplate run my-night.toml --force       # replace an earlier run's products\n  astroplate check my-night.toml\n  astroplate simulate pipelines/paper/set1.toml --out sim/\n  astroplate compare out/m35 out/ngc1664 --out out/compare"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -67,8 +67,27 @@ fn mode(force: bool, resume: bool) -> OutputMode {
     }
 }
 
+/// SIGINT or SIGTERM: the run finishes the frames in progress and stops, keeping them; a second
+/// one stops at once (the finished frames are kept either way).
+fn on_signal() {
+    let asked = std::sync::atomic::AtomicBool::new(false);
+    let installed = ctrlc::set_handler(move || {
+        if asked.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!(
+            "astroplate: interrupted: finishing the frames in progress (again to stop at once)"
+        );
+        astroplate::pipeline::interrupt::request();
+    });
+    if let Err(e) = installed {
+        eprintln!("astroplate: warning: no signal handler ({e}): an interrupt stops at once");
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    on_signal();
     let result = match cli.command {
         Command::Run {
             file,
@@ -87,7 +106,10 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("astroplate: {}", astroplate::pipeline::error::one_line(&e));
-            ExitCode::FAILURE
+            match e {
+                astroplate::pipeline::PipelineError::Interrupted { .. } => ExitCode::from(130),
+                _ => ExitCode::FAILURE,
+            }
         }
     }
 }

@@ -35,6 +35,14 @@ pub enum PipelineError {
         stage: String,
         source: Box<StageError>,
     },
+    #[error(
+        "interrupted: {finished} of {total} frames finished and kept in {out}; `--resume` finishes the run"
+    )]
+    Interrupted {
+        finished: usize,
+        total: usize,
+        out: PathBuf,
+    },
     /// `first` is the first failure's whole chain, already on one line.
     #[error("{failed} of {total} frames failed (first: {first})")]
     FramesFailed {

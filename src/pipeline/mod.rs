@@ -10,6 +10,7 @@ pub mod context;
 pub mod describe;
 pub mod error;
 pub mod frames;
+pub mod interrupt;
 pub mod job;
 pub mod keys;
 pub mod log;

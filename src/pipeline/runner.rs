@@ -8,6 +8,7 @@ use rayon::prelude::*;
 use super::config::{OnFrameError, Stage};
 use super::error::{StageError, one_line};
 use super::frames::{self, FrameInput};
+use super::interrupt;
 use super::job::{self, FrameResult};
 use super::log::{FrameLog, RunLog};
 use super::outdir::{self, OutputMode};
@@ -226,9 +227,14 @@ fn run_frames(
 ) -> Result<Vec<Option<FrameResult>>, PipelineError> {
     let progress = super::progress::Progress::new(inputs.len());
     let reused = std::sync::atomic::AtomicUsize::new(0);
-    let outcomes: Vec<Result<Result<FrameResult, String>, PipelineError>> = inputs
+    // None: not started, a stop having been asked for.
+    type Outcome = Option<Result<FrameResult, String>>;
+    let outcomes: Vec<Result<Outcome, PipelineError>> = inputs
         .par_iter()
         .map(|f| {
+            if interrupt::requested() {
+                return Ok(None);
+            }
             let input = resume::fingerprint(f, source)?;
             let earlier = match resume {
                 true => resume::load(&plan.parts_dir, f, &input)?,
@@ -265,7 +271,7 @@ fn run_frames(
                 &flog,
                 r.as_ref().err().map(String::as_str),
             )?;
-            Ok(r)
+            Ok(Some(r))
         })
         .collect();
     progress.finish();
@@ -277,10 +283,22 @@ fn run_frames(
             inputs.len()
         ))?;
     }
+    let outcomes = outcomes.into_iter().collect::<Result<Vec<Outcome>, _>>()?;
+    if outcomes.iter().any(Option::is_none) {
+        return Err(PipelineError::Interrupted {
+            finished: outcomes.iter().flatten().filter(|r| r.is_ok()).count(),
+            total: inputs.len(),
+            out: plan
+                .parts_dir
+                .parent()
+                .unwrap_or(&plan.parts_dir)
+                .to_path_buf(),
+        });
+    }
     let mut results = Vec::with_capacity(inputs.len());
     let mut failures = Vec::new();
-    for r in outcomes {
-        match r? {
+    for r in outcomes.into_iter().flatten() {
+        match r {
             Ok(res) => results.push(Some(res)),
             Err(text) => {
                 failures.push(text);

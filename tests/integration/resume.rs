@@ -151,3 +151,51 @@ fn the_output_folder_is_never_overwritten_unasked() {
     assert_one_line_failure(&o, &["o/centers.csv", "the run's product `centers.csv`"]);
     assert!(d.join("o/centers.csv").is_file());
 }
+
+/// SIGINT: the frames in progress finish, no new one starts, the run says what it kept and how
+/// to go on (exit status 130), leaves no lock or temporary file, and `--resume` finishes it.
+#[test]
+fn an_interrupted_run_keeps_its_finished_frames_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("night.toml"), NIGHT).unwrap();
+    let out = dir.path().join("o");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_astroplate"))
+        .current_dir(dir.path())
+        .args(["run", "night.toml", "--out", "o", "--threads", "1"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while finished_frames(&out) < 1 {
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "no frame finished"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    let done = finished_frames(&out);
+    assert!((1..6).contains(&done), "{done} frames done");
+    let want = format!(
+        "interrupted: {done} of 6 frames finished and kept in o; `--resume` finishes the run"
+    );
+    assert!(last.ends_with(&want), "{err}");
+    let log = std::fs::read_to_string(out.join("run.log")).unwrap();
+    assert!(log.trim_end().ends_with(&want), "{log}");
+    let litter: Vec<_> = files(&out)
+        .into_iter()
+        .filter(|(rel, _)| rel.contains(".tmp") || rel.ends_with(".lock"))
+        .collect();
+    assert!(litter.is_empty(), "{litter:?}");
+    let o = astroplate(dir.path(), &["run", "night.toml", "--out", "o", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("premium.csv").is_file());
+}
