@@ -1,7 +1,8 @@
 //! ECSV (astropy's Enhanced CSV, format 1.0): `# `-prefixed YAML header, then delimited text.
 //!
 //! Only the parts of the YAML that matter here are read: `delimiter` and the `datatype` list (name,
-//! datatype, unit), in block or flow style. Empty fields are masked values and `nan` is a float null.
+//! datatype, unit), in block or flow style, flow mappings wrapped over lines included; the rest
+//! (`meta`, `schema`, a column's `description`, `subtype`, `format`) is passed over. Empty fields are masked values and `nan` is a float null.
 
 use std::path::Path;
 
@@ -112,18 +113,60 @@ fn key_value(s: &str) -> Option<(&str, &str)> {
     Some((k, v.trim()))
 }
 
+/// The characters of `s` outside YAML quoted scalars, with their byte offsets. A quote opens a
+/// scalar only where one can start (after `{`, `[`, `,`, `:` or at the beginning), so the
+/// apostrophe of a plain `RefCat2's name` opens nothing; `''` inside single quotes is one quote.
+fn unquoted(s: &str) -> Vec<(usize, char)> {
+    let mut out = Vec::new();
+    let mut quote = None::<char>;
+    let mut prev = None::<char>;
+    let mut it = s.char_indices().peekable();
+    while let Some((i, c)) = it.next() {
+        match quote {
+            Some('\'') if c == '\'' => {
+                if it.peek().is_some_and(|&(_, n)| n == '\'') {
+                    it.next();
+                } else {
+                    quote = None;
+                }
+            }
+            Some('"') if c == '\\' => {
+                it.next();
+            }
+            Some(q) if c == q => quote = None,
+            Some(_) => {}
+            None if (c == '\'' || c == '"')
+                && matches!(prev, None | Some('{' | '[' | ',' | ':')) =>
+            {
+                quote = Some(c)
+            }
+            None => out.push((i, c)),
+        }
+        if quote.is_none() && !c.is_whitespace() {
+            prev = Some(c);
+        }
+    }
+    out
+}
+
+/// Bracket depth left open at the end of `s`, outside quotes.
+fn open_depth(s: &str) -> i32 {
+    unquoted(s).iter().fold(0, |d, &(_, c)| match c {
+        '{' | '[' => d + 1,
+        '}' | ']' => d - 1,
+        _ => d,
+    })
+}
+
 /// Splits a flow mapping body on top-level commas, respecting quotes and nested brackets.
 fn split_flow(body: &str) -> Vec<&str> {
     let mut parts = Vec::new();
-    let (mut depth, mut quote, mut start) = (0i32, None::<char>, 0);
-    for (i, c) in body.char_indices() {
-        match (quote, c) {
-            (Some(q), c) if c == q => quote = None,
-            (Some(_), _) => {}
-            (None, '\'' | '"') => quote = Some(c),
-            (None, '{' | '[') => depth += 1,
-            (None, '}' | ']') => depth -= 1,
-            (None, ',') if depth == 0 => {
+    let (mut depth, mut start) = (0i32, 0);
+    for (i, c) in unquoted(body) {
+        match c {
+            '{' | '[' => depth += 1,
+            '}' | ']' => depth -= 1,
+            ',' if depth == 0 => {
                 parts.push(&body[start..i]);
                 start = i + 1;
             }
@@ -143,13 +186,33 @@ fn set_key(col: &mut EcsvColumn, k: &str, v: &str) {
     }
 }
 
+/// The header's lines with each flow collection that YAML's dumper wrapped over several lines
+/// (astropy does so past 120 characters, mostly in long descriptions) joined into its first line;
+/// each with its first line's index.
+fn logical_lines(yaml: &str) -> Vec<(usize, String)> {
+    let mut out: Vec<(usize, String)> = Vec::new();
+    let mut open = 0;
+    for (n, raw) in yaml.lines().enumerate() {
+        match out.last_mut() {
+            Some((_, line)) if open > 0 => {
+                line.push(' ');
+                line.push_str(raw.trim());
+            }
+            _ => out.push((n, raw.to_string())),
+        }
+        open = open_depth(&out.last().expect("just pushed").1);
+    }
+    out
+}
+
 pub(crate) fn parse_header(yaml: &str) -> Result<EcsvHeader, Syntax> {
     let mut delimiter = b' ';
     let mut columns: Vec<EcsvColumn> = Vec::new();
     let mut in_datatype = false;
     // Indentation of the keys of the current block-style entry.
     let mut item_key_indent: Option<usize> = None;
-    for (n, raw) in yaml.lines().enumerate() {
+    for (n, raw) in logical_lines(yaml) {
+        let raw = raw.as_str();
         if raw.trim().is_empty() || raw.trim_start().starts_with('#') {
             continue;
         }

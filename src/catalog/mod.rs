@@ -369,3 +369,5 @@ fn sniff(path: &Path) -> Result<Option<Format>, Error> {
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_ecsv;
