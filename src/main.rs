@@ -72,7 +72,12 @@ fn mode(force: bool, resume: bool) -> OutputMode {
 fn on_signal() {
     let asked = std::sync::atomic::AtomicBool::new(false);
     let installed = ctrlc::set_handler(move || {
-        if asked.swap(true, std::sync::atomic::Ordering::SeqCst) {
+        use astroplate::pipeline::{interrupt, outdir};
+        if asked.swap(true, std::sync::atomic::Ordering::SeqCst) || !interrupt::in_frame_pass() {
+            // No destructor runs on this exit: the lock goes by hand. Finished products are
+            // whole (written under temporary names and renamed).
+            outdir::release_all();
+            eprintln!("astroplate: interrupted");
             std::process::exit(130);
         }
         eprintln!(

@@ -18,9 +18,10 @@ pub enum OutputMode {
     Resume,
 }
 
-/// What a run writes at the top of its output folder (docs/products.md). Only these are removed
-/// by `--force`, so an output folder that also holds the frames keeps them.
-pub const RUN_PRODUCTS: [&str; 11] = [
+/// The files a run writes at the top of its output folder (docs/products.md). Only these, the
+/// product-named files under `frames/` and a `sim/` that holds a `truth.csv` are removed by
+/// `--force`, so an output folder that also holds the frames or a folder of the user's keeps them.
+pub const RUN_FILES: [&str; 8] = [
     "pipeline.resolved.toml",
     "run.log",
     "centers.csv",
@@ -29,15 +30,98 @@ pub const RUN_PRODUCTS: [&str; 11] = [
     "premium.csv",
     "premium.png",
     "premium.svg",
-    "report.html",
-    "frames",
-    "sim",
 ];
+
+/// Whether a file under `frames/` has the name of a per-frame product (docs/products.md): the
+/// tables, the checkpoint, plate headers, check plots, ePSF files, or a temporary of one.
+fn is_frame_product(name: &str) -> bool {
+    matches!(
+        name,
+        "centers.csv" | "astrometry.csv" | "plates.csv" | "frame.done.toml"
+    ) || name.ends_with(".wcs.fits")
+        || name.ends_with("_vectors.png")
+        || name.ends_with("_mag.png")
+        || name.contains("_epsf") && [".fits", ".png", ".log"].iter().any(|e| name.ends_with(e))
+        || name.contains(".tmp") && is_frame_product(&name[..name.find(".tmp").unwrap_or(0)])
+}
+
+/// The product-named files below `dir` (a run's `frames/`), deepest first.
+fn frame_products(dir: &Path) -> Vec<PathBuf> {
+    let mut found = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return found;
+    };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.is_dir() && !p.is_symlink() {
+            found.extend(frame_products(&p));
+        } else if e.file_name().to_str().is_some_and(is_frame_product) {
+            found.push(p);
+        }
+    }
+    found
+}
+
+/// Removes a frame's products from its folder `dir` before it is reduced again, so that none of
+/// an earlier attempt's is left beside the new ones.
+pub fn clear_frame(dir: &Path) -> Result<(), PipelineError> {
+    for p in frame_products(dir) {
+        std::fs::remove_file(&p).map_err(|e| io_err(&p, e))?;
+    }
+    Ok(())
+}
+
+/// The earlier run's products in `out`: top-level files, per-frame files, a simulated night.
+fn products_in(out: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = RUN_FILES
+        .iter()
+        .map(|n| out.join(n))
+        .filter(|p| p.is_file())
+        .collect();
+    // Per-frame products live in frames/<frame>/, never directly in frames/.
+    let frames = out.join("frames");
+    if let Ok(entries) = std::fs::read_dir(&frames) {
+        for e in entries.flatten().filter(|e| e.path().is_dir()) {
+            v.extend(frame_products(&e.path()));
+        }
+    }
+    if out.join("sim/truth.csv").is_file() {
+        v.push(out.join("sim"));
+    }
+    v
+}
+
+/// Removes `paths` (files, or the `sim/` folder), then the folders under `frames/` left empty.
+fn remove_products(out: &Path, paths: &[PathBuf]) -> Result<(), PipelineError> {
+    for p in paths {
+        let r = if p.is_dir() {
+            std::fs::remove_dir_all(p)
+        } else {
+            std::fs::remove_file(p)
+        };
+        r.map_err(|e| io_err(p, e))?;
+    }
+    fn prune(dir: &Path) {
+        if let Ok(entries) = std::fs::read_dir(dir) {
+            for e in entries
+                .flatten()
+                .filter(|e| e.path().is_dir() && !e.path().is_symlink())
+            {
+                prune(&e.path());
+            }
+        }
+        // Fails, as meant, where anything else is left.
+        let _ = std::fs::remove_dir(dir);
+    }
+    prune(&out.join("frames"));
+    Ok(())
+}
 
 /// The lock file's name: it holds the process id of the run writing into the folder.
 pub const LOCK: &str = ".astroplate.lock";
 
-/// The folder's lock, removed when dropped (at the end of the run, whatever its outcome).
+/// The folder's lock, removed when dropped (at the end of the run, whatever its outcome) if it is
+/// still this run's.
 #[derive(Debug)]
 pub struct Lock {
     path: PathBuf,
@@ -45,9 +129,32 @@ pub struct Lock {
     pub stale_pid: Option<u32>,
 }
 
+/// The locks this process holds, for a stop that skips destructors (a second SIGINT).
+static HELD: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn held() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    HELD.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Removes the lock at `path` if it holds this process's id.
+fn release(path: &Path) {
+    let me = std::process::id().to_string();
+    if std::fs::read_to_string(path).is_ok_and(|t| t.trim() == me) {
+        let _ = std::fs::remove_file(path);
+    }
+}
+
+/// Removes every lock this process holds: for an exit that runs no destructor.
+pub fn release_all() {
+    for p in held().iter() {
+        release(p);
+    }
+}
+
 impl Drop for Lock {
     fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
+        release(&self.path);
+        held().retain(|p| p != &self.path);
     }
 }
 
@@ -81,10 +188,13 @@ pub fn prepare(
         let Ok(p) = input.canonicalize() else {
             continue;
         };
-        if let Some(product) = RUN_PRODUCTS
+        let product = RUN_FILES
             .iter()
-            .find(|name| p == canon.join(name) || p.starts_with(canon.join(name)))
-        {
+            .find(|name| p == canon.join(name))
+            .copied()
+            .or_else(|| p.starts_with(canon.join("frames")).then_some("frames/"))
+            .or_else(|| p.starts_with(canon.join("sim")).then_some("sim/"));
+        if let Some(product) = product {
             return Err(invalid(
                 input,
                 format!(
@@ -94,32 +204,36 @@ pub fn prepare(
             ));
         }
     }
-    let present: Vec<&str> = RUN_PRODUCTS
-        .iter()
-        .copied()
-        .filter(|name| out.join(name).exists())
-        .collect();
+    let present = products_in(out);
     if present.is_empty() {
         return Ok(lock);
     }
+    let names = || {
+        let mut v: Vec<String> = present
+            .iter()
+            .map(|p| {
+                let rel = p.strip_prefix(out).unwrap_or(p);
+                match rel.components().next() {
+                    Some(c) if rel.components().count() > 1 => {
+                        format!("{}/", c.as_os_str().to_string_lossy())
+                    }
+                    _ => rel.to_string_lossy().into_owned(),
+                }
+            })
+            .collect();
+        v.dedup();
+        v.join(", ")
+    };
     match mode {
         OutputMode::Fresh => Err(invalid(
             out,
             format!(
                 "holds the products of an earlier run ({}): --force replaces them, --resume finishes that run",
-                present.join(", ")
+                names()
             ),
         )),
         OutputMode::Force => {
-            for name in present {
-                let p = out.join(name);
-                let r = if p.is_dir() {
-                    std::fs::remove_dir_all(&p)
-                } else {
-                    std::fs::remove_file(&p)
-                };
-                r.map_err(|e| io_err(&p, e))?;
-            }
+            remove_products(out, &present)?;
             Ok(lock)
         }
         OutputMode::Resume => {
@@ -141,58 +255,88 @@ pub fn prepare(
     }
 }
 
-/// Creates the lock file, or takes over one whose run is no longer alive.
+/// Creates the lock file, or takes over one whose run is no longer alive. The file appears
+/// whole (a hard link to a file already holding the process id), so no run ever reads a lock
+/// half-written; where the file system has no hard links, it is created in place.
 fn take_lock(out: &Path) -> Result<Lock, PipelineError> {
     let path = out.join(LOCK);
     let me = std::process::id();
+    let mine = out.join(format!("{LOCK}.{me}"));
+    std::fs::write(&mine, format!("{me}\n")).map_err(|e| io_err(&mine, e))?;
+    let taken = lock_loop(out, &path, &mine, me);
+    let _ = std::fs::remove_file(&mine);
+    let stale_pid = taken?;
+    held().push(path.clone());
+    Ok(Lock { path, stale_pid })
+}
+
+fn lock_loop(out: &Path, path: &Path, mine: &Path, me: u32) -> Result<Option<u32>, PipelineError> {
+    use std::io::ErrorKind::{AlreadyExists, NotFound};
     let mut stale_pid = None;
-    for _ in 0..2 {
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&path)
-        {
-            Ok(mut f) => {
-                use std::io::Write;
-                writeln!(f, "{me}").map_err(|e| io_err(&path, e))?;
-                return Ok(Lock { path, stale_pid });
+    for _ in 0..20 {
+        let linked = std::fs::hard_link(mine, path).or_else(|e| match e.kind() {
+            AlreadyExists => Err(e),
+            _ => std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(path)
+                .and_then(|mut f| {
+                    use std::io::Write;
+                    writeln!(f, "{me}")
+                }),
+        });
+        match linked {
+            Ok(()) => return Ok(stale_pid),
+            Err(e) if e.kind() != AlreadyExists => return Err(io_err(path, e)),
+            Err(_) => {}
+        }
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == NotFound => continue,
+            Err(e) => return Err(io_err(path, e)),
+        };
+        match text.trim().parse::<u32>().ok() {
+            Some(pid) if alive(pid) != Some(false) => {
+                return Err(invalid(
+                    out,
+                    format!(
+                        "another run (process {pid}) is writing into this folder; if none is, remove {}",
+                        path.display()
+                    ),
+                ));
             }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                let text = std::fs::read_to_string(&path).unwrap_or_default();
-                let pid = text.trim().parse::<u32>().ok();
-                match pid {
-                    Some(pid) if pid != me && alive(pid) != Some(false) => {
-                        return Err(invalid(
-                            out,
-                            format!(
-                                "another run (process {pid}) is writing into this folder; if none is, remove {}",
-                                path.display()
-                            ),
-                        ));
+            // Being written by a run on a file system without hard links.
+            None if text.is_empty() => std::thread::sleep(std::time::Duration::from_millis(20)),
+            None => {
+                return Err(invalid(
+                    path,
+                    "is not an astroplate lock file (no process id): remove it if no run is writing here"
+                        .into(),
+                ));
+            }
+            Some(pid) => {
+                // Its run died (kill -9, power cut). Moved aside first, so that of two runs
+                // taking it over one does and the other finds the winner's lock.
+                let aside = out.join(format!("{LOCK}.stale.{me}"));
+                match std::fs::rename(path, &aside) {
+                    Ok(()) => {
+                        if std::fs::read_to_string(&aside).unwrap_or_default() == text {
+                            stale_pid = Some(pid);
+                        } else {
+                            // Another run's fresh lock was moved: put it back.
+                            let _ = std::fs::hard_link(&aside, path);
+                        }
+                        let _ = std::fs::remove_file(&aside);
                     }
-                    None if !text.is_empty() => {
-                        return Err(invalid(
-                            &path,
-                            "is not an astroplate lock file (no process id): remove it if no run is writing here"
-                                .into(),
-                        ));
-                    }
-                    _ => {
-                        // Its run died (kill -9, power cut): the lock is ours.
-                        stale_pid = pid;
-                        std::fs::remove_file(&path).map_err(|e| io_err(&path, e))?;
-                    }
+                    Err(e) if e.kind() == NotFound => {}
+                    Err(e) => return Err(io_err(path, e)),
                 }
             }
-            Err(e) => return Err(io_err(&path, e)),
         }
     }
     Err(invalid(
-        out,
-        format!(
-            "{}: the lock file came back while being taken over",
-            path.display()
-        ),
+        path,
+        "could not be taken: other runs keep taking it".into(),
     ))
 }
 
@@ -211,7 +355,11 @@ mod tests {
         std::fs::write(out.join("pipeline.resolved.toml"), "a = 1\n").unwrap();
         std::fs::write(out.join("centers.csv"), "x\n").unwrap();
         std::fs::create_dir_all(out.join("frames/f.fits")).unwrap();
+        std::fs::write(out.join("frames/f.fits/gauss.wcs.fits"), "").unwrap();
         std::fs::write(out.join("frame.fits"), "not a product").unwrap();
+        // A folder of the user's named like the products' is not one of them.
+        std::fs::create_dir_all(out.join("frames/raw")).unwrap();
+        std::fs::write(out.join("frames/raw/n1_001.fits"), "a raw frame").unwrap();
     }
 
     #[test]
@@ -227,9 +375,9 @@ mod tests {
         drop(prepare(&out, OutputMode::Resume, "a = 1\n", &[]).unwrap());
         assert!(out.join("centers.csv").exists());
         drop(prepare(&out, OutputMode::Force, "a = 2\n", &[]).unwrap());
-        assert!(!out.join("centers.csv").exists() && !out.join("frames").exists());
-        // Not a product: the frame kept beside them stays.
-        assert!(out.join("frame.fits").exists());
+        assert!(!out.join("centers.csv").exists() && !out.join("frames/f.fits").exists());
+        // Not products: the frame kept beside them and the user's frames/raw/ stay.
+        assert!(out.join("frame.fits").exists() && out.join("frames/raw/n1_001.fits").exists());
         assert!(!out.join(LOCK).exists());
     }
 
@@ -251,11 +399,16 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path();
         let held = prepare(out, OutputMode::Fresh, "", &[]).unwrap();
-        // This process holds it; a second run (another pid in the file) is refused.
+        // A second run from this very process is refused as any other.
+        let e = prepare(out, OutputMode::Fresh, "", &[]).unwrap_err();
+        assert!(e.to_string().contains("another run"), "{e}");
+        // Another live process's lock (pid 1 lives wherever /proc is) is refused and kept.
+        drop(held);
         std::fs::write(out.join(LOCK), "1\n").unwrap();
         let e = prepare(out, OutputMode::Fresh, "", &[]).unwrap_err();
         assert!(e.to_string().contains("process 1"), "{e}");
-        drop(held);
+        assert_eq!(std::fs::read_to_string(out.join(LOCK)).unwrap(), "1\n");
+        std::fs::remove_file(out.join(LOCK)).unwrap();
         // A process id that no process has (above Linux's pid_max).
         std::fs::write(out.join(LOCK), "4294967295\n").unwrap();
         let lock = prepare(out, OutputMode::Fresh, "", &[]).unwrap();

@@ -19,35 +19,35 @@ const CHECKPOINT: &str = "frame.done.toml";
 
 #[derive(Debug, Serialize, Deserialize, PartialEq)]
 struct Checkpoint {
-    /// SHA-256 of the frame file (or, for loaded centres, of the centroid tables) and the name.
+    /// SHA-256 of the frame file (none for loaded centres), the run's other inputs and the name.
     input: String,
+    /// Rows of the frame's centers.csv, astrometry.csv and plates.csv, checked on reading.
+    rows: [usize; 3],
     epoch_jyear: Option<f64>,
     failed_alone: Vec<String>,
     lines: Vec<String>,
     warnings: Vec<String>,
 }
 
-/// What a frame's products are made from: its file's content, else `source` (the centroid
-/// tables' fingerprint), with the frame's name.
-pub fn fingerprint(frame: &FrameInput, source: &str) -> Result<String, PipelineError> {
+/// What a frame's products are made from: its file's content (none for loaded centres), the
+/// run's `key` and the frame's name. None where the file cannot be read: the frame then fails
+/// as it would have, and no checkpoint is written.
+pub fn fingerprint(frame: &FrameInput, key: &str) -> Option<String> {
     let mut h = Sha256::new();
-    if frame.path.as_os_str().is_empty() {
-        h.update(source.as_bytes());
-    } else {
-        let bytes = std::fs::read(&frame.path).map_err(|source| PipelineError::Read {
-            path: frame.path.clone(),
-            source,
-        })?;
-        h.update(&bytes);
+    if !frame.path.as_os_str().is_empty() {
+        h.update(&std::fs::read(&frame.path).ok()?);
     }
+    h.update(key.as_bytes());
     h.update(frame.name.as_bytes());
-    Ok(hex(&h.finalize()))
+    Some(hex(&h.finalize()))
 }
 
-/// The centroid tables' content, for the fingerprints of the frames loaded from them.
-pub fn tables_fingerprint(paths: &[std::path::PathBuf]) -> Result<String, PipelineError> {
+/// What every frame's products depend on besides its own file and the resolved pipeline: the
+/// program's version and the content of the catalogue and centroid tables.
+pub fn run_key(files: &[std::path::PathBuf]) -> Result<String, PipelineError> {
     let mut h = Sha256::new();
-    for p in paths {
+    h.update(env!("CARGO_PKG_VERSION").as_bytes());
+    for p in files {
         let bytes = std::fs::read(p).map_err(|source| PipelineError::Read {
             path: p.clone(),
             source,
@@ -69,14 +69,29 @@ pub fn save(
     result: &FrameResult,
     log: &FrameLog,
 ) -> Result<(), PipelineError> {
+    let dir = parts_dir.join(&frame.name);
+    // The tables reach the disk before the checkpoint that vouches for them.
+    for name in ["centers.csv", "astrometry.csv", "plates.csv"] {
+        if let Ok(f) = std::fs::File::open(dir.join(name)) {
+            f.sync_all().map_err(|source| PipelineError::Write {
+                path: dir.join(name),
+                source,
+            })?;
+        }
+    }
     let c = Checkpoint {
         input,
+        rows: [
+            result.centers.len(),
+            result.astrometry.len(),
+            result.plates.len(),
+        ],
         epoch_jyear: result.epoch_jyear,
         failed_alone: result.failed_alone.clone(),
         lines: log.lines.clone(),
         warnings: log.warnings.clone(),
     };
-    let path = parts_dir.join(&frame.name).join(CHECKPOINT);
+    let path = dir.join(CHECKPOINT);
     let text = toml::to_string(&c).map_err(|e| PipelineError::Invalid {
         path: path.clone(),
         message: e.to_string(),
@@ -84,40 +99,34 @@ pub fn save(
     products::write_atomic(&path, text.as_bytes())
 }
 
-/// The finished frame's rows and log, when its checkpoint is there and made from `input`.
-pub fn load(
-    parts_dir: &Path,
-    frame: &FrameInput,
-    input: &str,
-) -> Result<Option<(FrameResult, FrameLog)>, PipelineError> {
+/// The finished frame's rows and log, when its checkpoint is there, made from `input`, and its
+/// tables hold the rows it counts; None otherwise (the frame is then reduced again).
+pub fn load(parts_dir: &Path, frame: &FrameInput, input: &str) -> Option<(FrameResult, FrameLog)> {
     use super::rows::{AstrometryRow, CenterRow, PlateRow};
     let dir = parts_dir.join(&frame.name);
-    let Ok(text) = std::fs::read_to_string(dir.join(CHECKPOINT)) else {
-        return Ok(None);
-    };
-    let Ok(c) = toml::from_str::<Checkpoint>(&text) else {
-        return Ok(None);
-    };
+    let text = std::fs::read_to_string(dir.join(CHECKPOINT)).ok()?;
+    let c = toml::from_str::<Checkpoint>(&text).ok()?;
     if c.input != input {
-        return Ok(None);
+        return None;
     }
-    let table = |name: &str| dir.join(name);
-    let read_if = |name: &str| table(name).is_file();
-    let mut result = FrameResult {
+    fn table<T: serde::de::DeserializeOwned>(dir: &Path, name: &str, n: usize) -> Option<Vec<T>> {
+        let path = dir.join(name);
+        let rows = match path.is_file() {
+            true => products::read_csv::<T>(&path).ok()?,
+            false => Vec::new(),
+        };
+        (rows.len() == n).then_some(rows)
+    }
+    let result = FrameResult {
+        centers: table::<CenterRow>(&dir, "centers.csv", c.rows[0])?,
+        astrometry: table::<AstrometryRow>(&dir, "astrometry.csv", c.rows[1])?,
+        plates: table::<PlateRow>(&dir, "plates.csv", c.rows[2])?,
         epoch_jyear: c.epoch_jyear,
         failed_alone: c.failed_alone,
-        ..Default::default()
     };
-    if read_if("centers.csv") {
-        result.centers = products::read_csv::<CenterRow>(&table("centers.csv"))?;
-    }
-    if read_if("plates.csv") {
-        result.plates = products::read_csv::<PlateRow>(&table("plates.csv"))?;
-        result.astrometry = products::read_csv::<AstrometryRow>(&table("astrometry.csv"))?;
-    }
     let log = FrameLog {
         lines: c.lines,
         warnings: c.warnings,
     };
-    Ok(Some((result, log)))
+    Some((result, log))
 }

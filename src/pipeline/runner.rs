@@ -62,8 +62,14 @@ pub fn run(
         .build()
         .map_err(|source| stage_err("run", StageError::Threads { threads, source }))?;
     let result = pool.install(|| execute(file, out, frames, mode, &log));
-    if let Err(e) = &result {
-        let _ = log.line(format!("failed: {}", one_line(e)));
+    match &result {
+        Err(e @ PipelineError::Interrupted { .. }) => {
+            let _ = log.line(one_line(e));
+        }
+        Err(e) => {
+            let _ = log.line(format!("failed: {}", one_line(e)));
+        }
+        Ok(()) => {}
     }
     result
 }
@@ -176,19 +182,18 @@ fn execute(
     if plan.detect.is_none() && loaded.is_none() {
         return Ok(());
     }
-    let source = match find("load_centers") {
-        Some(Stage::LoadCenters(p)) => {
-            let mut tables = vec![file.resolve(&p.path)];
-            tables.extend(p.frames_path.iter().map(|f| file.resolve(f)));
-            resume::tables_fingerprint(&tables)?
-        }
-        _ => String::new(),
-    };
+    // Besides its own file, what a frame's products are made from (for --resume).
+    let mut tables: Vec<PathBuf> = catalog_path.iter().cloned().collect();
+    if let Some(Stage::LoadCenters(p)) = find("load_centers") {
+        tables.push(file.resolve(&p.path));
+        tables.extend(p.frames_path.iter().map(|f| file.resolve(f)));
+    }
+    let key = resume::run_key(&tables)?;
     let results = run_frames(
         &plan,
         &inputs,
         loaded.as_ref(),
-        (mode == OutputMode::Resume, &source),
+        (mode == OutputMode::Resume, &key),
         file.run.on_frame_error,
         log,
     )?;
@@ -221,10 +226,11 @@ fn run_frames(
     plan: &Plan,
     inputs: &[FrameInput],
     loaded: Option<&crate::load_centers::LoadedCenters>,
-    (resume, source): (bool, &str),
+    (resume, key): (bool, &str),
     policy: OnFrameError,
     log: &RunLog,
 ) -> Result<Vec<Option<FrameResult>>, PipelineError> {
+    let _pass = interrupt::FramePass::start();
     let progress = super::progress::Progress::new(inputs.len());
     let reused = std::sync::atomic::AtomicUsize::new(0);
     // None: not started, a stop having been asked for.
@@ -235,10 +241,10 @@ fn run_frames(
             if interrupt::requested() {
                 return Ok(None);
             }
-            let input = resume::fingerprint(f, source)?;
-            let earlier = match resume {
-                true => resume::load(&plan.parts_dir, f, &input)?,
-                false => None,
+            let input = resume::fingerprint(f, key);
+            let earlier = match (resume, &input) {
+                (true, Some(input)) => resume::load(&plan.parts_dir, f, input),
+                _ => None,
             };
             let (r, flog) = match earlier {
                 Some((r, flog)) => {
@@ -246,6 +252,9 @@ fn run_frames(
                     (Ok(r), flog)
                 }
                 None => {
+                    if resume {
+                        outdir::clear_frame(&plan.parts_dir.join(&f.name))?;
+                    }
                     let mut flog = FrameLog::default();
                     let r = match loaded {
                         Some(l) => job::process_loaded(
@@ -257,7 +266,7 @@ fn run_frames(
                         ),
                         None => job::process(plan, f, &mut flog),
                     };
-                    if let Ok(r) = &r {
+                    if let (Ok(r), Some(input)) = (&r, input) {
                         resume::save(&plan.parts_dir, f, input, r, &flog)?;
                     }
                     (r, flog)
@@ -320,7 +329,12 @@ fn write_products(out: &Path, results: &[Option<FrameResult>]) -> Result<(), Pip
     let ok = || results.iter().flatten();
     let centers: Vec<_> = ok().flat_map(|r| r.centers.iter()).collect();
     products::write_csv(&out.join("centers.csv"), CENTER_COLUMNS, &centers)?;
-    if ok().any(|r| !r.plates.is_empty()) {
+    if !ok().any(|r| !r.plates.is_empty()) {
+        // None of an earlier attempt's (a resumed run whose frames changed) is left.
+        for name in ["astrometry.csv", "plates.csv"] {
+            let _ = std::fs::remove_file(out.join(name));
+        }
+    } else {
         let astrometry: Vec<_> = ok().flat_map(|r| r.astrometry.iter()).collect();
         let plates: Vec<_> = ok().flat_map(|r| r.plates.iter()).collect();
         products::write_csv(&out.join("astrometry.csv"), ASTROMETRY_COLUMNS, &astrometry)?;
