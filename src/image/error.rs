@@ -21,8 +21,15 @@ pub enum Error {
     #[error("{}: not a FITS file ({detail})", path.display())]
     NotFits { path: PathBuf, detail: String },
 
-    #[error("{}: no 2-D image HDU in the file", path.display())]
-    NoImageHdu { path: PathBuf },
+    /// `masks`: the image HDUs left out as pixel masks, each as `#k 'EXTNAME'`.
+    #[error(
+        "{}: no 2-D image HDU in the file{}",
+        path.display(),
+        if masks.is_empty() { String::new() } else {
+            format!(" but pixel masks ({}; [input] hdu reads one all the same)", masks.join(", "))
+        }
+    )]
+    NoImageHdu { path: PathBuf, masks: Vec<String> },
 
     #[error("{}: HDU {hdu} not found", path.display())]
     HduNotFound { path: PathBuf, hdu: String },
@@ -52,11 +59,9 @@ pub enum Error {
         reason: String,
     },
 
-    #[error("{}: WCS: {reason}", path.display())]
-    BadWcs { path: PathBuf, reason: String },
-
     /// A date, time, angle, WCS or card that cannot be used, found before the file and keyword it
-    /// came from are known: the header reader turns it into `BadKeyword` or `BadWcs`.
+    /// came from are known: the header reader turns it into `BadKeyword` (or, for the WCS, a warning:
+    /// `FrameMeta::wcs_unused`).
     #[error("{reason}")]
     Value { reason: String },
 

@@ -414,7 +414,12 @@ fn stored_values(
     Ok(out)
 }
 
-/// Reads the first 2-D image HDU (`hdu = None`) or the chosen one, with its header.
+/// EXTNAMEs of image HDUs that hold pixel masks or quality bits, left out when looking for the
+/// frame (TESS and Kepler target-pixel files: APERTURE; HST/JWST-style DQ; bad-pixel masks).
+const MASK_EXTNAMES: [&str; 6] = ["APERTURE", "MASK", "BPM", "DQ", "BADPIX", "QUALITY"];
+
+/// Reads the first 2-D image HDU that is not a pixel mask (`hdu = None`) or the chosen one,
+/// with its header.
 ///
 /// An HDU counts as a 2-D image when it is an image (plain or tile-compressed) with NAXIS >= 2,
 /// NAXIS1, NAXIS2 > 0 and any further axes of length 1.
@@ -424,15 +429,31 @@ pub fn read_image(path: &Path, hdu: Option<HduSelector>) -> Result<(Image, Heade
     let hdunum = match &hdu {
         None => {
             let mut found = None;
+            let mut masks = Vec::new();
             for k in 1..=nhdu {
                 f.move_to(k)?;
-                if f.image_shape()?.is_ok() {
-                    found = Some(k);
-                    break;
+                if f.image_shape()?.is_err() {
+                    continue;
+                }
+                // A target-pixel file's APERTURE (or a DQ/BPM extension) is an image of bits,
+                // not of the sky: never the frame unless asked for by name or number.
+                let name = f
+                    .header(k)?
+                    .get_str("EXTNAME")
+                    .map(|n| n.trim().to_ascii_uppercase());
+                match name {
+                    Some(n) if MASK_EXTNAMES.contains(&n.as_str()) => {
+                        masks.push(format!("#{} '{n}'", k - 1))
+                    }
+                    _ => {
+                        found = Some(k);
+                        break;
+                    }
                 }
             }
             found.ok_or_else(|| Error::NoImageHdu {
                 path: path.to_path_buf(),
+                masks,
             })?
         }
         Some(HduSelector::Index(i)) => {

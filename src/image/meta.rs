@@ -42,6 +42,8 @@ pub struct FrameMeta {
     /// From the WCS (sqrt |det CD| at the reference point) unless overridden.
     pub scale_arcsec_per_px: Option<f64>,
     pub wcs: Option<Wcs>,
+    /// Why the header's celestial WCS is not used, where it has one this program cannot use.
+    pub wcs_unused: Option<String>,
 }
 
 /// Values that replace (or supply) header metadata: the pipeline's `[instrument]` section.
@@ -128,10 +130,12 @@ impl FrameMeta {
         });
         let mid_tt = mid_utc.and_then(time::utc_to_tt);
         let epoch_tt_jyear = mid_tt.map(|t| time::julian_epoch(time::julian_date(t)));
-        let wcs = Wcs::from_header(h).map_err(|reason| Error::BadWcs {
-            path: path.to_path_buf(),
-            reason: reason.to_string(),
-        })?;
+        // A celestial WCS this program cannot use (Galactic, an unknown projection) leaves the
+        // frame without one, said in `wcs_unused`: it is reduced in pixels, not refused.
+        let (wcs, wcs_unused) = match Wcs::from_header(h) {
+            Ok(w) => (w, None),
+            Err(reason) => (None, Some(reason.to_string())),
+        };
         let centre = wcs
             .as_ref()
             .map(|w| w.pixel_to_world((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0));
@@ -185,6 +189,7 @@ impl FrameMeta {
                 .scale_arcsec_per_px
                 .or_else(|| wcs.as_ref().map(Wcs::scale_arcsec_per_px)),
             wcs,
+            wcs_unused,
         })
     }
 }

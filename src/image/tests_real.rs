@@ -287,3 +287,21 @@ fn a_real_header_survives_a_write() {
         .meta;
     assert_eq!(FrameMeta { path: src, ..m2 }, m1);
 }
+
+/// A TESS target-pixel file has no frame image: its only image HDU is the APERTURE bitmask,
+/// which is never taken for the frame unless asked for (issue 15).
+#[test]
+fn a_target_pixel_files_aperture_mask_is_not_the_frame() {
+    let tpf = real("tess_k2_tpf_lightkurve/tess25155310-s01-first-cadences.fits.gz");
+    let e = read_image(&tpf, None).unwrap_err().to_string();
+    assert!(
+        e.contains("no 2-D image HDU in the file but pixel masks (#2 'APERTURE'"),
+        "{e}"
+    );
+    let (img, _) = read_image(&tpf, Some(HduSelector::Name("APERTURE".into()))).unwrap();
+    assert_eq!((img.width, img.height), (11, 11));
+    // The K2 stamp's image HDU (EXTNAME IMAGE) is a frame.
+    let k2 = real("tess_k2_tpf_lightkurve/ktwo201907706-c01-first-cadence.fits.gz");
+    let (img, _) = read_image(&k2, None).unwrap();
+    assert_eq!((img.width, img.height), (15, 14));
+}

@@ -20,6 +20,8 @@ pub struct FrameContext {
     pub gain_e_per_adu: Option<f64>,
     pub read_noise_e: Option<f64>,
     pub wcs: Option<Wcs>,
+    /// Why the header's WCS is not used (`FrameMeta::wcs_unused`).
+    pub wcs_unused: Option<String>,
 }
 
 impl FrameContext {
@@ -78,6 +80,7 @@ impl FrameContext {
             gain_e_per_adu: meta.gain_e_per_adu,
             read_noise_e: meta.read_noise_e,
             wcs: meta.wcs,
+            wcs_unused: meta.wcs_unused,
         })
     }
 

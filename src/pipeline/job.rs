@@ -80,6 +80,12 @@ pub fn process(
             ctx.epoch_jyear.unwrap_or(f64::NAN)
         ),
     );
+    if let Some(why) = &ctx.wcs_unused {
+        log.warn(
+            "read",
+            format!("header WCS not used ({why}): the frame is reduced in pixels, RA/Dec only through a plate"),
+        );
+    }
     let mut result = FrameResult {
         epoch_jyear: ctx.epoch_jyear,
         ..Default::default()

@@ -160,3 +160,29 @@ order = 1
     assert_eq!(seps.len(), 4, "{seps:?}");
     assert!(seps.iter().all(|&s| s < 0.1), "{seps:?}");
 }
+
+/// Issue 15, quietly wrong: a frame whose header WCS is Galactic (GLON-CAR, Spitzer GLIMPSE)
+/// is reduced in pixels with one warning, not refused; RA/Dec are then "none" without a plate.
+#[test]
+fn a_galactic_wcs_frame_is_reduced_in_pixels_with_a_warning() {
+    let frame = root().join(
+        "../shared/data/real/spitzer_irac_glimpse_photutils_datasets/spitzer_example_image.fits",
+    );
+    assert!(frame.is_file(), "{} missing", frame.display());
+    let (dir, o) = run_pipeline(&format!(
+        "[input]\nframes = [\"{}\"]\n[[stage]]\nstage = \"detect\"\n[[stage]]\nstage = \"center\"\nmethods = [\"gauss\"]\n",
+        frame.display()
+    ));
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let warned: Vec<&str> = err
+        .lines()
+        .filter(|l| l.contains("header WCS not used"))
+        .collect();
+    assert_eq!(warned.len(), 1, "{err}");
+    assert!(warned[0].contains("GLON-CAR/GLAT-CAR"), "{err}");
+    let rows = read_csv(&dir.path().join("out/centers.csv"));
+    // 7106 gauss centres on 2026-12-19.
+    assert!(rows.len() > 5000, "{} centres", rows.len());
+    assert!(rows.iter().all(|r| r["radec_source"] == "none"));
+}
