@@ -149,6 +149,9 @@ pub struct LoadedCenters {
     pub height_px: f64,
 }
 
+/// The largest pixel coordinate a centroid table may hold (px): no detector is 10^5 px wide.
+const MAX_COORDINATE_PX: f64 = 1e5;
+
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     #[error("load_centers: key `path` is required (the centroid CSV)")]
@@ -244,8 +247,23 @@ pub fn run(params: &Params, base_dir: &Path) -> Result<LoadedCenters, Error> {
                 })
         };
         let name = field(i_frame).to_string();
-        let x = num(i_x, &c.x)? - params.pixel_origin;
-        let y = num(i_y, &c.y)? - params.pixel_origin;
+        // A coordinate beyond any detector is a broken row, which would otherwise make the
+        // inferred frame that large and every frame miss the catalogue ("no overlap").
+        let coordinate = |i: usize, name: &str| -> Result<f64, Error> {
+            let v = num(i, name)?;
+            if v.abs() > MAX_COORDINATE_PX {
+                return Err(Error::BadValue {
+                    path: path.clone(),
+                    line,
+                    column: name.to_string(),
+                    value: field(i).to_string(),
+                    what: "a pixel coordinate within +-100000 px (no detector is larger)",
+                });
+            }
+            Ok(v - params.pixel_origin)
+        };
+        let x = coordinate(i_x, &c.x)?;
+        let y = coordinate(i_y, &c.y)?;
         let flux = num(i_flux, &c.flux)?;
         let mag = match (i_mag, &c.mag) {
             (Some(i), Some(n)) if !field(i).is_empty() => Some(num(i, n)?),

@@ -70,3 +70,33 @@ fn errors_name_file_column_and_line() {
     assert!(matches!(e, Error::NoPath));
     assert!(toml::from_str::<Params>("path = \"x\"\ncolumn = {}").is_err());
 }
+
+/// Issue 15: one broken row (x = 1e12) made the inferred detector 1e12 px wide and every frame
+/// fail the match with "no overlap"; it is now an error naming the row.
+#[test]
+fn a_coordinate_beyond_any_detector_is_refused_naming_its_line() {
+    let dir = tempfile::tempdir().expect("tmp");
+    write(
+        dir.path(),
+        "c.csv",
+        "frame,x,y,flux\na,10,10,3\na,1e12,30,3\n",
+    );
+    let p = Params {
+        path: "c.csv".into(),
+        ..Params::default()
+    };
+    let e = run(&p, dir.path()).unwrap_err().to_string();
+    assert!(
+        e.contains("c.csv line 3")
+            && e.contains("`x`")
+            && e.contains("1e12")
+            && e.contains("100000 px"),
+        "{e}"
+    );
+    write(
+        dir.path(),
+        "c.csv",
+        "frame,x,y,flux\na,10,10,3\na,99999,30,3\n",
+    );
+    assert_eq!(run(&p, dir.path()).unwrap().width_px, 99999.0);
+}
