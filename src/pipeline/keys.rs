@@ -37,6 +37,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("simulate", "dec_deg", "deg", "field centre Dec"),
     ("simulate", "dither_arcsec", "arcsec", "per-frame pointing offsets (rms)"),
     ("simulate", "pointing_error_arcsec", "arcsec", "error of the RA/DEC written in the header"),
+    ("simulate", "header_wcs", "", "night: write the TAN WCS an observatory would (nominal scale, rotation and parity, centred on the header pointing with its error, no distortion); false: RA/DEC only"),
     ("simulate", "date", "UTC", "start of the night (ISO 8601)"),
     ("simulate", "exptime_s", "s", "exposure time"),
     ("simulate", "cadence_s", "s", "time between frame starts"),

@@ -48,6 +48,7 @@ pub struct Params {
     pub dec_deg: Option<f64>,
     pub dither_arcsec: Option<f64>,
     pub pointing_error_arcsec: Option<f64>,
+    pub header_wcs: Option<bool>,
     pub date: Option<String>,
     pub exptime_s: Option<f64>,
     pub cadence_s: Option<f64>,
@@ -141,6 +142,7 @@ pub fn night_preset(name: &str) -> Option<NightConfig> {
             dec_deg: 24.333,
             dither_arcsec: 3.0,
             pointing_error_arcsec: 20.0,
+            header_wcs: true,
             date: "2011-02-24T12:30:00".into(),
             exptime_s: 60.0,
             cadence_s: 90.0,
@@ -193,6 +195,7 @@ pub fn night_preset(name: &str) -> Option<NightConfig> {
             dec_deg: 43.68,
             dither_arcsec: 3.0,
             pointing_error_arcsec: 20.0,
+            header_wcs: true,
             date: "2011-01-03T12:00:00".into(),
             exptime_s: 40.0,
             cadence_s: 70.0,
@@ -293,7 +296,7 @@ impl Params {
         set!(self => c;
             seed, width, height, quantise, frames, object, telescop, observatory,
             scale_arcsec_per_px, rotation_deg, parity, distortion_px, ra_deg, dec_deg,
-            dither_arcsec, pointing_error_arcsec, date, exptime_s, cadence_s, ellipticity_max,
+            dither_arcsec, pointing_error_arcsec, header_wcs, date, exptime_s, cadence_s, ellipticity_max,
             psf_variation, sky_adu, bias_adu, gain, read_noise_e, saturation_adu, zeropoint_g,
             transparency_rms, image_motion_mas, image_motion_corr_arcsec, image_motion_modes,
             cosmic_rays, hot_pixels, catalog_ref_epoch, render_floor_adu
@@ -357,7 +360,7 @@ impl Params {
     fn resolve_paper(&self, set: u8) -> Result<PaperConfig, Error> {
         self.reject(&given!(self;
             frames, object, telescop, observatory, scale_arcsec_per_px, rotation_deg, parity,
-            distortion_px, ra_deg, dec_deg, dither_arcsec, pointing_error_arcsec, date,
+            distortion_px, ra_deg, dec_deg, dither_arcsec, pointing_error_arcsec, header_wcs, date,
             exptime_s, cadence_s, beta, ellipticity_max, psf_variation, sky_adu,
             background_std_adu, bias_adu, gain, read_noise_e, saturation_adu, zeropoint_g,
             transparency_rms, image_motion_mas, image_motion_corr_arcsec, image_motion_modes,

@@ -199,3 +199,48 @@ fn night_from_a_gaia_csv_file() {
         assert!(ids.contains(&id), "{id} not in the input catalogue");
     }
 }
+
+/// The header WCS a night frame carries (docs/simulate.md#files) is the observatory's
+/// approximation: without a pointing error it puts every star of a 2.4-m frame (rotated,
+/// mirrored) within the field distortion it leaves out (1 px = 0.29" at the corners; 0.22"
+/// measured) and the image motion of its true position; with the error, off by about that.
+#[test]
+fn night_frames_carry_the_approximate_wcs_an_observatory_writes() {
+    for (error, max_arcsec) in [(0.0, 0.30), (20.0, 150.0)] {
+        let p: Params = toml::from_str(&format!(
+            "preset = \"ynao-2.4m-ngc1664\"\nframes = 1\nwidth = 600\nheight = 500\nn_stars = 40\n\
+             seed = 4\npointing_error_arcsec = {error}\nrotation_deg = 20.0"
+        ))
+        .unwrap();
+        let Resolved::Night(cfg) = p.resolve().unwrap() else {
+            panic!()
+        };
+        let f = night::Night::new(&cfg).unwrap().frame(0).unwrap();
+        let wcs = crate::image::Wcs::from_header(&crate::image::Header::from_cards(f.cards))
+            .unwrap()
+            .expect("a WCS");
+        let mut worst: f64 = 0.0;
+        for t in &f.truth {
+            let (ra, dec) = wcs.pixel_to_world(t.x - 1.0, t.y - 1.0);
+            let (tra, tdec) = t.ra_dec_deg.expect("a night star has a sky position");
+            let d = (((ra - tra) * tdec.to_radians().cos()).hypot(dec - tdec)) * 3600.0;
+            worst = worst.max(d);
+        }
+        assert!(worst < max_arcsec, "error {error}: worst {worst}\"");
+        if error > 0.0 {
+            assert!(
+                worst > 1.0,
+                "the pointing error is in the WCS: worst {worst}\""
+            );
+        }
+    }
+    let p: Params = toml::from_str(
+        "preset = \"ynao-1m-m35\"\nframes = 1\nwidth = 64\nheight = 64\nheader_wcs = false",
+    )
+    .unwrap();
+    let Resolved::Night(cfg) = p.resolve().unwrap() else {
+        panic!()
+    };
+    let f = night::Night::new(&cfg).unwrap().frame(0).unwrap();
+    assert!(f.cards.iter().all(|c| c.key != "CTYPE1"));
+}

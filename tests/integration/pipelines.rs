@@ -452,3 +452,29 @@ fn weighted_plate_reaches_the_centering_limit_and_its_errors_are_honest() {
         );
     }
 }
+
+/// Issue 15: a simulated 2.4-m night reduced with no `[instrument]` key (no scale, no pointing
+/// given) matches every frame, through the approximate header WCS the simulator now writes, as
+/// an observatory's frames would (it used to fail every frame with "no pixel scale").
+#[test]
+fn a_simulated_night_reduces_from_its_header_wcs_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("n.toml"),
+        "[[stage]]\nstage = \"simulate\"\npreset = \"ynao-2.4m-ngc1664\"\nframes = 2\nwidth = 768\nheight = 768\n\
+         [[stage]]\nstage = \"detect\"\n[[stage]]\nstage = \"center\"\nmethods = [\"gauss\"]\n\
+         [[stage]]\nstage = \"match\"\n[[stage]]\nstage = \"plate\"\norder = 2\n",
+    )
+    .unwrap();
+    let o = astroplate(dir.path(), &["run", "n.toml", "--out", "o"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plates = read_csv(&dir.path().join("o/plates.csv"));
+    assert_eq!(plates.len(), 2, "{}", stderr(&o));
+    for p in &plates {
+        let rms: f64 = p["rms_xi_mas"].parse().unwrap();
+        assert!(
+            p["n_used"].parse::<usize>().unwrap() > 100 && rms < 100.0,
+            "{p:?}"
+        );
+    }
+}

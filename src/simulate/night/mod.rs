@@ -46,6 +46,10 @@ pub struct NightConfig {
     pub dither_arcsec: f64,
     /// Error of the RA/DEC written in the header, rms per axis (arcsec).
     pub pointing_error_arcsec: f64,
+    /// Write the TAN WCS an observatory would: the nominal scale, rotation and parity, centred
+    /// on the header pointing (so with its error), no distortion.
+    #[serde(default = "yes")]
+    pub header_wcs: bool,
     /// Start of the first exposure (UTC, ISO).
     pub date: String,
     pub exptime_s: f64,
@@ -194,6 +198,10 @@ pub struct FrameSetup {
     /// Error of the header pointing (arcsec, xi and eta).
     pub pointing_error_arcsec: (f64, f64),
     pub transparency: f64,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// Everything the frames of a night share.
@@ -514,6 +522,20 @@ impl Night {
             Card::float("SIMDEC", dec_c, "deg, true frame centre"),
             Card::float("SIMEPOCH", jyear, "Julian epoch TT, mid-exposure"),
         ];
+        if c.header_wcs {
+            // Pixel (u, v) = R(rotation) diag(parity, 1) (xi, eta) / scale about the centre
+            // (telescope.rs), so (xi, eta) = scale diag(parity, 1) R(-rotation) (u, v).
+            let d = c.scale_arcsec_per_px / 3600.0;
+            let (sn, cs) = c.rotation_deg.to_radians().sin_cos();
+            let cd = [[d * c.parity * cs, d * c.parity * sn], [-d * sn, d * cs]];
+            let (cx, cy) = c.telescope().centre();
+            let wcs = crate::image::Wcs::tan(
+                [ra_h.to_degrees(), dec_h.to_degrees()],
+                [cx + 1.0, cy + 1.0],
+                cd,
+            );
+            cards.extend(wcs.to_cards());
+        }
         for (key, val) in spec.header_cards("SIMPSF") {
             cards.push(Card::str(&key, &val, "generating profile"));
         }
