@@ -38,8 +38,8 @@ enum Command {
         #[arg(long)]
         resume: bool,
     },
-    /// Validate FILE (keys, types, ranges, paths, stage order) without running; print every
-    /// stage with its resolved parameters and units.
+    /// Validate FILE (keys, types, ranges, paths, stage order) and read its catalogue and
+    /// centroid tables without running; print every stage with its resolved parameters and units.
     Check { file: PathBuf },
     /// Write the synthetic frames, truth table and catalogue that FILE's `simulate` stage describes.
     Simulate {

@@ -11,10 +11,41 @@ fn load(file: &Path) -> Result<PipelineFile, PipelineError> {
     Ok(f)
 }
 
-/// `astroplate check FILE`.
+/// `astroplate check FILE`: the file validated, then its catalogue and centroid tables read
+/// (what `run` would refuse at once is refused here), then described.
 pub fn check(file: &Path) -> Result<(), PipelineError> {
     let f = load(file)?;
+    let mut read = Vec::new();
+    if let Some(cat) = &f.input.catalog {
+        let path = f.resolve(cat);
+        let c = crate::catalog::read(&path, &f.catalog).map_err(|e| PipelineError::Invalid {
+            path: f.source.clone(),
+            message: format!("[input] catalog: {}", super::error::one_line(&e)),
+        })?;
+        read.push(format!(
+            "# catalogue {}: {} stars",
+            path.display(),
+            c.stars.len()
+        ));
+    }
+    for s in &f.stages {
+        if let super::Stage::LoadCenters(p) = s {
+            let l =
+                crate::load_centers::run(p, &f.base_dir).map_err(|e| PipelineError::Invalid {
+                    path: f.source.clone(),
+                    message: format!("stage `load_centers`: {}", super::error::one_line(&e)),
+                })?;
+            let stars: usize = l.frames.iter().map(|fr| fr.stars.len()).sum();
+            read.push(format!(
+                "# load_centers: {} frames, {stars} stars",
+                l.frames.len()
+            ));
+        }
+    }
     print!("{}", describe::describe(&f)?);
+    for line in read {
+        println!("{line}");
+    }
     Ok(())
 }
 

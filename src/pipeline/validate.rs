@@ -111,10 +111,21 @@ pub fn validate(file: &PipelineFile) -> Result<(), PipelineError> {
     }
     file.input_epoch()?;
     file.instrument_pointing_deg()?;
-    if let Some(s) = file.instrument.scale_arcsec_per_px {
-        if s.is_nan() || s <= 0.0 {
+    let i = &file.instrument;
+    // (key, value, zero allowed): each a finite number, above zero or at least zero.
+    for (key, value, zero_ok) in [
+        ("scale_arcsec_per_px", i.scale_arcsec_per_px, false),
+        ("gain_e_per_adu", i.gain_e_per_adu, false),
+        ("saturation_adu", i.saturation_adu, false),
+        ("read_noise_e", i.read_noise_e, true),
+        ("exptime_s", i.exptime_s, true),
+    ] {
+        if let Some(v) = value
+            && (!v.is_finite() || v < 0.0 || v == 0.0 && !zero_ok)
+        {
+            let want = if zero_ok { ">= 0" } else { "> 0" };
             return Err(invalid(format!(
-                "[instrument] scale_arcsec_per_px must be > 0, got {s}"
+                "[instrument] {key} must be a finite number {want}, got {v}"
             )));
         }
     }

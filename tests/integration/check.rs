@@ -55,3 +55,34 @@ fn stage_out_of_order_is_one_line_saying_what_to_do() {
         &["p.toml", "`premium` needs plates: put `plate` before it"],
     );
 }
+
+/// Issue 15, unclear: `check` reads the catalogue and the centroid tables, so what `run` would
+/// refuse at once is refused here, one line naming the file and row; `[instrument]` numbers
+/// must be finite.
+#[test]
+fn check_reads_the_catalogue_and_centroid_tables_and_refuses_infinite_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("empty.csv"), "source_id,ra,dec,ref_epoch\n").unwrap();
+    std::fs::write(d.join("c.csv"), "frame,x,y,flux\na,1,2,3\na,1,oops,3\n").unwrap();
+    let check = |text: &str| {
+        std::fs::write(d.join("p.toml"), text).unwrap();
+        astroplate(d, &["check", "p.toml"])
+    };
+    let stage = "[[stage]]\nstage = \"load_centers\"\npath = \"c.csv\"\n";
+    let o = check(stage);
+    assert_one_line_failure(&o, &["stage `load_centers`", "c.csv line 3", "`y`", "oops"]);
+    std::fs::write(d.join("c.csv"), "frame,x,y,flux\na,1,2,3\n").unwrap();
+    let o = check(&format!(
+        "[input]\ncatalog = \"empty.csv\"\n{stage}[[stage]]\nstage = \"match\"\n"
+    ));
+    assert_one_line_failure(&o, &["[input] catalog", "empty.csv", "no data rows"]);
+    let o = check(&format!("[instrument]\nscale_arcsec_per_px = inf\n{stage}"));
+    assert_one_line_failure(
+        &o,
+        &["[instrument] scale_arcsec_per_px must be a finite number > 0, got inf"],
+    );
+    let o = check(stage);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("# load_centers: 1 frames, 1 stars"));
+}
