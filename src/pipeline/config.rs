@@ -279,6 +279,14 @@ impl PipelineFile {
                     message = message.replace("unknown variant", "unknown stage");
                 }
                 message = format!("line {line}: {message}");
+                // Inside a stage the span is the stage's first line: name the key instead.
+                if src.trim_start().starts_with("[[stage]]")
+                    || src.trim_start().starts_with("stage")
+                {
+                    if let Some(explained) = super::stage_errors::explain(text) {
+                        message = explained;
+                    }
+                }
             }
             PipelineError::Parse {
                 path: path.to_path_buf(),

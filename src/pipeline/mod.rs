@@ -21,6 +21,7 @@ pub mod progress;
 pub mod resume;
 pub mod rows;
 pub mod runner;
+mod stage_errors;
 pub mod validate;
 
 pub use config::{PipelineFile, Stage};

@@ -109,7 +109,10 @@ fn unknown_stage_is_named() {
 fn a_bad_enum_value_inside_a_stage_is_not_called_an_unknown_stage() {
     let e = refusal("[[stage]]\nstage = \"plate\"\nweights = \"inverse\"\n");
     assert!(
-        e.contains("inverse") && e.contains("`inverse_variance`") && !e.contains("stage `"),
+        e.contains("inverse")
+            && e.contains("`inverse_variance`")
+            && e.contains("stage `plate`, key `weights`")
+            && !e.contains("unknown stage"),
         "{e}"
     );
     let e = refusal("[[stage]]\nstage = \"centre\"\n");

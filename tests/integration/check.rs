@@ -86,3 +86,21 @@ fn check_reads_the_catalogue_and_centroid_tables_and_refuses_infinite_numbers() 
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("# load_centers: 1 frames, 1 stars"));
 }
+
+/// Issue 15, unclear: an error inside a `[[stage]]` names the stage, the key and the key's line
+/// (it pointed at the stage's first line); an unknown method is no "unknown stage".
+#[test]
+fn an_error_inside_a_stage_names_its_key_and_line() {
+    let o = check_text("[[stage]]\nstage = \"detect\"\n\nthreshold_sigma = \"x\"\n");
+    assert_one_line_failure(
+        &o,
+        &["p.toml: line 4: stage `detect`, key `threshold_sigma`: invalid type"],
+    );
+    let o = check_text(
+        "[input]\nframes = [\"a.fits\"]\n[[stage]]\nstage = \"detect\"\n[[stage]]\nstage = \"center\"\nmethods = [\"gaus\"]\n",
+    );
+    assert_one_line_failure(
+        &o,
+        &["line 7: stage `center`, key `methods`: unknown variant `gaus`"],
+    );
+}
