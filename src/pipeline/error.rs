@@ -97,7 +97,8 @@ pub enum StageError {
     },
 }
 
-/// `e` and every error in its `source()` chain on one line, `a: b: c`.
+/// `e` and every error in its `source()` chain on one line, `a: b: c`, line breaks inside
+/// messages turned to spaces.
 ///
 /// A source whose text already ends the line is skipped: errors that still embed their source
 /// in their own text (against the convention above) would otherwise print it twice.
@@ -110,6 +111,11 @@ pub fn one_line(e: &(dyn std::error::Error + 'static)) -> String {
             let _ = write!(line, ": {text}");
         }
         next = s.source();
+    }
+    // A message that quotes the input (a VOTable attribute, a CSV field) may hold its line
+    // breaks: the line stays one line.
+    if line.contains(['\n', '\r']) {
+        line = line.replace("\r\n", " ").replace(['\n', '\r'], " ");
     }
     line
 }

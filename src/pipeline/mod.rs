@@ -29,3 +29,5 @@ pub use error::PipelineError;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_fuzz;
