@@ -154,3 +154,80 @@ fn centroid_tables_never_panic() {
             .map_err(|e| one_line(&e))
     });
 }
+
+/// Random in-range parameter sets (params_check::RANGES, log-uniform over wide ranges) for the
+/// per-frame stages, three keys a case, on a small simulated night: each run ends (a watchdog of
+/// 120 s) with products or a one-line error, never a panic. The ePSF's keys are left out: their
+/// corners (ovs 16 with a 255-node kernel and a 20-sigma window) build grids of 10^6 nodes
+/// smoothed node by node, minutes of work that are in range but not a bug.
+#[test]
+fn in_range_parameter_sets_never_panic_or_hang() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    let p: crate::simulate::Params = toml::from_str(
+        "preset = \"ynao-1m-m35\"\nframes = 2\nwidth = 160\nheight = 160\nn_stars = 25\nseed = 8",
+    )
+    .unwrap();
+    crate::simulate::run(&p, &sim).unwrap();
+    let keys: Vec<&(&str, &str, f64, f64)> = crate::params_check::RANGES
+        .iter()
+        .filter(|(s, k, _, _)| {
+            ["detect", "center", "match", "plate"].contains(s) && !k.starts_with("epsf.")
+        })
+        .collect();
+    let mut rng = Pcg64::seed_from_u64(0x9A2A);
+    let mut reduced = 0;
+    for case in 0..24 {
+        let mut stages: std::collections::BTreeMap<&str, String> = Default::default();
+        for _ in 0..3 {
+            let (section, key, lo, hi) = *keys[rng.random_range(0..keys.len())];
+            let u: f64 = rng.random_range(0.0..1.0);
+            let v = if lo > 0.0 && hi / lo > 100.0 {
+                (lo.ln() + u * (hi.ln() - lo.ln())).exp()
+            } else {
+                lo + u * (hi - lo)
+            };
+            let text = if lo.fract() == 0.0 && hi.fract() == 0.0 {
+                format!("{key} = {}\n", v.round())
+            } else {
+                format!("{key} = {v}\n")
+            };
+            stages.entry(section).or_default().push_str(&text);
+        }
+        let stage = |name: &str, extra: &str| {
+            format!(
+                "[[stage]]\nstage = \"{name}\"\n{extra}{}",
+                stages.get(name).map_or("", |s| s)
+            )
+        };
+        let text = format!(
+            "[input]\nframes = [\"sim/*.fits\"]\ncatalog = \"sim/catalog_gaia.csv\"\n{}{}{}{}",
+            stage("detect", ""),
+            stage("center", "methods = [\"gauss\", \"wgauss\"]\n"),
+            stage("match", ""),
+            stage("plate", "")
+        );
+        let path = dir.path().join("p.toml");
+        std::fs::write(&path, &text).unwrap();
+        let out = dir.path().join(format!("o{case}"));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (p2, o2) = (path.clone(), out.clone());
+        std::thread::spawn(move || {
+            let r = catch_unwind(|| {
+                let f = PipelineFile::read(&p2).map_err(|e| one_line(&e))?;
+                super::validate::validate(&f).map_err(|e| one_line(&e))?;
+                super::runner::run(&f, &o2, Some(1), Default::default()).map_err(|e| one_line(&e))
+            });
+            let _ = tx.send(r);
+        });
+        match rx.recv_timeout(std::time::Duration::from_secs(120)) {
+            Err(_) => panic!("case {case} ran past 120 s:\n{text}"),
+            Ok(Err(_)) => panic!("case {case} panicked:\n{text}"),
+            Ok(Ok(Err(msg))) => assert!(!msg.contains('\n'), "case {case}: {msg:?}"),
+            Ok(Ok(Ok(()))) => reduced += usize::from(out.join("centers.csv").is_file()),
+        }
+    }
+    // Not vacuous: most sets are runs, not refusals.
+    eprintln!("{reduced} of 24 runs reduced");
+    assert!(reduced >= 12, "{reduced} of 24 runs reduced");
+}
