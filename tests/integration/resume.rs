@@ -42,6 +42,30 @@ fn finished_frames(out: &Path) -> usize {
     })
 }
 
+/// `night.toml` run on one thread into `dir/out`, returned once `frames` frames are finished
+/// (the run still going: else the test could not stop it half-way).
+fn start_night(dir: &Path, out: &str, frames: usize) -> std::process::Child {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_astroplate"))
+        .current_dir(dir)
+        .args(["run", "night.toml", "--out", out, "--threads", "1"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while finished_frames(&dir.join(out)) < frames {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it could be stopped"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "no frame finished"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child
+}
+
 /// The acceptance: kill -9 half-way, then `--resume`: every product is byte-identical to an
 /// uninterrupted run's; run.log too, but for the lines that say a lock was taken over and how
 /// many frames were reused.
@@ -53,24 +77,7 @@ fn a_run_killed_half_way_resumes_to_the_products_of_an_uninterrupted_run() {
     assert!(o.status.success(), "{}", stderr(&o));
 
     let cut = dir.path().join("run_cut");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_astroplate"))
-        .current_dir(dir.path())
-        .args(["run", "night.toml", "--out", "run_cut", "--threads", "1"])
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while finished_frames(&cut) < 2 {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the run ended before it could be killed"
-        );
-        assert!(
-            start.elapsed() < Duration::from_secs(300),
-            "no frame finished"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    let mut child = start_night(dir.path(), "run_cut", 2);
     child.kill().unwrap(); // SIGKILL: nothing is cleaned up.
     child.wait().unwrap();
     let done = finished_frames(&cut);
@@ -159,20 +166,7 @@ fn an_interrupted_run_keeps_its_finished_frames_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("night.toml"), NIGHT).unwrap();
     let out = dir.path().join("o");
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_astroplate"))
-        .current_dir(dir.path())
-        .args(["run", "night.toml", "--out", "o", "--threads", "1"])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while finished_frames(&out) < 1 {
-        assert!(
-            start.elapsed() < Duration::from_secs(300),
-            "no frame finished"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    let child = start_night(dir.path(), "o", 1);
     let kill = std::process::Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
