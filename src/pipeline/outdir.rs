@@ -35,10 +35,9 @@ pub const RUN_FILES: [&str; 8] = [
 /// Whether a file under `frames/` has the name of a per-frame product (docs/products.md): the
 /// tables, the checkpoint, plate headers, check plots, ePSF files, or a temporary of one.
 fn is_frame_product(name: &str) -> bool {
-    matches!(
-        name,
-        "centers.csv" | "astrometry.csv" | "plates.csv" | "frame.done.toml"
-    ) || name.ends_with(".wcs.fits")
+    matches!(name, "centers.csv" | "astrometry.csv" | "plates.csv")
+        || name == super::resume::CHECKPOINT
+        || name.ends_with(".wcs.fits")
         || name.ends_with("_vectors.png")
         || name.ends_with("_mag.png")
         || name.contains("_epsf") && [".fits", ".png", ".log"].iter().any(|e| name.ends_with(e))

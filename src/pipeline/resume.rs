@@ -15,7 +15,8 @@ use super::job::FrameResult;
 use super::log::FrameLog;
 use super::{PipelineError, products};
 
-const CHECKPOINT: &str = "frame.done.toml";
+/// The checkpoint's name in `frames/<frame>/`.
+pub(super) const CHECKPOINT: &str = "frame.done.toml";
 
 #[derive(Debug, Serialize, Deserialize, PartialEq)]
 struct Checkpoint {

@@ -86,6 +86,13 @@ fn inputs_of(file: &PipelineFile, frames: &[FrameInput]) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = frames.iter().map(|f| f.path.clone()).collect();
     v.push(file.source.clone());
     v.extend(file.input.catalog.iter().map(|c| file.resolve(c)));
+    v.extend(centroid_tables(file));
+    v
+}
+
+/// The `load_centers` stage's tables (the centroids and the optional frame table), resolved.
+fn centroid_tables(file: &PipelineFile) -> Vec<PathBuf> {
+    let mut v = Vec::new();
     for s in &file.stages {
         if let Stage::LoadCenters(p) = s {
             v.push(file.resolve(&p.path));
@@ -184,10 +191,7 @@ fn execute(
     }
     // Besides its own file, what a frame's products are made from (for --resume).
     let mut tables: Vec<PathBuf> = catalog_path.iter().cloned().collect();
-    if let Some(Stage::LoadCenters(p)) = find("load_centers") {
-        tables.push(file.resolve(&p.path));
-        tables.extend(p.frames_path.iter().map(|f| file.resolve(f)));
-    }
+    tables.extend(centroid_tables(file));
     let key = resume::run_key(&tables)?;
     let results = run_frames(
         &plan,
