@@ -241,7 +241,19 @@ impl Stage {
             }
             Stage::Match(p) => p.validate()?,
             Stage::Plate(p) => p.validate()?,
-            Stage::Premium(p) => p.validate()?,
+            Stage::Premium(p) => {
+                p.validate()?;
+                let center = file.stages.iter().find_map(|s| match s {
+                    Stage::Center(c) => {
+                        Some(c.methods.iter().map(|m| m.name()).collect::<Vec<_>>())
+                    }
+                    _ => None,
+                });
+                // With load_centers the methods are the table's, known only when it is read.
+                if let Some(methods) = center {
+                    crate::premium::reference_index(p, &methods)?;
+                }
+            }
         }
         Ok(())
     }

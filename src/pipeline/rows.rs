@@ -193,6 +193,17 @@ pub struct PremiumRow {
     /// The bootstrap error of `std_mas` (added last: scripts reading by position keep working).
     #[serde(default = "nan")]
     pub std_err_mas: f64,
+    /// The method of the paired difference (premium `reference`); empty on its own rows.
+    #[serde(default)]
+    pub vs_method: String,
+    /// sqrt((sigma_vs^2 - sigma^2) / 2), signed: the per-star error this method removes.
+    #[serde(default = "nan")]
+    pub d_center_mas: f64,
+    #[serde(default = "nan")]
+    pub d_center_err_mas: f64,
+    /// The difference in standard errors of its square.
+    #[serde(default = "nan")]
+    pub d_center_z: f64,
 }
 
 fn nan() -> f64 {
@@ -209,6 +220,10 @@ pub const PREMIUM_COLUMNS: &[&str] = &[
     "std_xi_mas",
     "std_eta_mas",
     "std_err_mas",
+    "vs_method",
+    "d_center_mas",
+    "d_center_err_mas",
+    "d_center_z",
 ];
 
 #[cfg(test)]
@@ -284,6 +299,10 @@ mod tests {
             std_xi_mas: 0.0,
             std_eta_mas: 0.0,
             std_err_mas: 0.0,
+            vs_method: String::new(),
+            d_center_mas: 0.0,
+            d_center_err_mas: 0.0,
+            d_center_z: 0.0,
         };
         assert_eq!(serde_header(&q), PREMIUM_COLUMNS);
     }

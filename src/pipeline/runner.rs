@@ -374,83 +374,64 @@ fn run_premium(
             }
         }
     }
+    let n_frames = inputs.len();
+    let premiums: Vec<premium::Premium> = methods
+        .iter()
+        .map(|m| {
+            premium::run(
+                &method_residuals(m, inputs, results),
+                &stars,
+                n_frames,
+                params,
+            )
+        })
+        .collect();
+    let names: Vec<&str> = methods.iter().map(String::as_str).collect();
+    let reference = if names.is_empty() {
+        0
+    } else {
+        premium::reference_index(params, &names).map_err(|e| stage_err("premium", e))?
+    };
     let mut rows = Vec::new();
     let mut series = Vec::new();
-    for m in &methods {
-        let residuals: Vec<premium::Residual> = inputs
-            .iter()
-            .zip(results)
-            .filter_map(|(f, r)| r.as_ref().map(|r| (f.index, r)))
-            .flat_map(|(k, r)| {
-                r.astrometry
-                    .iter()
-                    .filter(|a| &a.method == m && a.used && a.flags & crate::flags::UNUSABLE == 0)
-                    .map(move |a| premium::Residual {
-                        frame: k,
-                        source_id: a.source_id,
-                        dxi_mas: a.dxi_mas,
-                        deta_mas: a.deta_mas,
-                    })
-            })
-            .collect();
-        let p = premium::run(&residuals, &stars, inputs.len(), params);
-        log.line(format!(
-            "premium: {m}: {} pairs, {} bins{}",
-            p.pairs.len(),
-            p.bins.len(),
-            match (&p.curve, p.bins.first()) {
-                (Ok(f), _) => {
-                    let c = &f.curve;
-                    format!(
-                        ", curve S_0 {:.2} mas, S_inf {:.2} mas, s_0 {:.0}\", w {:.0}\", chi2 {:.2} over {} bins",
-                        c.s_0_mas, c.s_inf_mas, c.s0_arcsec, c.w_arcsec, f.chi2, f.n_bins
-                    )
-                }
-                (Err(why), Some(b)) => format!(
-                    ", first bin {:.2} mas, no curve: {why}",
-                    b.median_mas
-                ),
-                _ => String::new(),
-            }
-        ))?;
-        if p.bins.is_empty() {
-            log.warn(format!(
-                "premium: {m}: no separation bin has {} pairs (stars brighter than G = {} measured on enough frames)",
-                params.min_pairs_per_bin, params.g_max
+    for (i, (m, p)) in methods.iter().zip(&premiums).enumerate() {
+        log_premium(log, m, p, params)?;
+        let diffs = if i == reference {
+            Vec::new()
+        } else {
+            premium::paired(&premiums[reference], p, n_frames, params)
+        };
+        if let Some(d) = diffs.iter().find(|d| d.d2_mas2.is_finite()) {
+            log.line(format!(
+                "premium: {m} against {}: d_center {:.2} +- {:.2} mas per star at {:.0}-{:.0}\" ({} pairs, z {:.1})",
+                methods[reference],
+                d.d_center_mas(),
+                d.d_err_mas,
+                d.sep_lo_arcsec,
+                d.sep_lo_arcsec + params.bin_width_arcsec,
+                d.n_pairs,
+                d.z()
             ))?;
         }
-        series.push(crate::report::lines::Series {
-            label: m.clone(),
-            points: p
-                .bins
-                .iter()
-                .map(|b| (0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec), b.median_mas))
-                .collect(),
-        });
-        // The fitted curve as its own line, over the bins' range.
-        if let (Ok(f), Some(first), Some(last)) = (&p.curve, p.bins.first(), p.bins.last()) {
-            let (lo, hi) = (
-                0.5 * (first.sep_lo_arcsec + first.sep_hi_arcsec),
-                0.5 * (last.sep_lo_arcsec + last.sep_hi_arcsec),
-            );
-            series.push(crate::report::lines::Series {
-                label: format!("{m} fit"),
-                points: (0..=100)
-                    .map(|k| lo + (hi - lo) * k as f64 / 100.0)
-                    .map(|s| (s, f.curve.eval(s)))
-                    .collect(),
-            });
-        }
-        rows.extend(p.bins.iter().map(|b| PremiumRow {
-            method: m.clone(),
-            sep_lo_arcsec: b.sep_lo_arcsec,
-            sep_hi_arcsec: b.sep_hi_arcsec,
-            n_pairs: b.n_pairs,
-            std_mas: b.median_mas,
-            mean_mas: b.mean_mas,
-            std_xi_mas: b.median_xi_mas,
-            std_eta_mas: b.median_eta_mas,
-            std_err_mas: b.err_mas,
+        series.extend(plot_series(m, p));
+        rows.extend(p.bins.iter().enumerate().map(|(b, bin)| {
+            let d = diffs.get(b);
+            let nan = f64::NAN;
+            PremiumRow {
+                method: m.clone(),
+                sep_lo_arcsec: bin.sep_lo_arcsec,
+                sep_hi_arcsec: bin.sep_hi_arcsec,
+                n_pairs: bin.n_pairs,
+                std_mas: bin.median_mas,
+                mean_mas: bin.mean_mas,
+                std_xi_mas: bin.median_xi_mas,
+                std_eta_mas: bin.median_eta_mas,
+                std_err_mas: bin.err_mas,
+                vs_method: d.map(|_| methods[reference].clone()).unwrap_or_default(),
+                d_center_mas: d.map_or(nan, premium::Difference::d_center_mas),
+                d_center_err_mas: d.map_or(nan, |d| d.d_err_mas),
+                d_center_z: d.map_or(nan, premium::Difference::z),
+            }
         }));
     }
     products::write_csv(&out.join("premium.csv"), PREMIUM_COLUMNS, &rows)?;
@@ -461,4 +442,85 @@ fn run_premium(
     };
     crate::report::lines::write(&out.join("premium"), &series, &labels)
         .map_err(|e| stage_err("premium", e))
+}
+
+/// One method's plate residuals of the unflagged stars the plate used, by frame.
+fn method_residuals(
+    m: &str,
+    inputs: &[FrameInput],
+    results: &[Option<FrameResult>],
+) -> Vec<premium::Residual> {
+    inputs
+        .iter()
+        .zip(results)
+        .filter_map(|(f, r)| r.as_ref().map(|r| (f.index, r)))
+        .flat_map(|(k, r)| {
+            r.astrometry
+                .iter()
+                .filter(|a| a.method == m && a.used && a.flags & crate::flags::UNUSABLE == 0)
+                .map(move |a| premium::Residual {
+                    frame: k,
+                    source_id: a.source_id,
+                    dxi_mas: a.dxi_mas,
+                    deta_mas: a.deta_mas,
+                })
+        })
+        .collect()
+}
+
+fn log_premium(
+    log: &RunLog,
+    m: &str,
+    p: &premium::Premium,
+    params: &premium::Params,
+) -> Result<(), PipelineError> {
+    log.line(format!(
+        "premium: {m}: {} pairs, {} bins{}",
+        p.pairs.len(),
+        p.bins.len(),
+        match (&p.curve, p.bins.first()) {
+            (Ok(f), _) => {
+                let c = &f.curve;
+                format!(
+                    ", curve S_0 {:.2} mas, S_inf {:.2} mas, s_0 {:.0}\", w {:.0}\", chi2 {:.2} over {} bins",
+                    c.s_0_mas, c.s_inf_mas, c.s0_arcsec, c.w_arcsec, f.chi2, f.n_bins
+                )
+            }
+            (Err(why), Some(b)) => format!(", first bin {:.2} mas, no curve: {why}", b.median_mas),
+            _ => String::new(),
+        }
+    ))?;
+    if p.bins.is_empty() {
+        log.warn(format!(
+            "premium: {m}: no separation bin has {} pairs (stars brighter than G = {} measured on enough frames)",
+            params.min_pairs_per_bin, params.g_max
+        ))?;
+    }
+    Ok(())
+}
+
+/// The method's bins as a line, and its fitted curve as another over the bins' range.
+fn plot_series(m: &str, p: &premium::Premium) -> Vec<crate::report::lines::Series> {
+    let mut series = vec![crate::report::lines::Series {
+        label: m.to_string(),
+        points: p
+            .bins
+            .iter()
+            .map(|b| (0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec), b.median_mas))
+            .collect(),
+    }];
+    if let (Ok(f), Some(first), Some(last)) = (&p.curve, p.bins.first(), p.bins.last()) {
+        let (lo, hi) = (
+            0.5 * (first.sep_lo_arcsec + first.sep_hi_arcsec),
+            0.5 * (last.sep_lo_arcsec + last.sep_hi_arcsec),
+        );
+        series.push(crate::report::lines::Series {
+            label: format!("{m} fit"),
+            points: (0..=100)
+                .map(|k| lo + (hi - lo) * k as f64 / 100.0)
+                .map(|s| (s, f.curve.eval(s)))
+                .collect(),
+        });
+    }
+    series
 }

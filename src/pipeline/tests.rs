@@ -128,6 +128,27 @@ fn stage_out_of_order_says_what_to_do() {
     );
 }
 
+/// A premium reference that the center stage does not run is refused by `check`, naming the
+/// methods it does run.
+#[test]
+fn premium_reference_must_be_a_method_of_the_run() {
+    let text = |reference: &str| {
+        format!(
+            "[input]\nframes = [\"a.fits\"]\ncatalog = \"Cargo.toml\"\n[[stage]]\nstage = \"detect\"\n\
+             [[stage]]\nstage = \"center\"\nmethods = [\"gauss\", \"wgauss\"]\n[[stage]]\nstage = \"match\"\n\
+             [[stage]]\nstage = \"plate\"\n[[stage]]\nstage = \"premium\"\nreference = \"{reference}\"\n"
+        )
+    };
+    let e = refusal(&text("epsf"));
+    assert!(
+        e.contains(
+            "stage `premium`: reference \"epsf\" is not a method of this run (gauss, wgauss)"
+        ),
+        "{e}"
+    );
+    parse(&text("wgauss")).unwrap();
+}
+
 /// Issue 15: the keys that size an allocation, a loop count or a window have a range in
 /// params_check::RANGES, every range names a documented key, and every default lies in it.
 #[test]

@@ -42,17 +42,7 @@ pub(super) fn bin_errors(
         .iter()
         .filter_map(|p| slot.get(&bin_index(p, params)).map(|&b| (b, p)))
         .collect();
-    // The draws first, in one seeded sequence, so that the parallel replicates repeat.
-    let mut rng = Pcg64::seed_from_u64(SEED);
-    let draws: Vec<Vec<u32>> = (0..replicates)
-        .map(|_| {
-            let mut counts = vec![0u32; n_frames];
-            for _ in 0..n_frames {
-                counts[rng.random_range(0..n_frames)] += 1;
-            }
-            counts
-        })
-        .collect();
+    let draws = draws(n_frames, replicates);
     let replicate_medians: Vec<Vec<f64>> = draws
         .par_iter()
         .map(|counts| {
@@ -78,7 +68,22 @@ pub(super) fn bin_errors(
         .collect()
 }
 
-fn sample_std(v: &[f64]) -> f64 {
+/// The frame counts of each replicate, in one seeded sequence, so that the parallel replicates
+/// repeat and two methods of a run see the same draws.
+pub(super) fn draws(n_frames: usize, replicates: usize) -> Vec<Vec<u32>> {
+    let mut rng = Pcg64::seed_from_u64(SEED);
+    (0..replicates)
+        .map(|_| {
+            let mut counts = vec![0u32; n_frames];
+            for _ in 0..n_frames {
+                counts[rng.random_range(0..n_frames)] += 1;
+            }
+            counts
+        })
+        .collect()
+}
+
+pub(super) fn sample_std(v: &[f64]) -> f64 {
     if v.len() < 2 {
         return f64::NAN;
     }

@@ -6,11 +6,13 @@
 
 mod bootstrap;
 mod curve;
+mod paired;
 mod pairs;
 
 use crate::params_check::{positive, require, within_count};
 
 pub use curve::{Curve, CurveFit, MIN_BINS, MIN_F, NoCurve, fit_curve};
+pub use paired::{Difference, paired};
 pub use pairs::{Bin, PairStat, Residual, StarInfo, bin_pairs, pair_statistics, separation_arcsec};
 
 /// Parameters of stage `premium`.
@@ -29,6 +31,9 @@ pub struct Params {
     pub fit_curve: bool,
     /// Draws of the bootstrap over frames that gives each bin its error; 0: none.
     pub bootstrap: usize,
+    /// The method the others' paired differences are taken against; None: `gauss` when the run
+    /// has it, else its first method.
+    pub reference: Option<String>,
 }
 
 impl Default for Params {
@@ -40,6 +45,7 @@ impl Default for Params {
             min_frames: 0,
             fit_curve: true,
             bootstrap: 200,
+            reference: None,
         }
     }
 }
@@ -78,9 +84,25 @@ pub enum Error {
     NoCatalogue,
     #[error("no frame has an observation epoch")]
     NoEpoch,
+    #[error("reference \"{reference}\" is not a method of this run ({methods})")]
+    NoReference { reference: String, methods: String },
 }
 
 crate::params_check::refusal_is_invalid_param!(Error);
+
+/// The index in `methods` of the paired differences' reference.
+pub fn reference_index(params: &Params, methods: &[&str]) -> Result<usize, Error> {
+    match &params.reference {
+        Some(r) => methods
+            .iter()
+            .position(|m| m == r)
+            .ok_or_else(|| Error::NoReference {
+                reference: r.clone(),
+                methods: methods.join(", "),
+            }),
+        None => Ok(methods.iter().position(|m| *m == "gauss").unwrap_or(0)),
+    }
+}
 
 /// The result for one centering method over one run.
 #[derive(Debug, Clone)]
@@ -89,6 +111,8 @@ pub struct Premium {
     pub bins: Vec<Bin>,
     /// The fitted curve, or why there is none.
     pub curve: Result<CurveFit, NoCurve>,
+    /// Each star's residuals by frame, which [`paired`] compares between methods.
+    series: pairs::Series,
 }
 
 /// The catalogue as the premium sees it: every star at the run's mean epoch (pairs are
@@ -130,7 +154,12 @@ pub fn run(
     } else {
         Err(NoCurve::NotAsked)
     };
-    Premium { pairs, bins, curve }
+    Premium {
+        pairs,
+        bins,
+        curve,
+        series,
+    }
 }
 
 #[cfg(test)]

@@ -66,24 +66,33 @@ pub(super) fn pair_std(
     b: &[Option<(f64, f64)>],
     counts: Option<&[u32]>,
 ) -> (usize, f64, f64) {
+    counted_std(
+        a.iter()
+            .zip(b)
+            .enumerate()
+            .filter_map(|(k, pair)| match pair {
+                (Some(p), Some(q)) => Some((counts.map_or(1, |c| c[k]), p.0 - q.0, p.1 - q.1)),
+                _ => None,
+            }),
+    )
+}
+
+/// Sample std (N - 1) per axis of differences each counted `c` times: (N, std_x, std_y).
+pub(super) fn counted_std(diffs: impl Iterator<Item = (u32, f64, f64)>) -> (usize, f64, f64) {
     let (mut n, mut mx, mut my, mut sx, mut sy) = (0usize, 0.0, 0.0, 0.0, 0.0);
-    for (k, (ra, rb)) in a.iter().zip(b).enumerate() {
-        let c = counts.map_or(1, |c| c[k]);
+    for (c, dx, dy) in diffs {
         if c == 0 {
             continue;
         }
-        if let (Some(p), Some(q)) = (ra, rb) {
-            n += c as usize;
-            let c = f64::from(c);
-            let (dx, dy) = (p.0 - q.0, p.1 - q.1);
-            // Welford (weighted by the count): the per-pair mean (catalogue and static errors)
-            // is large against the scatter, so a one-pass sum of squares would lose digits.
-            let (ex, ey) = (dx - mx, dy - my);
-            mx += c * ex / n as f64;
-            my += c * ey / n as f64;
-            sx += c * ex * (dx - mx);
-            sy += c * ey * (dy - my);
-        }
+        n += c as usize;
+        let c = f64::from(c);
+        // Welford (weighted by the count): the per-pair mean (catalogue and static errors)
+        // is large against the scatter, so a one-pass sum of squares would lose digits.
+        let (ex, ey) = (dx - mx, dy - my);
+        mx += c * ex / n as f64;
+        my += c * ey / n as f64;
+        sx += c * ex * (dx - mx);
+        sy += c * ey * (dy - my);
     }
     if n < 2 {
         return (n, f64::NAN, f64::NAN);

@@ -325,3 +325,133 @@ fn bootstrap_bin_errors_match_the_spread_over_nights() {
     assert!((0.5..=1.1).contains(&std), "std {std}");
     assert!((0.68..=0.95).contains(&within), "coverage {within}");
 }
+
+/// The same night measured twice: `method` as generated (2 mas centering per axis), `reference`
+/// with 1.5 mas more in quadrature, so every bin's paired difference is sqrt(2.5^2 - 2^2) =
+/// 1.5 mas per star, whatever the image motion, which both share.
+fn two_methods(seed: u64, extra_mas: f64) -> (Premium, Premium, Params) {
+    let (res, stars) = synthetic_run(30, seed);
+    let mut rng = Pcg64::seed_from_u64(seed + 1000);
+    let extra = Normal::new(0.0, extra_mas).unwrap();
+    let noisier: Vec<Residual> = res
+        .iter()
+        .map(|r| Residual {
+            dxi_mas: r.dxi_mas + extra.sample(&mut rng),
+            deta_mas: r.deta_mas + extra.sample(&mut rng),
+            ..*r
+        })
+        .collect();
+    let params = Params {
+        g_max: 12.0,
+        bootstrap: 100,
+        ..Params::default()
+    };
+    let reference = run(&noisier, &stars, 30, &params);
+    let method = run(&res, &stars, 30, &params);
+    (reference, method, params)
+}
+
+#[test]
+fn paired_difference_recovers_the_added_centering_error() {
+    let (reference, method, params) = two_methods(21, 1.5);
+    let d = paired(&reference, &method, 30, &params);
+    assert_eq!(d.len(), method.bins.len());
+    let mut all = Vec::new();
+    for (x, b) in d.iter().zip(&method.bins) {
+        assert_eq!(x.sep_lo_arcsec, b.sep_lo_arcsec);
+        assert!(x.n_pairs <= b.n_pairs);
+        if x.d2_mas2.is_finite() {
+            all.push(x.d_center_mas());
+            // One bin of ~20-60 pairs over 30 frames: d is good to ~25 %, and its error says so.
+            assert!(
+                (x.d_center_mas() - 1.5).abs() < 3.0 * x.d_err_mas + 0.1,
+                "{x:?}"
+            );
+        }
+    }
+    assert!(all.len() >= 10, "{} bins with a difference", all.len());
+    let med = crate::stats::median(&all);
+    assert!(
+        (med - 1.5).abs() < 0.15,
+        "median d_center {med} over {all:?}"
+    );
+    // The shared motion (10 mas) cancels: each bin alone tells the methods apart.
+    // The shared motion (10 mas) cancels pair by pair: each bin below 300" alone tells the
+    // methods apart (measured z 4.5-11; the bins beyond, fewer pairs and more motion, 1.4-6).
+    let z_min = d
+        .iter()
+        .filter(|x| x.sep_lo_arcsec < 300.0)
+        .map(Difference::z)
+        .fold(f64::INFINITY, f64::min);
+    assert!(z_min > 4.0, "smallest z below 300\": {z_min}");
+}
+
+/// Two methods that differ only by noise of the same size: the differences scatter about zero
+/// within their errors.
+#[test]
+fn paired_difference_of_equal_methods_is_within_its_errors() {
+    let (reference, method, params) = two_methods(33, 0.0);
+    let d = paired(&reference, &method, 30, &params);
+    for x in d.iter().filter(|x| x.d2_mas2.is_finite()) {
+        assert!(x.d2_mas2.abs() < 1e-9, "identical series: {x:?}");
+    }
+    // Independent noise of the same 1 mas on both sides: z mostly below 2.
+    let (res, stars) = synthetic_run(30, 44);
+    let add = |seed: u64| {
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let n = Normal::new(0.0, 1.0).unwrap();
+        res.iter()
+            .map(|r| Residual {
+                dxi_mas: r.dxi_mas + n.sample(&mut rng),
+                deta_mas: r.deta_mas + n.sample(&mut rng),
+                ..*r
+            })
+            .collect::<Vec<_>>()
+    };
+    let a = run(&add(1), &stars, 30, &params);
+    let b = run(&add(2), &stars, 30, &params);
+    let z: Vec<f64> = paired(&a, &b, 30, &params)
+        .iter()
+        .map(Difference::z)
+        .filter(|z| z.is_finite())
+        .collect();
+    let within = z.iter().filter(|z| z.abs() < 2.0).count() as f64 / z.len() as f64;
+    assert!(z.len() >= 10 && within >= 0.8, "{within} of {z:?}");
+}
+
+/// The paired differences' bootstrap errors against their spread over 20 nights (the generator
+/// of `two_methods`, other seeds), pooled over the bins, as for the bins' own errors above.
+/// Measured: 1191 bin-nights, std of the normalised deviations 1.13, 64 % within one error (the
+/// issue-12 band is 60-80 %); the nights' stars differ, which the bootstrap over one night's
+/// frames cannot see.
+#[test]
+fn paired_errors_match_the_spread_over_nights() {
+    let mut by_bin: HashMap<usize, Vec<(f64, f64)>> = HashMap::new();
+    for seed in 0..20 {
+        let (reference, method, params) = two_methods(200 + seed, 1.5);
+        for x in paired(&reference, &method, 30, &params) {
+            if x.d2_mas2.is_finite() {
+                let k = (x.sep_lo_arcsec / params.bin_width_arcsec).round() as usize;
+                by_bin
+                    .entry(k)
+                    .or_default()
+                    .push((x.d2_mas2, x.d2_err_mas2));
+            }
+        }
+    }
+    let mut z = Vec::new();
+    for v in by_bin.values().filter(|v| v.len() >= 15) {
+        let mean = v.iter().map(|p| p.0).sum::<f64>() / v.len() as f64;
+        let shrink = (v.len() as f64 / (v.len() - 1) as f64).sqrt();
+        z.extend(v.iter().map(|p| shrink * (p.0 - mean) / p.1));
+    }
+    let std = (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt();
+    let within = z.iter().filter(|x| x.abs() < 1.0).count() as f64 / z.len() as f64;
+    eprintln!(
+        "{} bin-nights: std of the normalised deviations {std:.3}, {within:.3} within one error",
+        z.len()
+    );
+    assert!(z.len() >= 200, "{} bin-nights", z.len());
+    assert!((0.8..=1.3).contains(&std), "std {std}");
+    assert!((0.6..=0.8).contains(&within), "coverage {within}");
+}

@@ -1,4 +1,7 @@
-//! `astroplate compare`: the precision-premium curves of several finished runs side by side.
+//! `astroplate compare`: the precision-premium curves of several finished runs side by side, and
+//! which of their differences are significant.
+
+mod differences;
 
 use std::path::{Path, PathBuf};
 
@@ -7,6 +10,7 @@ use serde::Serialize;
 use super::rows::PremiumRow;
 use super::{PipelineError, products};
 use crate::report::lines::{self, Labels, Series};
+use differences::{DIFF_COLUMNS, differences, summary};
 
 #[derive(Debug, Clone, Serialize)]
 struct CompareRow<'a> {
@@ -16,6 +20,7 @@ struct CompareRow<'a> {
     sep_hi_arcsec: f64,
     n_pairs: usize,
     std_mas: f64,
+    std_err_mas: f64,
 }
 
 /// The run's name from its `pipeline.resolved.toml`, else the folder name.
@@ -46,6 +51,13 @@ pub fn run(dirs: &[PathBuf], out: &Path) -> Result<(), PipelineError> {
         }
         runs.push((run_name(dir), products::read_csv::<PremiumRow>(&path)?));
     }
+    // Runs of the same name are told apart by their folders.
+    let names: Vec<String> = runs.iter().map(|r| r.0.clone()).collect();
+    for ((name, _), dir) in runs.iter_mut().zip(dirs) {
+        if names.iter().filter(|n| *n == name).count() > 1 {
+            *name = dir.display().to_string();
+        }
+    }
     let mut rows = Vec::new();
     let mut series = Vec::new();
     for (name, table) in &runs {
@@ -69,6 +81,7 @@ pub fn run(dirs: &[PathBuf], out: &Path) -> Result<(), PipelineError> {
             sep_hi_arcsec: r.sep_hi_arcsec,
             n_pairs: r.n_pairs,
             std_mas: r.std_mas,
+            std_err_mas: r.std_err_mas,
         }));
     }
     products::write_csv(
@@ -80,9 +93,12 @@ pub fn run(dirs: &[PathBuf], out: &Path) -> Result<(), PipelineError> {
             "sep_hi_arcsec",
             "n_pairs",
             "std_mas",
+            "std_err_mas",
         ],
         &rows,
     )?;
+    let diffs = differences(&runs);
+    products::write_csv(&out.join("compare_differences.csv"), DIFF_COLUMNS, &diffs)?;
     let labels = Labels {
         title: "precision premium",
         x: "pair separation (arcsec)",
@@ -97,6 +113,9 @@ pub fn run(dirs: &[PathBuf], out: &Path) -> Result<(), PipelineError> {
         runs.len(),
         out.join("compare.csv").display()
     );
+    for line in summary(&diffs) {
+        println!("compare: {line}");
+    }
     Ok(())
 }
 
@@ -131,9 +150,37 @@ mod tests {
         let text = std::fs::read_to_string(out.join("compare.csv")).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 3, "{text}");
-        assert_eq!(lines[1], "a,gauss,0.0,10.0,40,5.5");
-        assert_eq!(lines[2], "b,epsf,10.0,20.0,90,4.25");
+        assert_eq!(lines[1], "a,gauss,0.0,10.0,40,5.5,NaN");
+        assert_eq!(lines[2], "b,epsf,10.0,20.0,90,4.25,0.4");
         assert!(out.join("compare.png").is_file());
+    }
+
+    /// Two runs named alike (the same pipeline file on two nights) are told apart by folder.
+    #[test]
+    fn runs_of_the_same_name_are_named_by_their_folders() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dirs: Vec<PathBuf> = ["n1", "n2"].iter().map(|d| tmp.path().join(d)).collect();
+        for d in &dirs {
+            std::fs::create_dir_all(d).unwrap();
+            std::fs::write(d.join("pipeline.resolved.toml"), "[run]\nname = \"m35\"\n").unwrap();
+            std::fs::write(
+                d.join("premium.csv"),
+                "method,sep_lo_arcsec,sep_hi_arcsec,n_pairs,std_mas,std_err_mas\ngauss,0,10,40,5.5,0.2\n",
+            )
+            .unwrap();
+        }
+        let out = tmp.path().join("c");
+        run(&dirs, &out).unwrap();
+        let text = std::fs::read_to_string(out.join("compare.csv")).unwrap();
+        for d in &dirs {
+            assert!(text.contains(&format!("{},gauss", d.display())), "{text}");
+        }
+        let diffs = std::fs::read_to_string(out.join("compare_differences.csv")).unwrap();
+        assert_eq!(diffs.lines().count(), 2, "{diffs}");
+        assert!(
+            diffs.lines().nth(1).unwrap().starts_with("unpaired,"),
+            "{diffs}"
+        );
     }
 
     #[test]
