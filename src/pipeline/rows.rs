@@ -204,6 +204,12 @@ pub struct PremiumRow {
     /// The difference in standard errors of its square.
     #[serde(default = "nan")]
     pub d_center_z: f64,
+    /// Median std of the scalar form rho_obs - rho_cat.
+    #[serde(default = "nan")]
+    pub std_rho_mas: f64,
+    /// Pair-frames left out as outliers of their pair's separation series.
+    #[serde(default)]
+    pub n_rejected: usize,
 }
 
 fn nan() -> f64 {
@@ -224,6 +230,8 @@ pub const PREMIUM_COLUMNS: &[&str] = &[
     "d_center_mas",
     "d_center_err_mas",
     "d_center_z",
+    "std_rho_mas",
+    "n_rejected",
 ];
 
 #[cfg(test)]
@@ -303,6 +311,8 @@ mod tests {
             d_center_mas: 0.0,
             d_center_err_mas: 0.0,
             d_center_z: 0.0,
+            std_rho_mas: 0.0,
+            n_rejected: 0,
         };
         assert_eq!(serde_header(&q), PREMIUM_COLUMNS);
     }

@@ -431,6 +431,8 @@ fn run_premium(
                 d_center_mas: d.map_or(nan, premium::Difference::d_center_mas),
                 d_center_err_mas: d.map_or(nan, |d| d.d_err_mas),
                 d_center_z: d.map_or(nan, premium::Difference::z),
+                std_rho_mas: bin.median_rho_mas,
+                n_rejected: bin.n_rejected,
             }
         }));
     }
@@ -444,7 +446,8 @@ fn run_premium(
         .map_err(|e| stage_err("premium", e))
 }
 
-/// One method's plate residuals of the unflagged stars the plate used, by frame.
+/// One method's plate residuals of its unflagged matched stars, by frame: those the plate's
+/// clipping left out too, since the premium's own per-pair rejection judges them pair by pair.
 fn method_residuals(
     m: &str,
     inputs: &[FrameInput],
@@ -457,7 +460,7 @@ fn method_residuals(
         .flat_map(|(k, r)| {
             r.astrometry
                 .iter()
-                .filter(|a| a.method == m && a.used && a.flags & crate::flags::UNUSABLE == 0)
+                .filter(|a| a.method == m && a.flags & crate::flags::UNUSABLE == 0)
                 .map(move |a| premium::Residual {
                     frame: k,
                     source_id: a.source_id,

@@ -19,6 +19,7 @@ const SEED: u64 = 0x5eed_0ff4_a3e5;
 pub(super) fn bin_errors(
     series: &Series,
     pairs: &[PairStat],
+    rejected: &[Vec<usize>],
     bins: &[Bin],
     n_frames: usize,
     params: &Params,
@@ -38,17 +39,18 @@ pub(super) fn bin_errors(
             )
         })
         .collect();
-    let members: Vec<(usize, &PairStat)> = pairs
+    let members: Vec<(usize, &PairStat, &[usize])> = pairs
         .iter()
-        .filter_map(|p| slot.get(&bin_index(p, params)).map(|&b| (b, p)))
+        .zip(rejected)
+        .filter_map(|(p, r)| slot.get(&bin_index(p, params)).map(|&b| (b, p, &r[..])))
         .collect();
     let draws = draws(n_frames, replicates);
     let replicate_medians: Vec<Vec<f64>> = draws
         .par_iter()
         .map(|counts| {
             let mut per_bin: Vec<Vec<f64>> = vec![Vec::new(); bins.len()];
-            for &(b, p) in &members {
-                let (n, sxi, seta) = pair_std(&series[&p.a], &series[&p.b], Some(counts));
+            for &(b, p, skip) in &members {
+                let (n, sxi, seta) = pair_std(&series[&p.a], &series[&p.b], skip, counts);
                 if n >= 2 {
                     per_bin[b].push(pair_sigma(sxi, seta));
                 }

@@ -113,6 +113,8 @@ pub struct Premium {
     pub curve: Result<CurveFit, NoCurve>,
     /// Each star's residuals by frame, which [`paired`] compares between methods.
     series: pairs::Series,
+    /// Each pair's outlier frames, in the order of `pairs`.
+    rejected: Vec<Vec<usize>>,
 }
 
 /// The catalogue as the premium sees it: every star at the run's mean epoch (pairs are
@@ -143,9 +145,17 @@ pub fn run(
     params: &Params,
 ) -> Premium {
     let series = pairs::series(residuals, stars, n_frames, params);
-    let pairs = pairs::pairs_of(&series, stars, n_frames, params);
+    let (pairs, rejected) = pairs::pairs_of(&series, stars, n_frames, params);
     let mut bins = bin_pairs(&pairs, params);
-    let errors = bootstrap::bin_errors(&series, &pairs, &bins, n_frames, params, params.bootstrap);
+    let errors = bootstrap::bin_errors(
+        &series,
+        &pairs,
+        &rejected,
+        &bins,
+        n_frames,
+        params,
+        params.bootstrap,
+    );
     for (b, e) in bins.iter_mut().zip(errors) {
         b.err_mas = e;
     }
@@ -159,6 +169,7 @@ pub fn run(
         bins,
         curve,
         series,
+        rejected,
     }
 }
 

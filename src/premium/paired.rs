@@ -16,7 +16,7 @@ use crate::stats::median;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Difference {
     pub sep_lo_arcsec: f64,
-    /// Pairs of the bin measured by both methods on at least `min_frames` common frames.
+    /// Pairs of the bin that both methods kept, on at least `min_frames` frames that both kept.
     pub n_pairs: usize,
     /// The median over those pairs of (sigma_ref^2 - sigma^2) / 2 on their common frames (mas^2
     /// per star): positive where the method is the more precise. NaN with too few common pairs.
@@ -69,14 +69,24 @@ pub fn paired(
         })
         .collect();
     let min_frames = params.min_frames_for(n_frames).max(2);
+    // A frame left out of a pair by either method is left out of the pair's difference.
+    let reference_rejected: HashMap<(i64, i64), &[usize]> = reference
+        .pairs
+        .iter()
+        .zip(&reference.rejected)
+        .map(|(p, r)| ((p.a, p.b), &r[..]))
+        .collect();
     let commons: Vec<Common> = method
         .pairs
         .iter()
-        .filter_map(|p| {
+        .zip(&method.rejected)
+        .filter_map(|(p, skip)| {
             let slot = *slots.get(&bin_index(p, params))?;
-            let (ra, rb) = (reference.series.get(&p.a)?, reference.series.get(&p.b)?);
+            let skip_ref = reference_rejected.get(&(p.a, p.b))?;
+            let (ra, rb) = (&reference.series[&p.a], &reference.series[&p.b]);
             let (ma, mb) = (&method.series[&p.a], &method.series[&p.b]);
             let frames: Vec<(usize, [f64; 4])> = (0..n_frames)
+                .filter(|k| !skip.contains(k) && !skip_ref.contains(k))
                 .filter_map(|k| {
                     let (x, y, u, v) = (ra[k]?, rb[k]?, ma[k]?, mb[k]?);
                     Some((k, [x.0 - y.0, x.1 - y.1, u.0 - v.0, u.1 - v.1]))

@@ -32,6 +32,10 @@ pub struct PairStat {
     pub sigma_eta_mas: f64,
     /// sqrt((sigma_xi^2 + sigma_eta^2) / 2).
     pub sigma_mas: f64,
+    /// The std of the scalar form, rho_obs - rho_cat: the separation residual along the pair.
+    pub sigma_rho_mas: f64,
+    /// Frames left out of this pair as outliers of its separation series.
+    pub n_rejected: usize,
 }
 
 /// One separation bin.
@@ -47,6 +51,10 @@ pub struct Bin {
     pub mean_mas: f64,
     pub median_xi_mas: f64,
     pub median_eta_mas: f64,
+    /// Median of the scalar form's std over the pairs (`std_rho_mas`).
+    pub median_rho_mas: f64,
+    /// Pair-frames left out as outliers, summed over the bin's pairs.
+    pub n_rejected: usize,
 }
 
 /// Angular separation (arcsec) by the haversine formula, accurate at small separations.
@@ -58,23 +66,51 @@ pub fn separation_arcsec(a: &StarInfo, b: &StarInfo) -> f64 {
     2.0 * h.sqrt().min(1.0).asin().to_degrees() * 3600.0
 }
 
-/// Sample std (N - 1) per axis of the differences a_k - b_k over the frames where both exist,
-/// frame k counted `counts[k]` times (once each without `counts`, as the bootstrap's draws
-/// need); N is the frames so counted.
+/// Sample std (N - 1) per axis of the differences a_k - b_k over the frames where both exist
+/// but those in `skip` (the pair's outliers), frame k counted `counts[k]` times (as the
+/// bootstrap's draws need); N is the frames so counted.
 pub(super) fn pair_std(
     a: &[Option<(f64, f64)>],
     b: &[Option<(f64, f64)>],
-    counts: Option<&[u32]>,
+    skip: &[usize],
+    counts: &[u32],
 ) -> (usize, f64, f64) {
     counted_std(
         a.iter()
             .zip(b)
             .enumerate()
             .filter_map(|(k, pair)| match pair {
-                (Some(p), Some(q)) => Some((counts.map_or(1, |c| c[k]), p.0 - q.0, p.1 - q.1)),
+                (Some(p), Some(q)) if !skip.contains(&k) => Some((counts[k], p.0 - q.0, p.1 - q.1)),
                 _ => None,
             }),
     )
+}
+
+/// A pair's separation residuals D_k = a_k - b_k, (frame, dxi, deta), on the frames where both
+/// stars were measured.
+fn separation_series(a: &[Option<(f64, f64)>], b: &[Option<(f64, f64)>]) -> Vec<(usize, f64, f64)> {
+    a.iter()
+        .zip(b)
+        .enumerate()
+        .filter_map(|(k, pair)| match pair {
+            (Some(p), Some(q)) => Some((k, p.0 - q.0, p.1 - q.1)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A frame whose separation residual lies further than this many robust sigmas from the pair's
+/// median on either axis is left out of the pair (docs/method/premium.md#pairs): far enough
+/// that a clean pair keeps its frames (measured: < 0.05 % of 5-frame pairs twice as noisy as
+/// their bin lose one), near enough to catch a mismatch or a hit star.
+pub const CLIP_SIGMA: f64 = 8.0;
+
+/// (median, MAD) of one axis of a series.
+fn median_mad(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let v: Vec<f64> = v.collect();
+    let m = median(&v);
+    let mad = median(&v.iter().map(|x| (x - m).abs()).collect::<Vec<_>>());
+    (m, mad)
 }
 
 /// Sample std (N - 1) per axis of differences each counted `c` times: (N, std_x, std_y).
@@ -139,37 +175,108 @@ pub fn pair_statistics(
         n_frames,
         params,
     )
+    .0
 }
 
-/// [`pair_statistics`] from the stars' series.
+/// [`pair_statistics`] from the stars' series, with each pair's outlier frames.
 pub(super) fn pairs_of(
     series: &Series,
     stars: &HashMap<i64, StarInfo>,
     n_frames: usize,
     params: &Params,
-) -> Vec<PairStat> {
+) -> (Vec<PairStat>, Vec<Vec<usize>>) {
     let mut ids: Vec<i64> = series.keys().copied().collect();
     ids.sort_unstable();
-    let min_frames = params.min_frames_for(n_frames);
-    let mut out = Vec::new();
+    let min_frames = params.min_frames_for(n_frames).max(2);
+    // First each pair's median and MAD per axis, then the bin's, the median of its pairs' MADs.
+    // A pair's robust sigma is 1.4826 x the larger of its own MAD and its bin's: its own rests
+    // on a few frames and alone would clip a fifth of clean 5-frame pairs at 5 sigma, the bin's
+    // alone would clip the pairs of faint stars, noisier than the bin's typical pair.
+    struct Candidate {
+        a: i64,
+        b: i64,
+        sep: f64,
+        median: (f64, f64),
+        mad: (f64, f64),
+    }
+    let mut candidates = Vec::new();
     for (ia, &a) in ids.iter().enumerate() {
         for &b in &ids[ia + 1..] {
-            let (n, sxi, seta) = pair_std(&series[&a], &series[&b], None);
-            if n < min_frames || n < 2 {
+            let d = separation_series(&series[&a], &series[&b]);
+            if d.len() < min_frames {
                 continue;
             }
-            out.push(PairStat {
+            let (mx, ax) = median_mad(d.iter().map(|p| p.1));
+            let (my, ay) = median_mad(d.iter().map(|p| p.2));
+            candidates.push(Candidate {
                 a,
                 b,
-                sep_arcsec: separation_arcsec(&stars[&a], &stars[&b]),
-                n_frames: n,
-                sigma_xi_mas: sxi,
-                sigma_eta_mas: seta,
-                sigma_mas: pair_sigma(sxi, seta),
+                sep: separation_arcsec(&stars[&a], &stars[&b]),
+                median: (mx, my),
+                mad: (ax, ay),
             });
         }
     }
-    out
+    let bin_of = |sep: f64| (sep / params.bin_width_arcsec) as usize;
+    let mut mads: HashMap<usize, (Vec<f64>, Vec<f64>)> = HashMap::new();
+    for c in &candidates {
+        let e = mads.entry(bin_of(c.sep)).or_default();
+        e.0.push(c.mad.0);
+        e.1.push(c.mad.1);
+    }
+    let bin_mads: HashMap<usize, (f64, f64)> = mads
+        .into_iter()
+        .map(|(k, (x, y))| (k, (median(&x), median(&y))))
+        .collect();
+    let (mut out, mut rejected) = (Vec::new(), Vec::new());
+    for c in candidates {
+        let d = separation_series(&series[&c.a], &series[&c.b]);
+        let (bx, by) = bin_mads[&bin_of(c.sep)];
+        let (lx, ly) = (
+            CLIP_SIGMA * 1.4826 * c.mad.0.max(bx),
+            CLIP_SIGMA * 1.4826 * c.mad.1.max(by),
+        );
+        let skip: Vec<usize> = d
+            .iter()
+            .filter(|p| (p.1 - c.median.0).abs() > lx || (p.2 - c.median.1).abs() > ly)
+            .map(|p| p.0)
+            .collect();
+        let kept = || d.iter().filter(|p| !skip.contains(&p.0));
+        let (n, sxi, seta) = counted_std(kept().map(|p| (1, p.1, p.2)));
+        if n < min_frames {
+            continue;
+        }
+        let (u_xi, u_eta) = direction(&stars[&c.a], &stars[&c.b]);
+        let (_, s_rho, _) = counted_std(kept().map(|p| (1, p.1 * u_xi + p.2 * u_eta, 0.0)));
+        out.push(PairStat {
+            a: c.a,
+            b: c.b,
+            sep_arcsec: c.sep,
+            n_frames: n,
+            sigma_xi_mas: sxi,
+            sigma_eta_mas: seta,
+            sigma_mas: pair_sigma(sxi, seta),
+            sigma_rho_mas: s_rho,
+            n_rejected: skip.len(),
+        });
+        rejected.push(skip);
+    }
+    (out, rejected)
+}
+
+/// The unit vector from b to a on the sky, (xi, eta) = (east, north): D_k projected on it is
+/// rho_obs - rho_cat to first order in the residuals.
+fn direction(a: &StarInfo, b: &StarInfo) -> (f64, f64) {
+    let cos_dec = (0.5 * (a.dec_deg + b.dec_deg)).to_radians().cos();
+    let mut dra = a.ra_deg - b.ra_deg;
+    if dra > 180.0 {
+        dra -= 360.0;
+    } else if dra < -180.0 {
+        dra += 360.0;
+    }
+    let (x, y) = (dra * cos_dec, a.dec_deg - b.dec_deg);
+    let r = x.hypot(y);
+    if r > 0.0 { (x / r, y / r) } else { (1.0, 0.0) }
 }
 
 /// A pair's sigma from its two axes: sqrt((sigma_xi^2 + sigma_eta^2) / 2).
@@ -197,6 +304,7 @@ pub fn bin_pairs(pairs: &[PairStat], params: &Params) -> Vec<Bin> {
             let s: Vec<f64> = g.iter().map(|p| p.sigma_mas).collect();
             let sx: Vec<f64> = g.iter().map(|p| p.sigma_xi_mas).collect();
             let se: Vec<f64> = g.iter().map(|p| p.sigma_eta_mas).collect();
+            let sr: Vec<f64> = g.iter().map(|p| p.sigma_rho_mas).collect();
             let mean = s.iter().sum::<f64>() / s.len() as f64;
             Bin {
                 sep_lo_arcsec: k as f64 * w,
@@ -207,6 +315,8 @@ pub fn bin_pairs(pairs: &[PairStat], params: &Params) -> Vec<Bin> {
                 mean_mas: mean,
                 median_xi_mas: median(&sx),
                 median_eta_mas: median(&se),
+                median_rho_mas: median(&sr),
+                n_rejected: g.iter().map(|p| p.n_rejected).sum(),
             }
         })
         .collect()

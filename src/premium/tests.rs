@@ -71,6 +71,11 @@ fn small_separation_level_is_sqrt2_times_centering() {
         (first.median_mas - expected).abs() < 0.08 * expected,
         "first bin {first:?}, expected {expected}"
     );
+    // The scalar form sees one axis of the same isotropic noise.
+    assert!(
+        (first.median_rho_mas - expected).abs() < 0.12 * expected,
+        "first bin {first:?}, expected {expected}"
+    );
     // The motion field decorrelates with separation: the largest bins are well above.
     let last = p.bins.last().unwrap();
     assert!(last.median_mas > 2.0 * first.median_mas, "{last:?}");
@@ -93,23 +98,149 @@ fn curve_rises_from_the_smallest_bin() {
     assert!(v[0] <= 1.05 * rest_min, "{v:?}");
 }
 
+/// The magnitude cut and the frame-count rule, counted: exactly the pairs of stars brighter than
+/// `g_max` enter, every one of them when all frames are there, none when fewer than
+/// max(5, N/2) frames are, and all again at exactly that many.
 #[test]
-fn faint_stars_and_short_series_are_left_out() {
+fn the_magnitude_cut_and_the_frame_rule_select_exactly_their_pairs() {
     let (res, stars) = synthetic_run(10, 3);
     let params = Params {
         g_max: 12.0,
         ..Params::default()
     };
+    let bright = stars.values().filter(|s| s.g_mag < 12.0).count();
+    assert!(
+        bright > 50 && bright < stars.len() - 50,
+        "{bright} bright stars"
+    );
+    let all = bright * (bright - 1) / 2;
     let pairs = pair_statistics(&res, &stars, 10, &params);
+    assert_eq!(pairs.len(), all);
     assert!(
         pairs
             .iter()
             .all(|p| stars[&p.a].g_mag < 12.0 && stars[&p.b].g_mag < 12.0)
     );
-    // Only frames 0..4 present: fewer than max(5, 10/2) = 5 common frames is still enough at 5,
-    // 4 is not.
-    let few: Vec<Residual> = res.iter().copied().filter(|r| r.frame < 4).collect();
-    assert!(pair_statistics(&few, &stars, 10, &params).is_empty());
+    assert!(pairs.iter().all(|p| p.n_frames + p.n_rejected == 10));
+    let first =
+        |n: usize| -> Vec<Residual> { res.iter().copied().filter(|r| r.frame < n).collect() };
+    assert!(pair_statistics(&first(4), &stars, 10, &params).is_empty());
+    assert_eq!(pair_statistics(&first(5), &stars, 10, &params).len(), all);
+    // An explicit min_frames wins over the rule.
+    let six = Params {
+        min_frames: 6,
+        ..params.clone()
+    };
+    assert!(pair_statistics(&first(5), &stars, 10, &six).is_empty());
+}
+
+/// The bin rule, counted: each reported bin holds exactly the pairs whose separation lies in
+/// [lo, hi), and exactly the bins with at least `min_pairs_per_bin` pairs are reported.
+#[test]
+fn bins_hold_exactly_their_pairs_and_only_full_bins_are_reported() {
+    let (res, stars) = synthetic_run(10, 5);
+    let params = Params {
+        g_max: 12.0,
+        min_pairs_per_bin: 40,
+        ..Params::default()
+    };
+    let pairs = pair_statistics(&res, &stars, 10, &params);
+    let bins = bin_pairs(&pairs, &params);
+    let mut counts = std::collections::BTreeMap::new();
+    for p in &pairs {
+        *counts
+            .entry((p.sep_arcsec / 10.0).floor() as usize)
+            .or_insert(0usize) += 1;
+    }
+    let full: Vec<usize> = counts
+        .iter()
+        .filter(|(_, n)| **n >= 40)
+        .map(|(k, _)| *k)
+        .collect();
+    assert!(full.len() >= 10 && full.len() < counts.len(), "{counts:?}");
+    assert_eq!(bins.len(), full.len());
+    for (b, k) in bins.iter().zip(&full) {
+        assert_eq!(b.sep_lo_arcsec, *k as f64 * 10.0);
+        assert_eq!(b.sep_hi_arcsec, b.sep_lo_arcsec + 10.0);
+        assert_eq!(b.n_pairs, counts[k]);
+    }
+}
+
+/// One star's centre thrown 200 mas off on one frame: each of its pairs leaves that frame out,
+/// and its pairs' sigmas stay those of the clean run; clean Gaussian series lose almost nothing.
+#[test]
+fn a_bad_frame_of_one_star_is_left_out_of_its_pairs() {
+    let (mut res, stars) = synthetic_run(30, 9);
+    let params = Params {
+        g_max: 12.0,
+        ..Params::default()
+    };
+    let clean = pair_statistics(&res, &stars, 30, &params);
+    let pair_frames: usize = clean.iter().map(|p| p.n_frames + p.n_rejected).sum();
+    let lost: usize = clean.iter().map(|p| p.n_rejected).sum();
+    assert!(
+        (lost as f64) < 2e-3 * pair_frames as f64,
+        "{lost} of {pair_frames} clean pair-frames lost"
+    );
+    let star = clean[0].a;
+    let hit = res
+        .iter_mut()
+        .find(|r| r.source_id == star && r.frame == 7)
+        .unwrap();
+    hit.dxi_mas += 200.0;
+    let dirty = pair_statistics(&res, &stars, 30, &params);
+    let mut seen = 0;
+    for (c, d) in clean.iter().zip(&dirty) {
+        assert_eq!((c.a, c.b), (d.a, d.b));
+        if c.a == star || c.b == star {
+            seen += 1;
+            assert!(
+                d.n_rejected >= 1 && d.n_rejected <= c.n_rejected + 1,
+                "{d:?}"
+            );
+            assert!(d.sigma_mas < 1.3 * c.sigma_mas, "{c:?} -> {d:?}");
+        } else {
+            assert_eq!(c, d);
+        }
+    }
+    assert!(seen > 50, "{seen} pairs of the star");
+}
+
+/// The scalar form is the residual along the pair: an east-west pair whose residuals move only
+/// north-south has no scatter in rho, all of it in eta.
+#[test]
+fn the_scalar_form_is_the_residual_along_the_pair() {
+    let info = |ra_deg: f64| StarInfo {
+        ra_deg,
+        dec_deg: 30.0,
+        g_mag: 11.0,
+    };
+    let stars: HashMap<i64, StarInfo> = [(1, info(10.0)), (2, info(10.01))].into_iter().collect();
+    let res: Vec<Residual> = (0..10)
+        .flat_map(|k| {
+            let wobble = if k % 2 == 0 { 3.0 } else { -3.0 };
+            [
+                Residual {
+                    frame: k,
+                    source_id: 1,
+                    dxi_mas: 0.0,
+                    deta_mas: wobble,
+                },
+                Residual {
+                    frame: k,
+                    source_id: 2,
+                    dxi_mas: 0.0,
+                    deta_mas: 0.0,
+                },
+            ]
+        })
+        .collect();
+    let p = pair_statistics(&res, &stars, 10, &Params::default())[0];
+    assert!(p.sigma_rho_mas < 1e-9, "{p:?}");
+    assert!(
+        (p.sigma_eta_mas - 3.0 * (10f64 / 9.0).sqrt()).abs() < 1e-9,
+        "{p:?}"
+    );
 }
 
 #[test]
@@ -153,6 +284,8 @@ fn m67_bins() -> Vec<Bin> {
                 mean_mas: f(5),
                 median_xi_mas: f(6),
                 median_eta_mas: f(7),
+                median_rho_mas: f64::NAN,
+                n_rejected: 0,
             }
         })
         .collect()
@@ -256,6 +389,8 @@ fn flat_bins_and_too_few_bins_get_no_curve() {
                 mean_mas: v,
                 median_xi_mas: v,
                 median_eta_mas: v,
+                median_rho_mas: f64::NAN,
+                n_rejected: 0,
             }
         })
         .collect();

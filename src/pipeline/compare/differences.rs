@@ -163,6 +163,8 @@ mod tests {
             d_center_mas: f64::NAN,
             d_center_err_mas: f64::NAN,
             d_center_z: f64::NAN,
+            std_rho_mas: f64::NAN,
+            n_rejected: 0,
         }
     }
 
