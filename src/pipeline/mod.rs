@@ -18,6 +18,7 @@ pub mod outdir;
 pub mod plan;
 pub mod products;
 pub mod progress;
+mod report;
 pub mod resume;
 pub mod rows;
 pub mod runner;

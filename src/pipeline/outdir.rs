@@ -21,7 +21,7 @@ pub enum OutputMode {
 /// The files a run writes at the top of its output folder (docs/products.md). Only these, the
 /// product-named files under `frames/` and a `sim/` that holds a `truth.csv` are removed by
 /// `--force`, so an output folder that also holds the frames or a folder of the user's keeps them.
-pub const RUN_FILES: [&str; 8] = [
+pub const RUN_FILES: [&str; 9] = [
     "pipeline.resolved.toml",
     "run.log",
     "centers.csv",
@@ -30,6 +30,7 @@ pub const RUN_FILES: [&str; 8] = [
     "premium.csv",
     "premium.png",
     "premium.svg",
+    "report.html",
 ];
 
 /// Whether a file under `frames/` has the name of a per-frame product (docs/products.md): the

@@ -193,7 +193,7 @@ fn execute(
     let mut tables: Vec<PathBuf> = catalog_path.iter().cloned().collect();
     tables.extend(centroid_tables(file));
     let key = resume::run_key(&tables)?;
-    let results = run_frames(
+    let (results, errors) = run_frames(
         &plan,
         &inputs,
         loaded.as_ref(),
@@ -221,11 +221,24 @@ fn execute(
         "done: {} frames reduced{partial}, {failed} failed",
         results.len() - failed
     ))?;
-    Ok(())
+    super::report::write(
+        out,
+        &super::report::Run {
+            name: &file.run.name,
+            source: &file.source,
+            inputs: &inputs,
+            results: &results,
+            errors: &errors,
+        },
+    )
 }
 
-/// The per-frame pass, in parallel; results in frame order (None for a failed frame). With
-/// `resume`, a frame whose checkpoint matches its input is taken from its products.
+/// The frames' results in frame order (None for a failed frame), and why each failed frame failed.
+type FrameOutcomes = (Vec<Option<FrameResult>>, Vec<Option<String>>);
+
+/// The per-frame pass, in parallel; results in frame order (None for a failed frame), and why
+/// each failed frame failed. With `resume`, a frame whose checkpoint matches its input is taken
+/// from its products.
 fn run_frames(
     plan: &Plan,
     inputs: &[FrameInput],
@@ -233,7 +246,7 @@ fn run_frames(
     (resume, key): (bool, &str),
     policy: OnFrameError,
     log: &RunLog,
-) -> Result<Vec<Option<FrameResult>>, PipelineError> {
+) -> Result<FrameOutcomes, PipelineError> {
     let _pass = interrupt::FramePass::start();
     let progress = super::progress::Progress::new(inputs.len());
     let reused = std::sync::atomic::AtomicUsize::new(0);
@@ -308,17 +321,15 @@ fn run_frames(
                 .to_path_buf(),
         });
     }
-    let mut results = Vec::with_capacity(inputs.len());
-    let mut failures = Vec::new();
-    for r in outcomes.into_iter().flatten() {
-        match r {
-            Ok(res) => results.push(Some(res)),
-            Err(text) => {
-                failures.push(text);
-                results.push(None);
-            }
-        }
-    }
+    let (results, errors): (Vec<_>, Vec<_>) = outcomes
+        .into_iter()
+        .flatten()
+        .map(|r| match r {
+            Ok(res) => (Some(res), None),
+            Err(text) => (None, Some(text)),
+        })
+        .unzip();
+    let failures: Vec<&String> = errors.iter().flatten().collect();
     if !failures.is_empty() && (policy == OnFrameError::Fail || failures.len() == inputs.len()) {
         return Err(PipelineError::FramesFailed {
             failed: failures.len(),
@@ -326,7 +337,7 @@ fn run_frames(
             first: failures[0].clone(),
         });
     }
-    Ok(results)
+    Ok((results, errors))
 }
 
 fn write_products(out: &Path, results: &[Option<FrameResult>]) -> Result<(), PipelineError> {
@@ -511,6 +522,8 @@ fn plot_series(m: &str, p: &premium::Premium) -> Vec<crate::report::lines::Serie
             .iter()
             .map(|b| (0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec), b.median_mas))
             .collect(),
+        errors: p.bins.iter().map(|b| b.err_mas).collect(),
+        line_only: false,
     }];
     if let (Ok(f), Some(first), Some(last)) = (&p.curve, p.bins.first(), p.bins.last()) {
         let (lo, hi) = (
@@ -523,6 +536,8 @@ fn plot_series(m: &str, p: &premium::Premium) -> Vec<crate::report::lines::Serie
                 .map(|k| lo + (hi - lo) * k as f64 / 100.0)
                 .map(|s| (s, f.curve.eval(s)))
                 .collect(),
+            errors: Vec::new(),
+            line_only: true,
         });
     }
     series

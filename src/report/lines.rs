@@ -5,10 +5,14 @@ use std::path::Path;
 use plotters::prelude::*;
 
 /// One named series of (x, y) points.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
+    /// 1-sigma errors of the points' y, drawn as bars where finite; empty: none.
+    pub errors: Vec<f64>,
+    /// A line without markers (a fitted curve), drawn thinner.
+    pub line_only: bool,
 }
 
 /// Titles of a plot.
@@ -36,15 +40,25 @@ fn bounds(series: &[Series]) -> (f64, f64, f64, f64) {
         y0 = y0.min(y);
         y1 = y1.max(y);
     }
+    for s in series {
+        for (p, e) in s.points.iter().zip(&s.errors) {
+            if p.1.is_finite() && e.is_finite() {
+                y1 = y1.max(p.1 + e);
+            }
+        }
+    }
     if !x0.is_finite() {
         return (0.0, 1.0, 0.0, 1.0);
     }
     let pad = |a: f64, b: f64| if b > a { 0.05 * (b - a) } else { 0.5 };
+    // The y axis starts at zero (below it only for negative values), so that a flat curve looks
+    // flat: a zoomed axis made the demo's +-0.3 mas bin noise look like structure.
+    let y0 = y0.min(0.0);
     let (px, py) = (pad(x0, x1), pad(y0, y1));
     (
         x0 - px,
         x1 + px,
-        (y0 - py).min(0.0f64.max(y0 - py)),
+        if y0 < 0.0 { y0 - py } else { 0.0 },
         y1 + py,
     )
 }
@@ -78,20 +92,40 @@ where
         .label_style((super::font::FAMILY, 14))
         .draw()
         .map_err(e)?;
-    for (k, s) in series.iter().enumerate() {
-        let color = Palette99::pick(k).to_rgba();
+    // A fitted curve takes the colour of the data series before it.
+    let mut k = 0;
+    for s in series {
+        if !s.line_only {
+            k += 1;
+        }
+        let color = Palette99::pick(k.max(1) - 1).to_rgba();
+        let width = if s.line_only { 1 } else { 2 };
         chart
             .draw_series(LineSeries::new(
                 s.points.iter().copied(),
-                color.stroke_width(2),
+                color.stroke_width(width),
             ))
             .map_err(e)?
             .label(s.label.clone())
             .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(width))
             });
+        if s.line_only {
+            continue;
+        }
         chart
             .draw_series(s.points.iter().map(|&p| Circle::new(p, 3, color.filled())))
+            .map_err(e)?;
+        chart
+            .draw_series(
+                s.points
+                    .iter()
+                    .zip(&s.errors)
+                    .filter(|(p, err)| p.1.is_finite() && err.is_finite())
+                    .map(|(&(x, y), &err)| {
+                        ErrorBar::new_vertical(x, y - err, y, y + err, color.stroke_width(1), 6)
+                    }),
+            )
             .map_err(e)?;
     }
     chart
@@ -136,6 +170,8 @@ mod tests {
         let s = vec![Series {
             label: "gauss".into(),
             points: vec![(5.0, 7.0), (15.0, 8.0), (25.0, 9.5)],
+            errors: vec![0.5, f64::NAN, 0.4],
+            line_only: false,
         }];
         write(
             &stem,

@@ -3,6 +3,7 @@
 
 pub mod epsf_plots;
 pub mod font;
+pub mod html;
 pub mod lines;
 pub mod plate_plots;
 

@@ -7,5 +7,6 @@ mod epochs;
 mod fail_alone;
 mod golden;
 mod pipelines;
+mod report;
 mod resume;
 mod support;

@@ -64,14 +64,14 @@ pub fn run(dirs: &[PathBuf], out: &Path) -> Result<(), PipelineError> {
         let mut methods: Vec<&str> = table.iter().map(|r| r.method.as_str()).collect();
         methods.dedup();
         for m in methods {
-            let pts: Vec<(f64, f64)> = table
-                .iter()
-                .filter(|r| r.method == m)
-                .map(|r| (0.5 * (r.sep_lo_arcsec + r.sep_hi_arcsec), r.std_mas))
-                .collect();
+            let rows = || table.iter().filter(|r| r.method == m);
             series.push(Series {
                 label: format!("{name} {m}"),
-                points: pts,
+                points: rows()
+                    .map(|r| (0.5 * (r.sep_lo_arcsec + r.sep_hi_arcsec), r.std_mas))
+                    .collect(),
+                errors: rows().map(|r| r.std_err_mas).collect(),
+                line_only: false,
             });
         }
         rows.extend(table.iter().map(|r| CompareRow {
@@ -113,10 +113,64 @@ pub fn run(dirs: &[PathBuf], out: &Path) -> Result<(), PipelineError> {
         runs.len(),
         out.join("compare.csv").display()
     );
-    for line in summary(&diffs) {
+    let lines = summary(&diffs);
+    for line in &lines {
         println!("compare: {line}");
     }
-    Ok(())
+    write_report(out, &runs, &diffs, &lines, dirs)
+}
+
+/// `out/report.html`: the curves and every tested difference, the significant ones marked.
+fn write_report(
+    out: &Path,
+    runs: &[(String, Vec<PremiumRow>)],
+    diffs: &[differences::DiffRow],
+    lines: &[String],
+    dirs: &[PathBuf],
+) -> Result<(), PipelineError> {
+    use crate::report::html::{Cell, escape, page, png_img, table};
+    let mut body = String::from("<h1>Precision premium compared</h1>\n<ul>\n");
+    for ((name, _), dir) in runs.iter().zip(dirs) {
+        body.push_str(&format!(
+            "<li>{} (<code>{}</code>)</li>\n",
+            escape(name),
+            escape(&dir.display().to_string())
+        ));
+    }
+    body.push_str("</ul>\n");
+    if let Ok(png) = std::fs::read(out.join("compare.png")) {
+        body.push_str(&png_img(&png, "precision premium curves", "compare-plot"));
+    }
+    body.push_str("<h2>Differences</h2>\n<ul>\n");
+    for l in lines {
+        body.push_str(&format!("<li>{}</li>\n", escape(l)));
+    }
+    body.push_str("</ul>\n");
+    let rows: Vec<Vec<Cell>> = diffs
+        .iter()
+        .map(|d| {
+            let z = format!("{:.1}", d.z);
+            vec![
+                d.kind.into(),
+                format!("{} {}", d.run_a, d.method_a).into(),
+                format!("{} {}", d.run_b, d.method_b).into(),
+                format!("{:.0}-{:.0}", d.sep_lo_arcsec, d.sep_hi_arcsec).into(),
+                format!("{:.2} +- {:.2}", d.d_center_mas, d.d_center_err_mas).into(),
+                if d.significant {
+                    Cell::Html(format!("<span class=\"bad\">{z} significant</span>"))
+                } else {
+                    z.into()
+                },
+            ]
+        })
+        .collect();
+    body.push_str(&table(
+        "differences",
+        &["kind", "a", "b", "bin (arcsec)", "d_center (mas)", "z"],
+        &rows,
+    ));
+    let html = page("astroplate compare", &body);
+    products::write_atomic(&out.join("report.html"), html.as_bytes())
 }
 
 #[cfg(test)]
