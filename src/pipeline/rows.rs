@@ -212,6 +212,41 @@ pub struct PremiumRow {
     pub n_rejected: usize,
 }
 
+/// A row of `premium_curve.csv`: one method's fitted curve and its bootstrap errors.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CurveRow {
+    pub method: String,
+    pub s_0_mas: f64,
+    pub s_0_err_mas: f64,
+    pub s_inf_mas: f64,
+    pub s_inf_err_mas: f64,
+    pub s0_arcsec: f64,
+    pub s0_err_arcsec: f64,
+    pub w_arcsec: f64,
+    pub w_err_arcsec: f64,
+    pub chi2: f64,
+    pub n_bins: usize,
+    /// Bootstrap replicates that gave a curve, of those drawn.
+    pub replicates_fitted: usize,
+    pub replicates: usize,
+}
+
+pub const CURVE_COLUMNS: &[&str] = &[
+    "method",
+    "s_0_mas",
+    "s_0_err_mas",
+    "s_inf_mas",
+    "s_inf_err_mas",
+    "s0_arcsec",
+    "s0_err_arcsec",
+    "w_arcsec",
+    "w_err_arcsec",
+    "chi2",
+    "n_bins",
+    "replicates_fitted",
+    "replicates",
+];
+
 fn nan() -> f64 {
     f64::NAN
 }

@@ -404,8 +404,28 @@ fn run_premium(
         premium::reference_index(params, &names).map_err(|e| stage_err("premium", e))?
     };
     let mut rows = Vec::new();
+    let mut curves = Vec::new();
     let mut series = Vec::new();
     for (i, (m, p)) in methods.iter().zip(&premiums).enumerate() {
+        if let Ok(f) = &p.curve {
+            let e = p.curve_errors.as_ref();
+            let err = |g: fn(&premium::CurveErrors) -> f64| e.map_or(f64::NAN, g);
+            curves.push(super::rows::CurveRow {
+                method: m.clone(),
+                s_0_mas: f.curve.s_0_mas,
+                s_0_err_mas: err(|e| e.s_0_mas),
+                s_inf_mas: f.curve.s_inf_mas,
+                s_inf_err_mas: err(|e| e.s_inf_mas),
+                s0_arcsec: f.curve.s0_arcsec,
+                s0_err_arcsec: err(|e| e.s0_arcsec),
+                w_arcsec: f.curve.w_arcsec,
+                w_err_arcsec: err(|e| e.w_arcsec),
+                chi2: f.chi2,
+                n_bins: f.n_bins,
+                replicates_fitted: e.map_or(0, |e| e.fitted),
+                replicates: e.map_or(0, |e| e.drawn),
+            });
+        }
         log_premium(log, m, p, params)?;
         let diffs = if i == reference {
             Vec::new()
@@ -448,6 +468,11 @@ fn run_premium(
         }));
     }
     products::write_csv(&out.join("premium.csv"), PREMIUM_COLUMNS, &rows)?;
+    products::write_csv(
+        &out.join("premium_curve.csv"),
+        super::rows::CURVE_COLUMNS,
+        &curves,
+    )?;
     let labels = crate::report::lines::Labels {
         title: "precision premium",
         x: "pair separation (arcsec)",
@@ -495,9 +520,20 @@ fn log_premium(
         match (&p.curve, p.bins.first()) {
             (Ok(f), _) => {
                 let c = &f.curve;
+                let e = |v: Option<f64>| v.map_or(String::new(), |v| format!(" +- {v:.2}"));
+                let ce = p.curve_errors.as_ref();
                 format!(
-                    ", curve S_0 {:.2} mas, S_inf {:.2} mas, s_0 {:.0}\", w {:.0}\", chi2 {:.2} over {} bins",
-                    c.s_0_mas, c.s_inf_mas, c.s0_arcsec, c.w_arcsec, f.chi2, f.n_bins
+                    ", curve S_0 {:.2}{} mas, S_inf {:.2}{} mas, s_0 {:.1}{}\", w {:.1}{}\", chi2 {:.2} over {} bins",
+                    c.s_0_mas,
+                    e(ce.map(|e| e.s_0_mas)),
+                    c.s_inf_mas,
+                    e(ce.map(|e| e.s_inf_mas)),
+                    c.s0_arcsec,
+                    e(ce.map(|e| e.s0_arcsec)),
+                    c.w_arcsec,
+                    e(ce.map(|e| e.w_arcsec)),
+                    f.chi2,
+                    f.n_bins
                 )
             }
             (Err(why), Some(b)) => format!(", first bin {:.2} mas, no curve: {why}", b.median_mas),
@@ -539,6 +575,27 @@ fn plot_series(m: &str, p: &premium::Premium) -> Vec<crate::report::lines::Serie
             errors: Vec::new(),
             line_only: true,
         });
+    }
+    // The band the bootstrap's curves span (16-84 %), as two thin lines named once.
+    if let Some(e) = &p.curve_errors {
+        for (k, pick) in [
+            |b: &(f64, f64, f64)| (b.0, b.1),
+            |b: &(f64, f64, f64)| (b.0, b.2),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            series.push(crate::report::lines::Series {
+                label: if k == 0 {
+                    format!("{m} fit 68 % band")
+                } else {
+                    String::new()
+                },
+                points: e.band.iter().map(pick).collect(),
+                errors: Vec::new(),
+                line_only: true,
+            });
+        }
     }
     series
 }

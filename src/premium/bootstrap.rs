@@ -14,9 +14,9 @@ use crate::stats::median;
 /// Fixed, so that a run's products do not change from one run to the next.
 const SEED: u64 = 0x5eed_0ff4_a3e5;
 
-/// The std over `replicates` draws of each bin's median (mas), in the order of `bins`; NaN with
-/// fewer than two replicates.
-pub(super) fn bin_errors(
+/// Each of `replicates` draws' bin medians (mas), in the order of `bins`; none with fewer than
+/// two replicates.
+pub(super) fn replicate_medians(
     series: &Series,
     pairs: &[PairStat],
     rejected: &[Vec<usize>],
@@ -24,9 +24,9 @@ pub(super) fn bin_errors(
     n_frames: usize,
     params: &Params,
     replicates: usize,
-) -> Vec<f64> {
+) -> Vec<Vec<f64>> {
     if replicates < 2 || bins.is_empty() || n_frames == 0 {
-        return vec![f64::NAN; bins.len()];
+        return Vec::new();
     }
     // Bin k starts at k bin widths; each pair goes to its bin's position in `bins`.
     let slot: std::collections::HashMap<usize, usize> = bins
@@ -44,8 +44,7 @@ pub(super) fn bin_errors(
         .zip(rejected)
         .filter_map(|(p, r)| slot.get(&bin_index(p, params)).map(|&b| (b, p, &r[..])))
         .collect();
-    let draws = draws(n_frames, replicates);
-    let replicate_medians: Vec<Vec<f64>> = draws
+    draws(n_frames, replicates)
         .par_iter()
         .map(|counts| {
             let mut per_bin: Vec<Vec<f64>> = vec![Vec::new(); bins.len()];
@@ -57,10 +56,14 @@ pub(super) fn bin_errors(
             }
             per_bin.iter().map(|v| median(v)).collect()
         })
-        .collect();
-    (0..bins.len())
+        .collect()
+}
+
+/// The std over the replicates of each of `n_bins` bins' medians; NaN with fewer than two.
+pub(super) fn bin_errors(replicates: &[Vec<f64>], n_bins: usize) -> Vec<f64> {
+    (0..n_bins)
         .map(|b| {
-            let m: Vec<f64> = replicate_medians
+            let m: Vec<f64> = replicates
                 .iter()
                 .map(|r| r[b])
                 .filter(|v| v.is_finite())

@@ -242,3 +242,67 @@ pub fn fit_curve(bins: &[Bin]) -> Result<CurveFit, NoCurve> {
         n_bins: pts.len(),
     })
 }
+
+/// The spread of the curve over the bootstrap's replicates (docs/method/premium.md#curve).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurveErrors {
+    /// Standard deviations over the replicates of S_0, S_inf (mas), s_0 and w (arcsec).
+    pub s_0_mas: f64,
+    pub s_inf_mas: f64,
+    pub s0_arcsec: f64,
+    pub w_arcsec: f64,
+    /// Replicates whose bins gave a curve, of those drawn.
+    pub fitted: usize,
+    pub drawn: usize,
+    /// (s, 16th, 84th percentile of the replicates' curves) at 101 separations over the bins.
+    pub band: Vec<(f64, f64, f64)>,
+}
+
+/// The curve fitted again to each replicate's bin medians; None with fewer than ten replicates
+/// that give a curve.
+pub fn errors(bins: &[Bin], replicates: &[Vec<f64>]) -> Option<CurveErrors> {
+    use rayon::prelude::*;
+    let curves: Vec<Curve> = replicates
+        .par_iter()
+        .filter_map(|r| {
+            let b: Vec<Bin> = bins
+                .iter()
+                .zip(r)
+                .filter(|(_, m)| m.is_finite())
+                .map(|(b, &m)| Bin {
+                    median_mas: m,
+                    ..*b
+                })
+                .collect();
+            fit_curve(&b).ok().map(|f| f.curve)
+        })
+        .collect();
+    if curves.len() < 10 {
+        return None;
+    }
+    let std = |f: fn(&Curve) -> f64| {
+        let v: Vec<f64> = curves.iter().map(f).collect();
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+    };
+    let centre = |b: &Bin| 0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec);
+    let (lo, hi) = (centre(bins.first()?), centre(bins.last()?));
+    let band = (0..=100)
+        .map(|k| {
+            let s = lo + (hi - lo) * k as f64 / 100.0;
+            let mut v: Vec<f64> = curves.iter().map(|c| c.eval(s)).collect();
+            v.sort_by(f64::total_cmp);
+            let q = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+            (s, q(0.16), q(0.84))
+        })
+        .collect();
+    Some(CurveErrors {
+        s_0_mas: std(|c| c.s_0_mas),
+        s_inf_mas: std(|c| c.s_inf_mas),
+        s0_arcsec: std(|c| c.s0_arcsec),
+        w_arcsec: std(|c| c.w_arcsec),
+        fitted: curves.len(),
+        drawn: replicates.len(),
+        band,
+    })
+}

@@ -11,7 +11,7 @@ mod pairs;
 
 use crate::params_check::{positive, require, within_count};
 
-pub use curve::{Curve, CurveFit, MIN_BINS, MIN_F, NoCurve, fit_curve};
+pub use curve::{Curve, CurveErrors, CurveFit, MIN_BINS, MIN_F, NoCurve, fit_curve};
 pub use paired::{Difference, paired};
 pub use pairs::{Bin, PairStat, Residual, StarInfo, bin_pairs, pair_statistics, separation_arcsec};
 
@@ -111,6 +111,8 @@ pub struct Premium {
     pub bins: Vec<Bin>,
     /// The fitted curve, or why there is none.
     pub curve: Result<CurveFit, NoCurve>,
+    /// The curve's parameter errors and band, from the bootstrap's replicates.
+    pub curve_errors: Option<CurveErrors>,
     /// Each star's residuals by frame, which [`paired`] compares between methods.
     series: pairs::Series,
     /// Each pair's outlier frames, in the order of `pairs`.
@@ -147,7 +149,7 @@ pub fn run(
     let series = pairs::series(residuals, stars, n_frames, params);
     let (pairs, rejected) = pairs::pairs_of(&series, stars, n_frames, params);
     let mut bins = bin_pairs(&pairs, params);
-    let errors = bootstrap::bin_errors(
+    let replicates = bootstrap::replicate_medians(
         &series,
         &pairs,
         &rejected,
@@ -156,6 +158,7 @@ pub fn run(
         params,
         params.bootstrap,
     );
+    let errors = bootstrap::bin_errors(&replicates, bins.len());
     for (b, e) in bins.iter_mut().zip(errors) {
         b.err_mas = e;
     }
@@ -164,10 +167,15 @@ pub fn run(
     } else {
         Err(NoCurve::NotAsked)
     };
+    let curve_errors = match &curve {
+        Ok(_) => curve::errors(&bins, &replicates),
+        Err(_) => None,
+    };
     Premium {
         pairs,
         bins,
         curve,
+        curve_errors,
         series,
         rejected,
     }

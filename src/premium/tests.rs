@@ -590,3 +590,35 @@ fn paired_errors_match_the_spread_over_nights() {
     assert!((0.8..=1.3).contains(&std), "std {std}");
     assert!((0.6..=0.8).contains(&within), "coverage {within}");
 }
+
+/// The curve's bootstrap errors: finite and positive, from most replicates, and a band that
+/// holds the fitted curve.
+#[test]
+fn curve_errors_and_band_come_from_the_replicates() {
+    let (res, stars) = synthetic_run(30, 11);
+    let params = Params {
+        bootstrap: 50,
+        ..Params::default()
+    };
+    let p = run(&res, &stars, 30, &params);
+    let fit = p.curve.expect("curve fitted");
+    let e = p.curve_errors.expect("curve errors");
+    eprintln!("{fit:?}\n{e:?}");
+    assert_eq!(e.drawn, 50);
+    assert!(e.fitted >= 25, "{} of 50 replicates fitted", e.fitted);
+    for v in [e.s_0_mas, e.s_inf_mas, e.s0_arcsec, e.w_arcsec] {
+        assert!(v.is_finite() && v > 0.0, "{e:?}");
+    }
+    // The levels are known to a few tenths of a mas, as the bins are.
+    assert!(e.s_0_mas < 1.0 && e.s_inf_mas < 1.5, "{e:?}");
+    assert_eq!(e.band.len(), 101);
+    let inside = e
+        .band
+        .iter()
+        .filter(|(s, lo, hi)| (*lo..=*hi).contains(&fit.curve.eval(*s)))
+        .count();
+    assert!(
+        inside >= 80,
+        "the fit inside the band at {inside} of 101 separations"
+    );
+}

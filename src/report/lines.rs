@@ -100,16 +100,18 @@ where
         }
         let color = Palette99::pick(k.max(1) - 1).to_rgba();
         let width = if s.line_only { 1 } else { 2 };
-        chart
+        let drawn = chart
             .draw_series(LineSeries::new(
                 s.points.iter().copied(),
                 color.stroke_width(width),
             ))
-            .map_err(e)?
-            .label(s.label.clone())
-            .legend(move |(x, y)| {
+            .map_err(e)?;
+        // A series without a label (the second edge of a band) has no legend entry.
+        if !s.label.is_empty() {
+            drawn.label(s.label.clone()).legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(width))
             });
+        }
         if s.line_only {
             continue;
         }

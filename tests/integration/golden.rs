@@ -33,7 +33,13 @@ use sha2::{Digest, Sha256};
 
 use crate::support::*;
 
-const TABLES: [&str; 4] = ["centers.csv", "astrometry.csv", "plates.csv", "premium.csv"];
+const TABLES: [&str; 5] = [
+    "centers.csv",
+    "astrometry.csv",
+    "plates.csv",
+    "premium.csv",
+    "premium_curve.csv",
+];
 const RELATIVE_TOLERANCE: f64 = 1e-9;
 
 #[test]
