@@ -174,7 +174,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("premium", "min_frames", "", "frames both stars need; 0 = max(5, N_frames/2)"),
     ("premium", "fit_curve", "", "fit the logistic precision-premium curve"),
     ("premium", "bootstrap", "", "draws of the bootstrap over frames that gives each bin its error (`std_err_mas`); 0: none"),
-    ("premium", "reference", "", "method the others' paired differences (`d_center_mas`) are taken against; absent: the run's first"),
+    ("premium", "reference", "", "method the others' paired differences (`d_center_mas`) are taken against; absent: gauss where the run has it, else its first"),
     ("catalog", "format", "", "auto, csv, ecsv, fits, votable"),
     ("catalog", "fits_hdu", "", "FITS only: the HDU holding the table (0-based, as cfitsio counts; 1 = first extension). Default: the first binary or ASCII table"),
     ("catalog", "data_release", "", "Release whose epoch applies to rows without a ref_epoch value"),

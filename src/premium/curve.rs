@@ -76,6 +76,9 @@ pub enum NoCurve {
     AtEdge { s0_arcsec: f64 },
     /// A level of the best fit is not positive.
     NonPositive,
+    /// The best fit falls with separation, where the premium can only rise: pairs further apart
+    /// share less of the frame's errors.
+    Falls { s_0_mas: f64, s_inf_mas: f64 },
 }
 
 impl std::fmt::Display for NoCurve {
@@ -92,6 +95,10 @@ impl std::fmt::Display for NoCurve {
                 "the best transition, s_0 = {s0_arcsec:.0}\", is at the end of the sampled separations"
             ),
             NoCurve::NonPositive => write!(f, "the best fit has a level <= 0"),
+            NoCurve::Falls { s_0_mas, s_inf_mas } => write!(
+                f,
+                "the best fit falls with separation (S_0 {s_0_mas:.2} mas above S_inf {s_inf_mas:.2} mas)"
+            ),
         }
     }
 }
@@ -235,6 +242,12 @@ pub fn fit_curve(bins: &[Bin]) -> Result<CurveFit, NoCurve> {
     }
     if !(curve.s_0_mas > 0.0 && curve.s_inf_mas > 0.0) {
         return Err(NoCurve::NonPositive);
+    }
+    if curve.s_0_mas >= curve.s_inf_mas {
+        return Err(NoCurve::Falls {
+            s_0_mas: curve.s_0_mas,
+            s_inf_mas: curve.s_inf_mas,
+        });
     }
     Ok(CurveFit {
         curve,

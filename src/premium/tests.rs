@@ -421,6 +421,17 @@ fn flat_bins_and_too_few_bins_get_no_curve() {
         (c.s0_arcsec - 80.0).abs() < 10.0 && (c.s_inf_mas - 8.5).abs() < 0.3,
         "{c:?}"
     );
+    // The same step the other way round (as a 2.4-m preset night's few wide bins once gave)
+    // is no curve: the premium cannot fall with separation.
+    let falling: Vec<Bin> = rising
+        .iter()
+        .map(|b| Bin {
+            median_mas: 14.0 - b.median_mas,
+            ..*b
+        })
+        .collect();
+    let e = fit_curve(&falling).unwrap_err();
+    assert!(matches!(e, NoCurve::Falls { .. }), "{e:?}");
 }
 
 /// Issue 12: each bin's bootstrap error (frames drawn with replacement) against the spread of
