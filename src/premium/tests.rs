@@ -434,6 +434,24 @@ fn flat_bins_and_too_few_bins_get_no_curve() {
     assert!(matches!(e, NoCurve::Falls { .. }), "{e:?}");
 }
 
+/// (value, error) per bin over many nights: how many bin-nights, the std of their deviations
+/// from the bin's mean over the nights in units of their errors, and the fraction within one.
+fn coverage(by_bin: &HashMap<usize, Vec<(f64, f64)>>) -> (usize, f64, f64) {
+    let mut z = Vec::new();
+    for v in by_bin.values().filter(|v| v.len() >= 15) {
+        let mean = v.iter().map(|p| p.0).sum::<f64>() / v.len() as f64;
+        let shrink = (v.len() as f64 / (v.len() - 1) as f64).sqrt();
+        z.extend(v.iter().map(|p| shrink * (p.0 - mean) / p.1));
+    }
+    let std = (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt();
+    let within = z.iter().filter(|x| x.abs() < 1.0).count() as f64 / z.len() as f64;
+    eprintln!(
+        "{} bin-nights: std of the normalised deviations {std:.3}, {within:.3} within one error",
+        z.len()
+    );
+    (z.len(), std, within)
+}
+
 /// Issue 12: each bin's bootstrap error (frames drawn with replacement) against the spread of
 /// that bin's median over 20 independent nights (same generator, other seeds), pooled over the
 /// bins. Measured: the normalised deviations have a std of 0.71 and 84 % lie within one error,
@@ -455,19 +473,8 @@ fn bootstrap_bin_errors_match_the_spread_over_nights() {
             by_bin.entry(k).or_default().push((b.median_mas, b.err_mas));
         }
     }
-    let mut z = Vec::new();
-    for v in by_bin.values().filter(|v| v.len() >= 15) {
-        let mean = v.iter().map(|p| p.0).sum::<f64>() / v.len() as f64;
-        let shrink = (v.len() as f64 / (v.len() - 1) as f64).sqrt();
-        z.extend(v.iter().map(|p| shrink * (p.0 - mean) / p.1));
-    }
-    let std = (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt();
-    let within = z.iter().filter(|x| x.abs() < 1.0).count() as f64 / z.len() as f64;
-    eprintln!(
-        "{} bin-nights: std of the normalised deviations {std:.3}, {within:.3} within one error",
-        z.len()
-    );
-    assert!(z.len() >= 200, "{} bin-nights", z.len());
+    let (n, std, within) = coverage(&by_bin);
+    assert!(n >= 200, "{n} bin-nights");
     assert!((0.5..=1.1).contains(&std), "std {std}");
     assert!((0.68..=0.95).contains(&within), "coverage {within}");
 }
@@ -585,19 +592,8 @@ fn paired_errors_match_the_spread_over_nights() {
             }
         }
     }
-    let mut z = Vec::new();
-    for v in by_bin.values().filter(|v| v.len() >= 15) {
-        let mean = v.iter().map(|p| p.0).sum::<f64>() / v.len() as f64;
-        let shrink = (v.len() as f64 / (v.len() - 1) as f64).sqrt();
-        z.extend(v.iter().map(|p| shrink * (p.0 - mean) / p.1));
-    }
-    let std = (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt();
-    let within = z.iter().filter(|x| x.abs() < 1.0).count() as f64 / z.len() as f64;
-    eprintln!(
-        "{} bin-nights: std of the normalised deviations {std:.3}, {within:.3} within one error",
-        z.len()
-    );
-    assert!(z.len() >= 200, "{} bin-nights", z.len());
+    let (n, std, within) = coverage(&by_bin);
+    assert!(n >= 200, "{n} bin-nights");
     assert!((0.8..=1.3).contains(&std), "std {std}");
     assert!((0.6..=0.8).contains(&within), "coverage {within}");
 }
