@@ -120,6 +120,19 @@ pub struct InstrumentSection {
 }
 
 impl PipelineFile {
+    /// The centering methods whose products the run writes, in the order asked: the center
+    /// stage's, or `loaded` for load_centers.
+    pub fn method_names(&self) -> Vec<&'static str> {
+        self.stages
+            .iter()
+            .find_map(|s| match s {
+                Stage::Center(c) => Some(c.methods.iter().map(|m| m.name()).collect()),
+                Stage::LoadCenters(_) => Some(vec![super::job::LOADED]),
+                _ => None,
+            })
+            .unwrap_or_default()
+    }
+
     fn invalid(&self, message: String) -> PipelineError {
         PipelineError::Invalid {
             path: self.source.clone(),
@@ -243,14 +256,8 @@ impl Stage {
             Stage::Plate(p) => p.validate()?,
             Stage::Premium(p) => {
                 p.validate()?;
-                let center = file.stages.iter().find_map(|s| match s {
-                    Stage::Center(c) => {
-                        Some(c.methods.iter().map(|m| m.name()).collect::<Vec<_>>())
-                    }
-                    _ => None,
-                });
-                // With load_centers the methods are the table's, known only when it is read.
-                if let Some(methods) = center {
+                let methods = file.method_names();
+                if !methods.is_empty() {
                     crate::premium::reference_index(p, &methods)?;
                 }
             }

@@ -17,7 +17,7 @@ use crate::crossmatch::Detection;
 use crate::{detect, flags, load_centers, plate};
 
 /// The label of centres read by `load_centers` in the products' method column.
-const LOADED: &str = "loaded";
+pub const LOADED: &str = "loaded";
 
 /// A finished frame's rows.
 #[derive(Debug, Default, Clone)]

@@ -203,7 +203,8 @@ fn execute(
     )?;
     write_products(out, &results)?;
     if let Some(Stage::Premium(p)) = find("premium") {
-        run_premium(out, &inputs, &results, catalog.as_ref(), p, log)?;
+        let order = file.method_names();
+        run_premium(out, &inputs, &results, catalog.as_ref(), (p, &order), log)?;
     }
     let failed = results.iter().filter(|r| r.is_none()).count();
     // A frame on which a method, the match or a plate failed alone is reduced, with warnings
@@ -363,7 +364,7 @@ fn run_premium(
     inputs: &[FrameInput],
     results: &[Option<FrameResult>],
     catalog: Option<&catalog::Catalog>,
-    params: &premium::Params,
+    (params, order): (&premium::Params, &[&str]),
     log: &RunLog,
 ) -> Result<(), PipelineError> {
     let catalog = catalog.ok_or_else(|| stage_err("premium", premium::Error::NoCatalogue))?;
@@ -377,6 +378,8 @@ fn run_premium(
     }
     let mean_epoch = epochs.iter().sum::<f64>() / epochs.len() as f64;
     let stars = premium::catalogue_at_epoch(&catalog.stars, mean_epoch);
+    // The methods with a plate on some frame, in the order the pipeline asks for them, so that
+    // the default reference does not depend on which frame a method failed on.
     let mut methods: Vec<String> = Vec::new();
     for r in results.iter().flatten() {
         for p in &r.plates {
@@ -385,6 +388,7 @@ fn run_premium(
             }
         }
     }
+    methods.sort_by_key(|m| order.iter().position(|o| o == m).unwrap_or(order.len()));
     let n_frames = inputs.len();
     let premiums: Vec<premium::Premium> = methods
         .iter()
@@ -398,11 +402,16 @@ fn run_premium(
         })
         .collect();
     let names: Vec<&str> = methods.iter().map(String::as_str).collect();
-    let reference = if names.is_empty() {
-        0
-    } else {
-        premium::reference_index(params, &names).map_err(|e| stage_err("premium", e))?
+    // A reference that got no plate on any frame leaves the differences out, not the premium.
+    let reference = match premium::reference_index(params, &names) {
+        Ok(k) => Some(k),
+        Err(e) if !names.is_empty() => {
+            log.warn(format!("premium: no paired differences: {e}"))?;
+            None
+        }
+        Err(_) => None,
     };
+    let d_vs = |r: Option<usize>| r.map(|r| methods[r].clone()).unwrap_or_default();
     let mut rows = Vec::new();
     let mut curves = Vec::new();
     let mut series = Vec::new();
@@ -427,15 +436,14 @@ fn run_premium(
             });
         }
         log_premium(log, m, p, params)?;
-        let diffs = if i == reference {
-            Vec::new()
-        } else {
-            premium::paired(&premiums[reference], p, n_frames, params)
+        let diffs = match reference {
+            Some(r) if r != i => premium::paired(&premiums[r], p, n_frames, params),
+            _ => Vec::new(),
         };
         if let Some(d) = diffs.iter().find(|d| d.d2_mas2.is_finite()) {
             log.line(format!(
                 "premium: {m} against {}: d_center {:.2} +- {:.2} mas per star at {:.0}-{:.0}\" ({} pairs, z {:.1})",
-                methods[reference],
+                d_vs(reference),
                 d.d_center_mas(),
                 d.d_err_mas,
                 d.sep_lo_arcsec,
@@ -458,7 +466,7 @@ fn run_premium(
                 std_xi_mas: bin.median_xi_mas,
                 std_eta_mas: bin.median_eta_mas,
                 std_err_mas: bin.err_mas,
-                vs_method: d.map(|_| methods[reference].clone()).unwrap_or_default(),
+                vs_method: d.map(|_| d_vs(reference)).unwrap_or_default(),
                 d_center_mas: d.map_or(nan, premium::Difference::d_center_mas),
                 d_center_err_mas: d.map_or(nan, |d| d.d_err_mas),
                 d_center_z: d.map_or(nan, premium::Difference::z),
@@ -520,7 +528,10 @@ fn log_premium(
         match (&p.curve, p.bins.first()) {
             (Ok(f), _) => {
                 let c = &f.curve;
-                let e = |v: Option<f64>| v.map_or(String::new(), |v| format!(" +- {v:.2}"));
+                let e = |v: Option<f64>| {
+                    v.filter(|v| v.is_finite())
+                        .map_or(String::new(), |v| format!(" +- {v:.2}"))
+                };
                 let ce = p.curve_errors.as_ref();
                 format!(
                     ", curve S_0 {:.2}{} mas, S_inf {:.2}{} mas, s_0 {:.1}{}\", w {:.1}{}\", chi2 {:.2} over {} bins",
@@ -534,7 +545,9 @@ fn log_premium(
                     e(ce.map(|e| e.w_arcsec)),
                     f.chi2,
                     f.n_bins
-                )
+                ) + &ce.map_or(String::new(), |e| {
+                    format!(", errors from the {} of {} bootstrap draws that give a curve", e.fitted, e.drawn)
+                })
             }
             (Err(why), Some(b)) => format!(", first bin {:.2} mas, no curve: {why}", b.median_mas),
             _ => String::new(),
@@ -577,7 +590,7 @@ fn plot_series(m: &str, p: &premium::Premium) -> Vec<crate::report::lines::Serie
         });
     }
     // The band the bootstrap's curves span (16-84 %), as two thin lines named once.
-    if let Some(e) = &p.curve_errors {
+    if let Some(e) = p.curve_errors.as_ref().filter(|e| !e.band.is_empty()) {
         for (k, pick) in [
             |b: &(f64, f64, f64)| (b.0, b.1),
             |b: &(f64, f64, f64)| (b.0, b.2),

@@ -147,6 +147,20 @@ fn premium_reference_must_be_a_method_of_the_run() {
         "{e}"
     );
     parse(&text("wgauss")).unwrap();
+    // load_centers' method is `loaded`.
+    let loaded = |reference: &str| {
+        format!(
+            "[input]\nframes = [\"a.fits\"]\ncatalog = \"Cargo.toml\"\n[[stage]]\nstage = \"load_centers\"\n\
+             path = \"Cargo.toml\"\n[[stage]]\nstage = \"match\"\n[[stage]]\nstage = \"plate\"\n\
+             [[stage]]\nstage = \"premium\"\nreference = \"{reference}\"\n"
+        )
+    };
+    let e = refusal(&loaded("gauss"));
+    assert!(
+        e.contains("reference \"gauss\" is not a method of this run (loaded)"),
+        "{e}"
+    );
+    parse(&loaded("loaded")).unwrap();
 }
 
 /// Issue 15: the keys that size an allocation, a loop count or a window have a range in

@@ -271,8 +271,9 @@ pub struct CurveErrors {
     pub band: Vec<(f64, f64, f64)>,
 }
 
-/// The curve fitted again to each replicate's bin medians; None with fewer than ten replicates
-/// that give a curve.
+/// The curve fitted again to each replicate's bin medians; None without replicates, NaN errors
+/// and no band with fewer than ten that give a curve. Only the draws that pass the fit's rules
+/// count, so where many fail the errors are lower bounds (docs/method/premium.md#curve).
 pub fn errors(bins: &[Bin], replicates: &[Vec<f64>]) -> Option<CurveErrors> {
     use rayon::prelude::*;
     let curves: Vec<Curve> = replicates
@@ -290,8 +291,19 @@ pub fn errors(bins: &[Bin], replicates: &[Vec<f64>]) -> Option<CurveErrors> {
             fit_curve(&b).ok().map(|f| f.curve)
         })
         .collect();
-    if curves.len() < 10 {
+    if replicates.is_empty() {
         return None;
+    }
+    if curves.len() < 10 {
+        return Some(CurveErrors {
+            s_0_mas: f64::NAN,
+            s_inf_mas: f64::NAN,
+            s0_arcsec: f64::NAN,
+            w_arcsec: f64::NAN,
+            fitted: curves.len(),
+            drawn: replicates.len(),
+            band: Vec::new(),
+        });
     }
     let std = |f: fn(&Curve) -> f64| {
         let v: Vec<f64> = curves.iter().map(f).collect();

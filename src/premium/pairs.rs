@@ -236,9 +236,12 @@ pub(super) fn pairs_of(
             CLIP_SIGMA * 1.4826 * c.mad.0.max(bx),
             CLIP_SIGMA * 1.4826 * c.mad.1.max(by),
         );
+        // A zero robust sigma (more than half the frames alike, as quantised or copied
+        // positions give) says nothing of the rest: such an axis is not clipped.
+        let out_of = |v: f64, m: f64, lim: f64| lim > 0.0 && (v - m).abs() > lim;
         let skip: Vec<usize> = d
             .iter()
-            .filter(|p| (p.1 - c.median.0).abs() > lx || (p.2 - c.median.1).abs() > ly)
+            .filter(|p| out_of(p.1, c.median.0, lx) || out_of(p.2, c.median.1, ly))
             .map(|p| p.0)
             .collect();
         let kept = || d.iter().filter(|p| !skip.contains(&p.0));

@@ -629,3 +629,78 @@ fn curve_errors_and_band_come_from_the_replicates() {
         "the fit inside the band at {inside} of 101 separations"
     );
 }
+
+/// Frames the reference's pairs leave out as outliers are left out of the pairs' differences
+/// too: every star thrown +-2 arcsec (random) on frame 3 in the reference only changes no d2
+/// beyond the loss of that frame, where keeping it would add ~(2000 mas)^2 / N to every pair.
+#[test]
+fn the_reference_outliers_stay_out_of_the_paired_difference() {
+    let (res, stars) = synthetic_run(30, 61);
+    let params = Params {
+        g_max: 12.0,
+        bootstrap: 0,
+        ..Params::default()
+    };
+    let clean = run(&res, &stars, 30, &params);
+    let mut rng = Pcg64::seed_from_u64(62);
+    let kick = Normal::new(0.0, 2000.0).unwrap();
+    let hit: Vec<Residual> = res
+        .iter()
+        .map(|r| Residual {
+            dxi_mas: r.dxi_mas
+                + if r.frame == 3 {
+                    kick.sample(&mut rng)
+                } else {
+                    0.0
+                },
+            ..*r
+        })
+        .collect();
+    let reference = run(&hit, &stars, 30, &params);
+    let rejected = reference.pairs.iter().filter(|p| p.n_rejected > 0).count();
+    assert!(
+        rejected * 10 > reference.pairs.len() * 9,
+        "{rejected} pairs clipped"
+    );
+    let d = paired(&reference, &clean, 30, &params);
+    assert!(d.iter().filter(|d| d.d2_mas2.is_finite()).count() >= 10);
+    for d in &d {
+        // Identical series but for frame 3: d2 moves by the sampling of 29 frames instead of
+        // 30, under a mas^2, where frame 3 kept would give hundreds.
+        assert!(d.d2_mas2.is_nan() || d.d2_mas2.abs() < 1.0, "{d:?}");
+    }
+}
+
+/// More than half the frames alike on an axis (a zero MAD) clip nothing on that axis: the
+/// scatter of the rest is the pair's.
+#[test]
+fn a_zero_mad_clips_nothing() {
+    let info = |ra_deg: f64| StarInfo {
+        ra_deg,
+        dec_deg: 0.0,
+        g_mag: 11.0,
+    };
+    let stars: HashMap<i64, StarInfo> = [(1, info(0.0)), (2, info(0.01))].into_iter().collect();
+    let dxi = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, -0.5, 0.3, -0.3];
+    let res: Vec<Residual> = (0..10)
+        .flat_map(|k| {
+            [
+                Residual {
+                    frame: k,
+                    source_id: 1,
+                    dxi_mas: dxi[k],
+                    deta_mas: 0.0,
+                },
+                Residual {
+                    frame: k,
+                    source_id: 2,
+                    dxi_mas: 0.0,
+                    deta_mas: 0.0,
+                },
+            ]
+        })
+        .collect();
+    let p = pair_statistics(&res, &stars, 10, &Params::default())[0];
+    assert_eq!(p.n_rejected, 0, "{p:?}");
+    assert!(p.sigma_xi_mas > 0.2, "{p:?}");
+}

@@ -73,7 +73,9 @@ pub fn differences(runs: &[(String, Vec<PremiumRow>)]) -> Vec<DiffRow> {
         for (name_b, b) in &runs[i + 1..] {
             for ra in a {
                 let same = |rb: &&PremiumRow| {
-                    rb.method == ra.method && rb.sep_lo_arcsec == ra.sep_lo_arcsec
+                    rb.method == ra.method
+                        && rb.sep_lo_arcsec == ra.sep_lo_arcsec
+                        && rb.sep_hi_arcsec == ra.sep_hi_arcsec
                 };
                 let Some(rb) = b.iter().find(same) else {
                     continue;
@@ -97,7 +99,12 @@ pub fn differences(runs: &[(String, Vec<PremiumRow>)]) -> Vec<DiffRow> {
                     sep_lo_arcsec: ra.sep_lo_arcsec,
                     sep_hi_arcsec: ra.sep_hi_arcsec,
                     d_center_mas: d,
-                    d_center_err_mas: d2_err / (2.0 * d.abs()),
+                    // Near d = 0 the error of a square root is no error at all: z says it.
+                    d_center_err_mas: if d == 0.0 {
+                        f64::NAN
+                    } else {
+                        d2_err / (2.0 * d.abs())
+                    },
                     z,
                     significant: z.abs() >= SIGNIFICANT_Z,
                 });

@@ -120,7 +120,7 @@ pub fn run(dirs: &[PathBuf], out: &Path) -> Result<(), PipelineError> {
     write_report(out, &runs, &diffs, &lines, dirs)
 }
 
-/// `out/report.html`: the curves and every tested difference, the significant ones marked.
+/// `out/compare_report.html` (not `report.html`, which a run's folder holds): the curves and every tested difference, the significant ones marked.
 fn write_report(
     out: &Path,
     runs: &[(String, Vec<PremiumRow>)],
@@ -170,7 +170,7 @@ fn write_report(
         &rows,
     ));
     let html = page("astroplate compare", &body);
-    products::write_atomic(&out.join("report.html"), html.as_bytes())
+    products::write_atomic(&out.join("compare_report.html"), html.as_bytes())
 }
 
 #[cfg(test)]
