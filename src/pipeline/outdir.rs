@@ -72,6 +72,41 @@ pub fn clear_frame(dir: &Path) -> Result<(), PipelineError> {
     Ok(())
 }
 
+/// The folders under `frames_dir` that hold a frame's products directly but are not the folder
+/// of any of `names` (frame names, `/`-separated where they carry folders): a frame that has
+/// left the frame list since the earlier run (its file removed from under a glob).
+pub fn stale_frames(frames_dir: &Path, names: &[&str]) -> Vec<PathBuf> {
+    fn walk(dir: &Path, rel: &str, names: &[&str], depth: usize, out: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        let mut holds_products = false;
+        for e in entries.flatten() {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            if p.is_dir() && !p.is_symlink() {
+                if depth < 8 {
+                    let sub = if rel.is_empty() {
+                        name
+                    } else {
+                        format!("{rel}/{name}")
+                    };
+                    walk(&p, &sub, names, depth + 1, out);
+                }
+            } else if is_frame_product(&name) {
+                holds_products = true;
+            }
+        }
+        if holds_products && !rel.is_empty() && !names.contains(&rel) {
+            out.push(dir.to_path_buf());
+        }
+    }
+    let mut out = Vec::new();
+    walk(frames_dir, "", names, 0, &mut out);
+    out.sort();
+    out
+}
+
 /// The earlier run's products in `out`: top-level files, per-frame files, a simulated night.
 fn products_in(out: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = RUN_FILES

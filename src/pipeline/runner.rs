@@ -248,6 +248,21 @@ fn run_frames(
     policy: OnFrameError,
     log: &RunLog,
 ) -> Result<FrameOutcomes, PipelineError> {
+    if resume {
+        // A frame that has left the frame list leaves no products behind, as in a new run.
+        let names: Vec<&str> = inputs.iter().map(|f| f.name.as_str()).collect();
+        let stale = outdir::stale_frames(&plan.parts_dir, &names);
+        for d in &stale {
+            outdir::clear_frame(d)?;
+            let _ = std::fs::remove_dir(d);
+        }
+        if !stale.is_empty() {
+            log.line(format!(
+                "resume: removed the products of {} frames no longer among the inputs",
+                stale.len()
+            ))?;
+        }
+    }
     let _pass = interrupt::FramePass::start();
     let progress = super::progress::Progress::new(inputs.len());
     let reused = std::sync::atomic::AtomicUsize::new(0);

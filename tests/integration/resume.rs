@@ -193,3 +193,64 @@ fn an_interrupted_run_keeps_its_finished_frames_and_says_so() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(out.join("premium.csv").is_file());
 }
+
+/// A frame removed from under the frame list's glob since the earlier run leaves no products
+/// behind on `--resume`: its folder goes, the others are reused, and the log says so.
+#[test]
+fn a_frame_that_left_the_frame_list_leaves_no_products_on_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = "[run]\nname = \"sim\"\n[[stage]]\nstage = \"simulate\"\npreset = \"ynao-1m-m35\"\n\
+               frames = 3\nwidth = 256\nheight = 256\nn_stars = 30\nseed = 4\n";
+    std::fs::write(dir.path().join("sim.toml"), sim).unwrap();
+    let o = astroplate(dir.path(), &["run", "sim.toml", "--out", "s"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::create_dir(dir.path().join("raw")).unwrap();
+    let mut names = Vec::new();
+    // A run of simulate alone writes the frames at the top of its folder.
+    for e in std::fs::read_dir(dir.path().join("s")).unwrap().flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        if n.ends_with(".fits") {
+            std::fs::copy(e.path(), dir.path().join("raw").join(&n)).unwrap();
+            names.push(n);
+        }
+    }
+    names.sort();
+    assert_eq!(names.len(), 3);
+    let reduce = "[run]\nname = \"reduce\"\n[input]\nframes = [\"raw/*.fits\"]\n\
+                  [[stage]]\nstage = \"detect\"\n[[stage]]\nstage = \"center\"\nmethods = [\"gauss\"]\n";
+    std::fs::write(dir.path().join("reduce.toml"), reduce).unwrap();
+    let o = astroplate(dir.path(), &["run", "reduce.toml", "--out", "o"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let gone = dir.path().join("o/frames").join(&names[2]);
+    assert!(gone.join("centers.csv").is_file());
+    std::fs::remove_file(dir.path().join("raw").join(&names[2])).unwrap();
+    let o = astroplate(
+        dir.path(),
+        &["run", "reduce.toml", "--out", "o", "--resume"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!gone.exists(), "{} is still there", gone.display());
+    for n in &names[..2] {
+        assert!(
+            dir.path()
+                .join("o/frames")
+                .join(n)
+                .join("centers.csv")
+                .is_file()
+        );
+    }
+    let log = std::fs::read_to_string(dir.path().join("o/run.log")).unwrap();
+    assert!(
+        log.contains("resume: removed the products of 1 frames no longer among the inputs"),
+        "{log}"
+    );
+    assert!(
+        log.contains("resume: 2 of 2 frames taken from the earlier run's products"),
+        "{log}"
+    );
+    let centers = std::fs::read_to_string(dir.path().join("o/centers.csv")).unwrap();
+    assert!(
+        !centers.contains(names[2].as_str()),
+        "the removed frame's rows stay"
+    );
+}
