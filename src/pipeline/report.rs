@@ -9,7 +9,7 @@ use super::frames::FrameInput;
 use super::job::FrameResult;
 use super::rows::{CenterRow, PremiumRow};
 use super::{PipelineError, products};
-use crate::report::html::{Cell, link, page, png_img, table};
+use crate::report::html::{Cell, escape, link, page, png_img, table};
 use crate::stats::median;
 
 /// What the report is made of.
@@ -51,9 +51,9 @@ pub(super) fn write(out: &Path, run: &Run) -> Result<(), PipelineError> {
     let ok = run.results.iter().flatten().count();
     let mut body = format!(
         "<h1>{}</h1>\n<p>astroplate {} run from <code>{}</code>: {} frames, {ok} reduced, {} failed.</p>\n",
-        crate::report::html::escape(run.name),
+        escape(run.name),
         env!("CARGO_PKG_VERSION"),
-        crate::report::html::escape(&run.source.display().to_string()),
+        escape(&run.source.display().to_string()),
         run.inputs.len(),
         run.inputs.len() - ok
     );
@@ -153,7 +153,7 @@ fn frames_table(out: &Path, run: &Run, methods: &[String]) -> String {
                 row.extend((0..4 + 2 * methods.len() + 1).map(|_| Cell::from("")));
                 row.push(Cell::Html(format!(
                     "<span class=\"bad\">failed: {}</span>",
-                    crate::report::html::escape(err.as_deref().unwrap_or("see run.log"))
+                    escape(err.as_deref().unwrap_or("see run.log"))
                 )));
                 return row;
             };
@@ -221,7 +221,7 @@ fn plot_links(out: &Path, frame: &str, methods: &[String]) -> Cell {
         if !links.is_empty() {
             lines.push(format!(
                 "<span class=\"plots\">{}: {}</span>",
-                crate::report::html::escape(m),
+                escape(m),
                 links.join(" ")
             ));
         }

@@ -7,7 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
-use super::pairs::{Series, bin_index, pair_sigma, pair_std};
+use super::pairs::{Series, bin_index, bin_slots, pair_sigma, pair_std};
 use super::{Bin, PairStat, Params};
 use crate::stats::median;
 
@@ -28,21 +28,14 @@ pub(super) fn replicate_medians(
     if replicates < 2 || bins.is_empty() || n_frames == 0 {
         return Vec::new();
     }
-    // Bin k starts at k bin widths; each pair goes to its bin's position in `bins`.
-    let slot: std::collections::HashMap<usize, usize> = bins
-        .iter()
-        .enumerate()
-        .map(|(i, b)| {
-            (
-                (b.sep_lo_arcsec / params.bin_width_arcsec).round() as usize,
-                i,
-            )
-        })
-        .collect();
+    let slot = bin_slots(bins, params);
     let members: Vec<(usize, &PairStat, &[usize])> = pairs
         .iter()
         .zip(rejected)
-        .filter_map(|(p, r)| slot.get(&bin_index(p, params)).map(|&b| (b, p, &r[..])))
+        .filter_map(|(p, r)| {
+            slot.get(&bin_index(p.sep_arcsec, params))
+                .map(|&b| (b, p, &r[..]))
+        })
         .collect();
     draws(n_frames, replicates)
         .par_iter()

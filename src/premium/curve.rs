@@ -306,9 +306,7 @@ pub fn errors(bins: &[Bin], replicates: &[Vec<f64>]) -> Option<CurveErrors> {
         });
     }
     let std = |f: fn(&Curve) -> f64| {
-        let v: Vec<f64> = curves.iter().map(f).collect();
-        let m = v.iter().sum::<f64>() / v.len() as f64;
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+        super::bootstrap::sample_std(&curves.iter().map(f).collect::<Vec<_>>())
     };
     let centre = |b: &Bin| 0.5 * (b.sep_lo_arcsec + b.sep_hi_arcsec);
     let (lo, hi) = (centre(bins.first()?), centre(bins.last()?));

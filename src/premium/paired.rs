@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 
 use super::bootstrap::{draws, sample_std};
-use super::pairs::{bin_index, counted_std, pair_sigma};
+use super::pairs::{bin_index, bin_slots, counted_std, pair_sigma};
 use super::{Params, Premium};
 use crate::stats::median;
 
@@ -39,7 +39,8 @@ impl Difference {
     }
 }
 
-fn signed_sqrt(v: f64) -> f64 {
+/// sqrt(|v|) with the sign of v: a difference of squares back in the units of its terms.
+pub fn signed_sqrt(v: f64) -> f64 {
     v.signum() * v.abs().sqrt()
 }
 
@@ -57,17 +58,7 @@ pub fn paired(
     n_frames: usize,
     params: &Params,
 ) -> Vec<Difference> {
-    let slots: HashMap<usize, usize> = method
-        .bins
-        .iter()
-        .enumerate()
-        .map(|(i, b)| {
-            (
-                (b.sep_lo_arcsec / params.bin_width_arcsec).round() as usize,
-                i,
-            )
-        })
-        .collect();
+    let slots = bin_slots(&method.bins, params);
     let min_frames = params.min_frames_for(n_frames).max(2);
     // A frame left out of a pair by either method is left out of the pair's difference.
     let reference_rejected: HashMap<(i64, i64), &[usize]> = reference
@@ -81,7 +72,7 @@ pub fn paired(
         .iter()
         .zip(&method.rejected)
         .filter_map(|(p, skip)| {
-            let slot = *slots.get(&bin_index(p, params))?;
+            let slot = *slots.get(&bin_index(p.sep_arcsec, params))?;
             let skip_ref = reference_rejected.get(&(p.a, p.b))?;
             let (ra, rb) = (&reference.series[&p.a], &reference.series[&p.b]);
             let (ma, mb) = (&method.series[&p.a], &method.series[&p.b]);

@@ -217,10 +217,9 @@ pub(super) fn pairs_of(
             });
         }
     }
-    let bin_of = |sep: f64| (sep / params.bin_width_arcsec) as usize;
     let mut mads: HashMap<usize, (Vec<f64>, Vec<f64>)> = HashMap::new();
     for c in &candidates {
-        let e = mads.entry(bin_of(c.sep)).or_default();
+        let e = mads.entry(bin_index(c.sep, params)).or_default();
         e.0.push(c.mad.0);
         e.1.push(c.mad.1);
     }
@@ -230,8 +229,10 @@ pub(super) fn pairs_of(
         .collect();
     let (mut out, mut rejected) = (Vec::new(), Vec::new());
     for c in candidates {
+        // Made again rather than kept from the first pass: all pairs' series at once would
+        // hold pairs x frames values (about 1.5 million on M67) for a cheap difference.
         let d = separation_series(&series[&c.a], &series[&c.b]);
-        let (bx, by) = bin_mads[&bin_of(c.sep)];
+        let (bx, by) = bin_mads[&bin_index(c.sep, params)];
         let (lx, ly) = (
             CLIP_SIGMA * 1.4826 * c.mad.0.max(bx),
             CLIP_SIGMA * 1.4826 * c.mad.1.max(by),
@@ -287,9 +288,22 @@ pub(super) fn pair_sigma(sigma_xi: f64, sigma_eta: f64) -> f64 {
     ((sigma_xi * sigma_xi + sigma_eta * sigma_eta) / 2.0).sqrt()
 }
 
-/// The bin a pair falls in: separations from k to k + 1 times `bin_width_arcsec`.
-pub(super) fn bin_index(p: &PairStat, params: &Params) -> usize {
-    (p.sep_arcsec / params.bin_width_arcsec) as usize
+/// The bin a separation falls in: from k to k + 1 times `bin_width_arcsec`.
+pub(super) fn bin_index(sep_arcsec: f64, params: &Params) -> usize {
+    (sep_arcsec / params.bin_width_arcsec) as usize
+}
+
+/// Each reported bin's position in `bins`, by its bin index (bin k starts at k bin widths).
+pub(super) fn bin_slots(bins: &[Bin], params: &Params) -> HashMap<usize, usize> {
+    bins.iter()
+        .enumerate()
+        .map(|(i, b)| {
+            (
+                (b.sep_lo_arcsec / params.bin_width_arcsec).round() as usize,
+                i,
+            )
+        })
+        .collect()
 }
 
 /// Bins of separation `bin_width_arcsec` wide from 0 to the largest separation; only bins with
@@ -298,7 +312,10 @@ pub fn bin_pairs(pairs: &[PairStat], params: &Params) -> Vec<Bin> {
     let w = params.bin_width_arcsec;
     let mut groups: std::collections::BTreeMap<usize, Vec<&PairStat>> = Default::default();
     for p in pairs {
-        groups.entry(bin_index(p, params)).or_default().push(p);
+        groups
+            .entry(bin_index(p.sep_arcsec, params))
+            .or_default()
+            .push(p);
     }
     groups
         .into_iter()

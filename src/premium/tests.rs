@@ -210,37 +210,35 @@ fn a_bad_frame_of_one_star_is_left_out_of_its_pairs() {
 /// north-south has no scatter in rho, all of it in eta.
 #[test]
 fn the_scalar_form_is_the_residual_along_the_pair() {
-    let info = |ra_deg: f64| StarInfo {
-        ra_deg,
-        dec_deg: 30.0,
-        g_mag: 11.0,
-    };
-    let stars: HashMap<i64, StarInfo> = [(1, info(10.0)), (2, info(10.01))].into_iter().collect();
-    let res: Vec<Residual> = (0..10)
-        .flat_map(|k| {
-            let wobble = if k % 2 == 0 { 3.0 } else { -3.0 };
-            [
-                Residual {
-                    frame: k,
-                    source_id: 1,
-                    dxi_mas: 0.0,
-                    deta_mas: wobble,
-                },
-                Residual {
-                    frame: k,
-                    source_id: 2,
-                    dxi_mas: 0.0,
-                    deta_mas: 0.0,
-                },
-            ]
-        })
-        .collect();
-    let p = pair_statistics(&res, &stars, 10, &Params::default())[0];
+    let p = east_west_pair(30.0, |k| (0.0, if k % 2 == 0 { 3.0 } else { -3.0 }));
     assert!(p.sigma_rho_mas < 1e-9, "{p:?}");
     assert!(
         (p.sigma_eta_mas - 3.0 * (10f64 / 9.0).sqrt()).abs() < 1e-9,
         "{p:?}"
     );
+}
+
+/// The one pair of two G = 11 stars 0.01 deg of RA apart at `dec_deg`, over 10 frames on which
+/// star 2 stays put and star 1 has the residual (dxi, deta) = `star1(k)` on frame k.
+fn east_west_pair(dec_deg: f64, star1: impl Fn(usize) -> (f64, f64)) -> PairStat {
+    let info = |ra_deg: f64| StarInfo {
+        ra_deg,
+        dec_deg,
+        g_mag: 11.0,
+    };
+    let stars: HashMap<i64, StarInfo> = [(1, info(10.0)), (2, info(10.01))].into_iter().collect();
+    let res: Vec<Residual> = (0..10)
+        .flat_map(|k| {
+            let (dxi, deta) = star1(k);
+            [(1, dxi, deta), (2, 0.0, 0.0)].map(|(source_id, dxi_mas, deta_mas)| Residual {
+                frame: k,
+                source_id,
+                dxi_mas,
+                deta_mas,
+            })
+        })
+        .collect();
+    pair_statistics(&res, &stars, 10, &Params::default())[0]
 }
 
 #[test]
@@ -675,32 +673,8 @@ fn the_reference_outliers_stay_out_of_the_paired_difference() {
 /// scatter of the rest is the pair's.
 #[test]
 fn a_zero_mad_clips_nothing() {
-    let info = |ra_deg: f64| StarInfo {
-        ra_deg,
-        dec_deg: 0.0,
-        g_mag: 11.0,
-    };
-    let stars: HashMap<i64, StarInfo> = [(1, info(0.0)), (2, info(0.01))].into_iter().collect();
     let dxi = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, -0.5, 0.3, -0.3];
-    let res: Vec<Residual> = (0..10)
-        .flat_map(|k| {
-            [
-                Residual {
-                    frame: k,
-                    source_id: 1,
-                    dxi_mas: dxi[k],
-                    deta_mas: 0.0,
-                },
-                Residual {
-                    frame: k,
-                    source_id: 2,
-                    dxi_mas: 0.0,
-                    deta_mas: 0.0,
-                },
-            ]
-        })
-        .collect();
-    let p = pair_statistics(&res, &stars, 10, &Params::default())[0];
+    let p = east_west_pair(0.0, |k| (dxi[k], 0.0));
     assert_eq!(p.n_rejected, 0, "{p:?}");
     assert!(p.sigma_xi_mas > 0.2, "{p:?}");
 }

@@ -6,6 +6,7 @@
 use serde::Serialize;
 
 use crate::pipeline::rows::PremiumRow;
+use crate::premium::signed_sqrt;
 
 /// |z| from which a difference is called significant (about the two-sided 5 % point).
 pub const SIGNIFICANT_Z: f64 = 2.0;
@@ -41,10 +42,6 @@ pub const DIFF_COLUMNS: &[&str] = &[
     "z",
     "significant",
 ];
-
-fn signed_sqrt(v: f64) -> f64 {
-    v.signum() * v.abs().sqrt()
-}
 
 /// Every tested difference of the runs' tables, paired ones first.
 pub fn differences(runs: &[(String, Vec<PremiumRow>)]) -> Vec<DiffRow> {
