@@ -38,6 +38,8 @@ pub(crate) fn read_fits(
         path: path.to_path_buf(),
         message: format!("FITS: {e}"),
     };
+    // Held until `f` is closed at the end of the function: see `cfitsio_lock`.
+    let _lock = crate::image::fits::cfitsio_lock();
     let mut f = FitsFile::open(path).map_err(fits_err)?;
     let n_hdus = f.num_hdus().map_err(fits_err)?;
     let index = match params.fits_hdu {

@@ -12,6 +12,7 @@ use std::ffi::{CStr, CString, c_char, c_int};
 use std::path::{Path, PathBuf};
 use std::ptr;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, MutexGuard};
 
 use fitsio::sys;
 
@@ -478,11 +479,26 @@ pub fn read_image(path: &Path, hdu: Option<HduSelector>) -> Result<(Image, Heade
     Ok((image, header))
 }
 
-/// An open cfitsio file, closed on drop.
+/// Held for every cfitsio call. cfitsio's own `Fitsio_Lock` is a plain mutex until the first
+/// open re-initialises it as a recursive one, so a thread already waiting on it then sleeps
+/// forever (a run hung this way in CI); its error-message stack is also one for the whole
+/// process, so one file's messages could be read as another's. Frames are read in parallel but
+/// a read is milliseconds against seconds of centring, so one file at a time costs nothing.
+static CFITSIO: Mutex<()> = Mutex::new(());
+
+/// Every cfitsio user in the crate (this file and the catalogue's FITS tables) holds it.
+pub(crate) fn cfitsio_lock() -> MutexGuard<'static, ()> {
+    // The guarded state is cfitsio's, not the `()`: a panic elsewhere leaves nothing to repair.
+    CFITSIO.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// An open cfitsio file, closed on drop; it holds [`CFITSIO`] from open to close.
 struct Fits {
     ptr: *mut sys::fitsfile,
     /// The path reported in errors.
     path: PathBuf,
+    /// Declared last so that it is released after `drop` has closed the file.
+    _lock: MutexGuard<'static, ()>,
 }
 
 impl Drop for Fits {
@@ -510,6 +526,7 @@ impl Fits {
             });
         }
         let c = c_path(path)?;
+        let lock = cfitsio_lock();
         let mut ptr = ptr::null_mut();
         let mut status = 0;
         // Stale messages from earlier calls would otherwise show up as this file's detail.
@@ -520,6 +537,7 @@ impl Fits {
         let f = Fits {
             ptr,
             path: path.to_path_buf(),
+            _lock: lock,
         };
         f.check(status, "opening")?;
         Ok(f)
@@ -527,6 +545,7 @@ impl Fits {
 
     fn create(tmp: &Path, target: &Path) -> Result<Self, Error> {
         let c = c_path(tmp)?;
+        let lock = cfitsio_lock();
         let mut ptr = ptr::null_mut();
         let mut status = 0;
         // SAFETY: `c` is a NUL-terminated path that outlives the call; cfitsio writes the new handle into `ptr`, checked through `status` before use.
@@ -534,6 +553,7 @@ impl Fits {
         let f = Fits {
             ptr,
             path: target.to_path_buf(),
+            _lock: lock,
         };
         f.check(status, "creating")?;
         Ok(f)
@@ -881,12 +901,12 @@ fn cstr(buf: &[c_char]) -> String {
 /// cfitsio's status text plus the most recent message of its error stack (the detail).
 fn translate(path: &Path, op: &str, status: c_int) -> Error {
     let mut text = [0 as c_char; 96];
-    // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
+    // SAFETY: cfitsio writes at most 31 characters and a NUL into the 96-byte buffer; the caller holds `CFITSIO`.
     unsafe { sys::ffgerr(status, text.as_mut_ptr()) };
     let text = cstr(&text);
     let mut msgs = Vec::new();
     let mut m = [0 as c_char; 96];
-    // SAFETY: `fp` is the open handle of `f`; buffers passed hold `n` elements (or the named fixed size) and outlive the call.
+    // SAFETY: cfitsio writes at most 80 characters and a NUL into the 96-byte buffer; the caller holds `CFITSIO`.
     while unsafe { sys::ffgmsg(m.as_mut_ptr()) } != 0 {
         msgs.push(cstr(&m));
     }

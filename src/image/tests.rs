@@ -293,6 +293,7 @@ fn table_only_file_has_no_image_hdu() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("table.fits");
     {
+        let _lock = fits::cfitsio_lock();
         let mut f = fitsio::FitsFile::create(&path).open().unwrap();
         let col = fitsio::tables::ColumnDescription::new("X")
             .with_type(fitsio::tables::ColumnDataType::Double)
@@ -303,6 +304,49 @@ fn table_only_file_has_no_image_hdu() {
     }
     read_fails(&path, None, &["table.fits", "no 2-D image HDU"]);
     read_fails(&path, Some(HduSelector::Index(1)), &["is a table"]);
+}
+
+/// Many threads opening good and bad files at once: before every cfitsio call took one lock,
+/// a run hung in cfitsio's own half-initialised lock, and a file's error could carry another's
+/// message. A watchdog turns a hang into a failure.
+#[test]
+fn parallel_reads_neither_hang_nor_mix_their_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("good.fits");
+    write_image(&good, &Image::filled(64, 64, 7.0), &meta_cards()).unwrap();
+    let garbage = dir.path().join("garbage.fits");
+    std::fs::write(&garbage, "not FITS at all\n".repeat(300)).unwrap();
+    let cut = dir.path().join("cut.fits");
+    let bytes = std::fs::read(&good).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() - 3000]).unwrap();
+    let (done, finished) = std::sync::mpsc::channel();
+    for t in 0..8 {
+        let (good, garbage, cut, done) = (good.clone(), garbage.clone(), cut.clone(), done.clone());
+        std::thread::spawn(move || {
+            for k in 0..30 {
+                let (img, _) = read_image(&good, None).unwrap();
+                assert_eq!(img.get(10, 10), 7.0);
+                let e = read_image(&garbage, None).unwrap_err().to_string();
+                assert!(
+                    e.contains("garbage.fits") && e.contains("not a FITS"),
+                    "{t}/{k}: {e}"
+                );
+                let e = read_image(&cut, None).unwrap_err().to_string();
+                assert!(
+                    e.contains("cut.fits") && e.contains("truncated"),
+                    "{t}/{k}: {e}"
+                );
+                let out = good.with_file_name(format!("w{t}.fits"));
+                write_image(&out, &Image::filled(16, 16, k as f64), &[]).unwrap();
+            }
+            done.send(t).unwrap();
+        });
+    }
+    for _ in 0..8 {
+        finished
+            .recv_timeout(std::time::Duration::from_secs(120))
+            .expect("a reader thread panicked or hung");
+    }
 }
 
 #[test]
