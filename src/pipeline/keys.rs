@@ -50,7 +50,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("simulate", "gain", "e-/ADU", "gain"),
     ("simulate", "read_noise_e", "e-", "read noise"),
     ("simulate", "saturation_adu", "ADU", "saturation level (SATURATE)"),
-    ("simulate", "zeropoint_g", "mag", "G giving 1 ADU/s"),
+    ("simulate", "zeropoint_g", "mag", "G giving 1 ADU in the exposure"),
     ("simulate", "transparency_rms", "", "frame-to-frame transparency scatter (fraction)"),
     ("simulate", "image_motion_mas", "mas", "rms of the per-frame image-motion field"),
     ("simulate", "image_motion_corr_arcsec", "arcsec", "correlation length of the image-motion field"),

@@ -144,7 +144,8 @@ pub fn night_preset(name: &str) -> Option<NightConfig> {
             pointing_error_arcsec: 20.0,
             header_wcs: true,
             date: "2011-02-24T12:30:00".into(),
-            exptime_s: 60.0,
+            // The paper's 18-30 s; the zeropoint is the 60 s one's 28.0 scaled to it.
+            exptime_s: 24.0,
             cadence_s: 90.0,
             fwhm_px: [5.6, 8.2],
             beta: [2.9, 4.8],
@@ -156,9 +157,10 @@ pub fn night_preset(name: &str) -> Option<NightConfig> {
             gain: 1.6,
             read_noise_e: 6.0,
             saturation_adu: 63000.0,
-            zeropoint_g: 28.0,
+            zeropoint_g: 27.0,
             transparency_rms: 0.02,
-            image_motion_mas: 25.0,
+            // First premium bin (40-50") at the paper's 7.0 mas for gauss (docs/premium.md).
+            image_motion_mas: 23.0,
             image_motion_corr_arcsec: 90.0,
             image_motion_modes: 32,
             cosmic_rays: 20,
@@ -166,12 +168,16 @@ pub fn night_preset(name: &str) -> Option<NightConfig> {
             catalog: None,
             cluster: ClusterSpec {
                 n_stars: 323,
-                member_fraction: 0.4,
+                member_fraction: 0.5,
                 cluster_radius_arcmin: 8.0,
                 cluster_pm_mas_yr: [2.29, -2.91],
                 cluster_pm_sigma_mas_yr: 0.15,
                 cluster_parallax_mas: 1.13,
                 g_range: [10.0, 18.5],
+                // A flat members' luminosity function: about 55 unsaturated stars under G = 14
+                // per frame, 33 bins of 20 pairs for the paper's cut (docs/premium.md).
+                member_lf_slope: 0.05,
+                field_lf_slope: 0.3,
                 source_id_base: 3_426_000_000_000_000_000,
                 ..Default::default()
             },
@@ -225,6 +231,9 @@ pub fn night_preset(name: &str) -> Option<NightConfig> {
                 cluster_pm_sigma_mas_yr: 0.12,
                 cluster_parallax_mas: 0.77,
                 g_range: [11.0, 19.5],
+                // As the 1-m preset: about 90 stars under G = 14, a rising curve from 20".
+                member_lf_slope: 0.05,
+                field_lf_slope: 0.3,
                 source_id_base: 200_500_000_000_000_000,
                 ..Default::default()
             },

@@ -79,7 +79,7 @@ fn night_frames_carry_the_header_values_asked_for() {
             hdr.get_str("DATE-OBS"),
             Some(night::time::format_utc(start).as_str())
         );
-        assert_eq!(hdr.get_f64("EXPTIME"), Some(60.0));
+        assert_eq!(hdr.get_f64("EXPTIME"), Some(24.0));
         assert_eq!(hdr.get_f64("GAIN"), Some(1.6));
         assert_eq!(hdr.get_f64("RDNOISE"), Some(6.0));
         assert_eq!(hdr.get_f64("SATURATE"), Some(63000.0));

@@ -7,6 +7,7 @@ mod epochs;
 mod fail_alone;
 mod golden;
 mod pipelines;
+mod premium_expected;
 mod report;
 mod resume;
 mod support;

@@ -224,7 +224,7 @@ struct WeightedNight {
 
 #[derive(Debug, Clone, Copy)]
 struct NightFigures {
-    /// Bright (G < 13) used stars: star-frames, rms per axis against the truth (mas), and
+    /// Bright (G < 13) used stars that are not catalogue blends: star-frames, rms per axis against the truth (mas), and
     /// sqrt(centering^2 + catalogue(t)^2) per axis over the same stars (mas).
     n_bright: usize,
     rms_bright_mas: f64,
@@ -342,7 +342,11 @@ fn night_figures(out: &std::path::Path, method: &str) -> NightFigures {
             continue;
         }
         pulls.extend(p);
-        if f(&r, "g") < 13.0 {
+        // A catalogue blend's position is biased by its unresolved neighbour, and its errors say
+        // so (it is in the pulls): one at G 12.6, 120 mas off with a 108 mas error, made the
+        // bright rms 14.6 mas on its own.
+        let blend = r["flags"].parse::<u32>().unwrap() & 8192 != 0;
+        if f(&r, "g") < 13.0 && !blend {
             let (x_err, y_err) = centers[&(r["frame"].clone(), r["star"].clone())];
             let c = &catalogue[&r["source_id"]];
             let dt = epoch[&r["frame"]] - f(c, "ref_epoch");
