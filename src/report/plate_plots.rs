@@ -83,19 +83,39 @@ fn vectors(path: &Path, title: &str, stars: &[PlotStar], w: f64, h: f64) -> Resu
         .light_line_style(TRANSPARENT)
         .draw()
         .map_err(|x| e(&x))?;
-    for s in stars {
-        let colour = if s.used { BLUE } else { RED };
-        let end = (s.x + s.dxi_mas * px_per_mas, s.y + s.deta_mas * px_per_mas);
+    for (used, colour) in [(true, BLUE), (false, RED)] {
+        let group: Vec<&PlotStar> = stars.iter().filter(|s| s.used == used).collect();
+        let label = if used {
+            format!("used in the plate ({})", group.len())
+        } else {
+            format!("left out by its clipping ({})", group.len())
+        };
+        let end = |s: &PlotStar| (s.x + s.dxi_mas * px_per_mas, s.y + s.deta_mas * px_per_mas);
         chart
-            .draw_series(std::iter::once(PathElement::new(
-                vec![(s.x, s.y), end],
-                colour,
-            )))
-            .map_err(|x| e(&x))?;
+            .draw_series(
+                group
+                    .iter()
+                    .map(|s| PathElement::new(vec![(s.x, s.y), end(s)], colour)),
+            )
+            .map_err(|x| e(&x))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour));
         chart
-            .draw_series(std::iter::once(Circle::new((s.x, s.y), 1, colour.filled())))
+            .draw_series(
+                group
+                    .iter()
+                    .map(|s| Circle::new((s.x, s.y), 1, colour.filled())),
+            )
             .map_err(|x| e(&x))?;
     }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font((FAMILY, 14))
+        .draw()
+        .map_err(|x| e(&x))?;
     // Key arrow, bottom left.
     let (kx, ky) = (0.05 * w, 0.04 * h);
     chart
@@ -169,12 +189,30 @@ fn versus_mag(path: &Path, title: &str, stars: &[PlotStar]) -> Result<(), Error>
             .light_line_style(TRANSPARENT)
             .draw()
             .map_err(|x| e(&x))?;
-        let pts = finite.iter().map(|s| {
-            let v = if k == 0 { s.dxi_mas } else { s.deta_mas };
-            let colour = if s.used { BLUE } else { RED };
-            Circle::new((s.mag, v.clamp(-lim, lim)), 2, colour.filled())
-        });
-        chart.draw_series(pts).map_err(|x| e(&x))?;
+        for (used, colour, label) in [
+            (true, BLUE, "used in the plate"),
+            (false, RED, "left out by its clipping"),
+        ] {
+            let pts = finite.iter().filter(|s| s.used == used).map(|s| {
+                let v = if k == 0 { s.dxi_mas } else { s.deta_mas };
+                Circle::new((s.mag, v.clamp(-lim, lim)), 2, colour.filled())
+            });
+            chart
+                .draw_series(pts)
+                .map_err(|x| e(&x))?
+                .label(label)
+                .legend(move |(x, y)| Circle::new((x + 9, y), 3, colour.filled()));
+        }
+        if k == 0 {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.9))
+                .border_style(BLACK)
+                .label_font((FAMILY, 13))
+                .draw()
+                .map_err(|x| e(&x))?;
+        }
     }
     root.present().map_err(|x| e(&x))
 }

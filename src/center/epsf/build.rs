@@ -874,10 +874,13 @@ fn recentre(
             break;
         }
         let g = EpsfGrid::new(values.to_vec(), ovs, r_e, params.interpolation)?;
+        // The edge nodes that the shift would read from beyond the table keep the edge's value:
+        // reading zero there left one column and one row of every built table empty.
+        let edge = r_e as f64;
         for j in 0..n {
-            let dy = (j as f64 - c as f64) / ovs as f64 + cy;
+            let dy = ((j as f64 - c as f64) / ovs as f64 + cy).clamp(-edge, edge);
             for i in 0..n {
-                let dx = (i as f64 - c as f64) / ovs as f64 + cx;
+                let dx = ((i as f64 - c as f64) / ovs as f64 + cx).clamp(-edge, edge);
                 values[j * n + i] = g.value(dx, dy);
             }
         }
@@ -885,4 +888,40 @@ fn recentre(
         ty += cy;
     }
     Ok((tx, ty))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 2-px Gaussian 0.2 px off the table's centre: recentring moves it home and the edge it
+    /// moves towards keeps the profile's value instead of a row and a column of zeros.
+    #[test]
+    fn recentring_keeps_the_edges_it_shifts_towards() {
+        let (ovs, r_e, sigma) = (2, 6, 2.0);
+        let n = 2 * r_e * ovs + 1;
+        let c = (r_e * ovs) as f64;
+        let gauss = |x: f64, y: f64| (-(x * x + y * y) / (2.0 * sigma * sigma)).exp();
+        let mut values = vec![0.0; n * n];
+        for j in 0..n {
+            for i in 0..n {
+                let (x, y) = ((i as f64 - c) / ovs as f64, (j as f64 - c) / ovs as f64);
+                values[j * n + i] = gauss(x - 0.2, y - 0.2);
+            }
+        }
+        let mut params = BuildParams::new(2.355 * sigma, 3.0);
+        params.ovs = ovs;
+        params.half_size_px = r_e;
+        let (tx, ty) = recentre(&mut values, ovs, r_e, &params).unwrap();
+        assert!(
+            (tx - 0.2).abs() < 0.02 && (ty - 0.2).abs() < 0.02,
+            "{tx} {ty}"
+        );
+        // Edge node (+R_E, 0): the centred profile there is exp(-4.5) = 0.011; the nearest
+        // value the table holds is that at R_E - 0.2 px, 0.014.
+        let edge = values[(r_e * ovs) * n + n - 1];
+        assert!((0.008..0.016).contains(&edge), "right edge {edge}");
+        let top = values[(n - 1) * n + r_e * ovs];
+        assert!((0.008..0.016).contains(&top), "top edge {top}");
+    }
 }
