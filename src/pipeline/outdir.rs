@@ -153,8 +153,64 @@ fn remove_products(out: &Path, paths: &[PathBuf]) -> Result<(), PipelineError> {
     Ok(())
 }
 
-/// The lock file's name: it holds the process id of the run writing into the folder.
+/// The lock file's name. It holds the process id of the run writing into the folder, where that
+/// id means something (the boot and the PID namespace: another machine or container sharing the
+/// folder has processes of its own under the same ids) and the host's name for the message.
 pub const LOCK: &str = ".astroplate.lock";
+
+/// One lock file's content: `PID PLACE HOST`. Files of the earlier form, a bare PID, are read as
+/// this place's.
+struct Holder {
+    pid: u32,
+    place: Option<String>,
+    host: Option<String>,
+}
+
+impl Holder {
+    fn parse(text: &str) -> Option<Holder> {
+        let mut words = text.split_whitespace();
+        let pid = words.next()?.parse().ok()?;
+        Some(Holder {
+            pid,
+            place: words.next().map(str::to_string),
+            host: words.next().map(str::to_string),
+        })
+    }
+    fn here(&self) -> bool {
+        self.place.as_deref().is_none_or(|p| p == place())
+    }
+}
+
+/// This process's lock line.
+fn my_line() -> String {
+    format!("{} {} {}\n", std::process::id(), place(), host())
+}
+
+/// Where a process id names one process: the boot (Linux's boot_id) and the PID namespace, `-`
+/// for what the system does not tell.
+fn place() -> String {
+    let boot = std::fs::read_to_string("/proc/sys/kernel/random/boot_id")
+        .map(|t| t.trim().to_string())
+        .unwrap_or_default();
+    let ns = std::fs::read_link("/proc/self/ns/pid")
+        .map(|l| l.to_string_lossy().replace(['[', ']', ':'], ""))
+        .unwrap_or_default();
+    let place = format!("{boot}/{ns}");
+    if place == "/" {
+        "-".into()
+    } else {
+        place.replace(char::is_whitespace, "")
+    }
+}
+
+fn host() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .map(|h| h.trim().replace(char::is_whitespace, ""))
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "-".into())
+}
 
 /// The folder's lock, removed when dropped (at the end of the run, whatever its outcome) if it is
 /// still this run's.
@@ -172,10 +228,11 @@ fn held() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
     HELD.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// Removes the lock at `path` if it holds this process's id.
+/// Removes the lock at `path` if it is this process's.
 fn release(path: &Path) {
-    let me = std::process::id().to_string();
-    if std::fs::read_to_string(path).is_ok_and(|t| t.trim() == me) {
+    let me = std::process::id();
+    let mine = |t: &str| Holder::parse(t).is_some_and(|h| h.pid == me && h.here());
+    if std::fs::read_to_string(path).is_ok_and(|t| mine(&t)) {
         let _ = std::fs::remove_file(path);
     }
 }
@@ -298,15 +355,21 @@ fn take_lock(out: &Path) -> Result<Lock, PipelineError> {
     let path = out.join(LOCK);
     let me = std::process::id();
     let mine = out.join(format!("{LOCK}.{me}"));
-    std::fs::write(&mine, format!("{me}\n")).map_err(|e| io_err(&mine, e))?;
-    let taken = lock_loop(out, &path, &mine, me);
+    let line = my_line();
+    std::fs::write(&mine, &line).map_err(|e| io_err(&mine, e))?;
+    let taken = lock_loop(out, &path, &mine, &line);
     let _ = std::fs::remove_file(&mine);
     let stale_pid = taken?;
     held().push(path.clone());
     Ok(Lock { path, stale_pid })
 }
 
-fn lock_loop(out: &Path, path: &Path, mine: &Path, me: u32) -> Result<Option<u32>, PipelineError> {
+fn lock_loop(
+    out: &Path,
+    path: &Path,
+    mine: &Path,
+    line: &str,
+) -> Result<Option<u32>, PipelineError> {
     use std::io::ErrorKind::{AlreadyExists, NotFound};
     let mut stale_pid = None;
     for _ in 0..20 {
@@ -318,7 +381,7 @@ fn lock_loop(out: &Path, path: &Path, mine: &Path, me: u32) -> Result<Option<u32
                 .open(path)
                 .and_then(|mut f| {
                     use std::io::Write;
-                    writeln!(f, "{me}")
+                    f.write_all(line.as_bytes())
                 }),
         });
         match linked {
@@ -331,12 +394,24 @@ fn lock_loop(out: &Path, path: &Path, mine: &Path, me: u32) -> Result<Option<u32
             Err(e) if e.kind() == NotFound => continue,
             Err(e) => return Err(io_err(path, e)),
         };
-        match text.trim().parse::<u32>().ok() {
-            Some(pid) if alive(pid) != Some(false) => {
+        match Holder::parse(&text) {
+            Some(h) if !h.here() => {
                 return Err(invalid(
                     out,
                     format!(
-                        "another run (process {pid}) is writing into this folder; if none is, remove {}",
+                        "another run (process {} on {}, another machine or container, whose processes this one cannot see) is writing into this folder; if none is, remove {}",
+                        h.pid,
+                        h.host.as_deref().unwrap_or("-"),
+                        path.display()
+                    ),
+                ));
+            }
+            Some(h) if alive(h.pid) != Some(false) => {
+                return Err(invalid(
+                    out,
+                    format!(
+                        "another run (process {}) is writing into this folder; if none is, remove {}",
+                        h.pid,
                         path.display()
                     ),
                 ));
@@ -350,10 +425,10 @@ fn lock_loop(out: &Path, path: &Path, mine: &Path, me: u32) -> Result<Option<u32
                         .into(),
                 ));
             }
-            Some(pid) => {
+            Some(Holder { pid, .. }) => {
                 // Its run died (kill -9, power cut). Moved aside first, so that of two runs
                 // taking it over one does and the other finds the winner's lock.
-                let aside = out.join(format!("{LOCK}.stale.{me}"));
+                let aside = out.join(format!("{LOCK}.stale.{}", std::process::id()));
                 match std::fs::rename(path, &aside) {
                     Ok(()) => {
                         if std::fs::read_to_string(&aside).unwrap_or_default() == text {
@@ -449,5 +524,32 @@ mod tests {
         std::fs::write(out.join(LOCK), "4294967295\n").unwrap();
         let lock = prepare(out, OutputMode::Fresh, "", &[]).unwrap();
         assert_eq!(lock.stale_pid, Some(4294967295));
+        let line = std::fs::read_to_string(out.join(LOCK)).unwrap();
+        assert_eq!(line, my_line());
+        drop(lock);
+        assert!(!out.join(LOCK).exists());
+        // The same dead id from this boot and namespace, in the current form, is taken over too.
+        std::fs::write(out.join(LOCK), format!("4294967295 {} h\n", place())).unwrap();
+        drop(prepare(out, OutputMode::Fresh, "", &[]).unwrap());
+    }
+
+    /// A lock written in another container or machine sharing the folder: its process id says
+    /// nothing here (this process could even have the same one), so it is kept and named.
+    #[test]
+    fn a_lock_from_another_pid_namespace_is_never_taken_over() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path();
+        let me = std::process::id();
+        for pid in [4294967295, me] {
+            let text = format!("{pid} 0000-other-boot/pid4026531836 node7\n");
+            std::fs::write(out.join(LOCK), &text).unwrap();
+            let e = prepare(out, OutputMode::Fresh, "", &[]).unwrap_err();
+            assert!(
+                e.to_string().contains(&format!("process {pid} on node7")),
+                "{e}"
+            );
+            release(&out.join(LOCK));
+            assert_eq!(std::fs::read_to_string(out.join(LOCK)).unwrap(), text);
+        }
     }
 }

@@ -157,9 +157,9 @@ fn centroid_tables_never_panic() {
 
 /// Random in-range parameter sets (params_check::RANGES, log-uniform over wide ranges) for the
 /// per-frame stages, three keys a case, on a small simulated night: each run ends (a watchdog of
-/// 120 s) with products or a one-line error, never a panic. The ePSF's keys are left out: their
-/// corners (ovs 16 with a 255-node kernel and a 20-sigma window) build grids of 10^6 nodes
-/// smoothed node by node, minutes of work that are in range but not a bug.
+/// 120 s) with products or a one-line error, never a panic. The ePSF's keys are in: the builder
+/// refuses the corners whose tables would take minutes a frame (ovs 16 with a 255-node kernel and
+/// a 20-sigma window), so epsf then fails alone.
 #[test]
 fn in_range_parameter_sets_never_panic_or_hang() {
     let dir = tempfile::tempdir().unwrap();
@@ -171,9 +171,7 @@ fn in_range_parameter_sets_never_panic_or_hang() {
     crate::simulate::run(&p, &sim).unwrap();
     let keys: Vec<&(&str, &str, f64, f64)> = crate::params_check::RANGES
         .iter()
-        .filter(|(s, k, _, _)| {
-            ["detect", "center", "match", "plate"].contains(s) && !k.starts_with("epsf.")
-        })
+        .filter(|(s, _, _, _)| ["detect", "center", "match", "plate"].contains(s))
         .collect();
     let mut rng = Pcg64::seed_from_u64(0x9A2A);
     let mut reduced = 0;
@@ -203,7 +201,7 @@ fn in_range_parameter_sets_never_panic_or_hang() {
         let text = format!(
             "[input]\nframes = [\"sim/*.fits\"]\ncatalog = \"sim/catalog_gaia.csv\"\n{}{}{}{}",
             stage("detect", ""),
-            stage("center", "methods = [\"gauss\", \"wgauss\"]\n"),
+            stage("center", "methods = [\"gauss\", \"epsf\"]\n"),
             stage("match", ""),
             stage("plate", "")
         );

@@ -186,3 +186,44 @@ fn a_galactic_wcs_frame_is_reduced_in_pixels_with_a_warning() {
     assert!(rows.len() > 5000, "{} centres", rows.len());
     assert!(rows.iter().all(|r| r["radec_source"] == "none"));
 }
+
+/// An ePSF whose in-range settings would take minutes a frame (16 nodes a pixel, a 255-node
+/// 2-D kernel, a 20-sigma window: about 10^10 products a smoothing pass) is refused by the
+/// builder with the keys to lower, and gauss's centres stay.
+#[test]
+fn an_epsf_too_costly_to_build_fails_alone_naming_its_keys() {
+    let (dir, o) = run_pipeline(
+        r#"
+[[stage]]
+stage = "simulate"
+preset = "ynao-1m-m35"
+frames = 1
+width = 256
+height = 256
+n_stars = 40
+seed = 3
+[[stage]]
+stage = "detect"
+[[stage]]
+stage = "center"
+methods = ["gauss", "epsf"]
+epsf.ovs = 16
+epsf.kernel = "quartic"
+epsf.kernel_size = 255
+epsf.fit_radius_sigma = 20
+"#,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = std::fs::read_to_string(dir.path().join("out/run.log")).unwrap();
+    assert!(
+        log.contains("method epsf cannot run on this frame")
+            && log.contains("lower epsf.ovs, epsf.kernel_size or epsf.fit_radius_sigma"),
+        "{log}"
+    );
+    let rows = read_csv(&dir.path().join("out/centers.csv"));
+    let gauss = rows
+        .iter()
+        .filter(|r| r["method"] == "gauss" && r["x"] != "NaN")
+        .count();
+    assert!(gauss >= 20, "{gauss} gauss centres");
+}

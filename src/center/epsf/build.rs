@@ -357,6 +357,40 @@ fn check_inputs(
             params.ovs, params.half_size_px, params.max_iter
         )));
     }
+    check_cost(params)
+}
+
+/// Node-kernel products one smoothing pass may take: about half a second here. The defaults
+/// take 1e6 on a 9-px FWHM; in-range corners (ovs 16, a 255-node kernel, a 20-sigma window) would
+/// take 1e10 and more every pass, minutes to hours a frame, so they are refused up front.
+const MAX_SMOOTHING_PRODUCTS: f64 = 5e8;
+/// Nodes of one table (a 1449 x 1449 grid); each build holds a few tables of f64 beside it.
+const MAX_NODES: f64 = 2.1e6;
+
+/// Refuses a table or a smoothing pass too large to build in reasonable time and memory, naming
+/// the keys that size it. The kernel is counted as it may be widened (1.5 x) for few stars.
+fn check_cost(params: &BuildParams) -> Result<(), BuildError> {
+    let n = 2.0 * params.half_size_px as f64 * params.ovs as f64 + 1.0;
+    let k = (1.5 * params.kernel_size as f64).ceil().min(n);
+    let products = n
+        * n
+        * match params.kernel {
+            KernelKind::None => 0.0,
+            KernelKind::SeparableQuadratic | KernelKind::SeparableQuartic => 2.0 * k,
+            KernelKind::Quadratic | KernelKind::Quartic => k * k,
+        };
+    if n * n > MAX_NODES || products > MAX_SMOOTHING_PRODUCTS {
+        return Err(BuildError::Invalid(format!(
+            "a {n} x {n} table (ovs {}, R_E {} px) smoothed by a {}-node kernel is {:.1e} nodes \
+             and {products:.1e} products a pass, over the {MAX_NODES:.1e} and \
+             {MAX_SMOOTHING_PRODUCTS:.0e} a build allows: lower epsf.ovs, epsf.kernel_size or \
+             epsf.fit_radius_sigma",
+            params.ovs,
+            params.half_size_px,
+            params.kernel_size,
+            n * n,
+        )));
+    }
     Ok(())
 }
 
@@ -893,6 +927,21 @@ fn recentre(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tables_too_large_to_build_are_refused_naming_the_keys() {
+        let mut p = BuildParams::new(9.0, 9.5);
+        assert!(check_cost(&p).is_ok(), "the defaults of a 9-px FWHM");
+        p.ovs = 16;
+        p.kernel_size = 255;
+        p.kernel = KernelKind::Quartic;
+        let m = check_cost(&p).unwrap_err().to_string();
+        assert!(m.contains("epsf.ovs, epsf.kernel_size"), "{m}");
+        p.kernel = KernelKind::SeparableQuartic;
+        assert!(check_cost(&p).is_ok(), "449^2 nodes, 1.5e8 products");
+        p.half_size_px = 79;
+        assert!(check_cost(&p).is_err(), "2529^2 nodes");
+    }
 
     /// A 2-px Gaussian 0.2 px off the table's centre: recentring moves it home and the edge it
     /// moves towards keeps the profile's value instead of a row and a column of zeros.
