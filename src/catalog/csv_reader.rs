@@ -2,19 +2,16 @@
 
 use std::path::Path;
 
-use super::table::{self, Builder, Cell, ColumnInfo, Layout, N_FIELDS};
-use super::{CatalogStar, Error, Params, ReadStats};
+use super::Error;
+use super::table::{Cell, ColumnInfo, RowSink};
 
-pub(crate) fn read_csv(
-    path: &Path,
-    params: &Params,
-) -> Result<(Vec<CatalogStar>, ReadStats), Error> {
+pub(crate) fn read_csv(path: &Path, sink: &mut dyn RowSink) -> Result<(), Error> {
     let file = std::fs::File::open(path).map_err(|source| Error::Io {
         path: path.to_path_buf(),
         source,
     })?;
     let reader = std::io::BufReader::new(file);
-    read_delimited(path, params, reader, b',', 0, Vec::new(), None)
+    read_delimited(path, sink, reader, b',', 0, Vec::new())
 }
 
 /// Shared by CSV and ECSV. `first_line` is the 1-based file line of the header row minus one, so that
@@ -22,13 +19,12 @@ pub(crate) fn read_csv(
 /// that the header row must repeat.
 pub(crate) fn read_delimited<R: std::io::Read>(
     path: &Path,
-    params: &Params,
+    sink: &mut dyn RowSink,
     input: R,
     delimiter: u8,
     lines_before: u64,
     declared: Vec<ColumnInfo>,
-    declared_epoch: Option<f64>,
-) -> Result<(Vec<CatalogStar>, ReadStats), Error> {
+) -> Result<(), Error> {
     let mut rdr = csv::ReaderBuilder::new()
         .delimiter(delimiter)
         .has_headers(true)
@@ -64,10 +60,7 @@ pub(crate) fn read_delimited<R: std::io::Read>(
         }
         declared
     };
-    let layout = Layout::resolve(path, &columns, &params.columns)?;
-    let epoch =
-        table::fallback_epoch(path, params, declared_epoch, table::infer_release(&columns))?;
-    let mut builder = Builder::new(path, params, layout, epoch);
+    let slots = sink.columns(path, &columns, &|_| None)?;
     let mut record = csv::StringRecord::new();
     let mut data_row = 0usize;
     loop {
@@ -90,16 +83,17 @@ pub(crate) fn read_delimited<R: std::io::Read>(
             .position()
             .map(|p| p.line() + lines_before)
             .unwrap_or(0);
-        let mut cells = [Cell::Null; N_FIELDS];
-        for (k, col) in builder.layout().column.iter().enumerate() {
-            if let Some(i) = *col {
-                cells[k] = record.get(i).map_or(Cell::Null, Cell::Text);
-            }
-        }
+        let cells: Vec<Cell<'_>> = slots
+            .iter()
+            .map(|col| {
+                col.and_then(|i| record.get(i))
+                    .map_or(Cell::Null, Cell::Text)
+            })
+            .collect();
         let row = data_row;
-        builder.push(&cells, &|| format!("line {line} (data row {row})"))?;
+        sink.push(&cells, &|| format!("line {line} (data row {row})"))?;
     }
-    Ok((builder.stars, builder.stats))
+    Ok(())
 }
 
 fn csv_message(e: &csv::Error) -> String {

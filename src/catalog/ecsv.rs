@@ -7,8 +7,9 @@
 use std::path::Path;
 
 use super::csv_reader::read_delimited;
+use super::table::RowSink;
 use super::table::{ColumnInfo, Kind, read_text};
-use super::{CatalogStar, Error, Params, ReadStats, Syntax};
+use super::{Error, Syntax};
 
 /// One entry of the `datatype` list.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -24,10 +25,7 @@ pub(crate) struct EcsvHeader {
     pub columns: Vec<EcsvColumn>,
 }
 
-pub(crate) fn read_ecsv(
-    path: &Path,
-    params: &Params,
-) -> Result<(Vec<CatalogStar>, ReadStats), Error> {
+pub(crate) fn read_ecsv(path: &Path, sink: &mut dyn RowSink) -> Result<(), Error> {
     let text = read_text(path)?;
     let (header, body_offset, header_lines) =
         split_header(&text).map_err(|message| Error::Format {
@@ -49,12 +47,11 @@ pub(crate) fn read_ecsv(
         .collect();
     read_delimited(
         path,
-        params,
+        sink,
         &text.as_bytes()[body_offset..],
         header.delimiter,
         header_lines as u64,
         declared,
-        None,
     )
 }
 

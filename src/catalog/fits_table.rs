@@ -6,12 +6,13 @@ use fitsio::FitsFile;
 use fitsio::hdu::HduInfo;
 use fitsio::tables::{ColumnDataType, ConcreteColumnDescription};
 
-use super::table::{self, Builder, Cell, ColumnInfo, Kind, Layout, N_FIELDS};
-use super::{CatalogStar, Error, Params, ReadStats};
+use super::Error;
+use super::table::{Cell, ColumnInfo, Kind, RowSink};
 
 enum Column {
     Int { values: Vec<i64>, null: Option<i64> },
     Float(Vec<f64>),
+    Text(Vec<String>),
 }
 
 fn kind_of(desc: &ConcreteColumnDescription) -> Kind {
@@ -30,10 +31,12 @@ fn kind_of(desc: &ConcreteColumnDescription) -> Kind {
     }
 }
 
+/// Reads table HDU `hdu` (None: the first table HDU) into `sink`.
 pub(crate) fn read_fits(
     path: &Path,
-    params: &Params,
-) -> Result<(Vec<CatalogStar>, ReadStats), Error> {
+    hdu: Option<usize>,
+    sink: &mut dyn RowSink,
+) -> Result<(), Error> {
     let fits_err = |e: fitsio::errors::Error| Error::Format {
         path: path.to_path_buf(),
         message: format!("FITS: {e}"),
@@ -42,7 +45,7 @@ pub(crate) fn read_fits(
     let _lock = crate::image::fits::cfitsio_lock();
     let mut f = FitsFile::open(path).map_err(fits_err)?;
     let n_hdus = f.num_hdus().map_err(fits_err)?;
-    let index = match params.fits_hdu {
+    let index = match hdu {
         Some(i) if i < n_hdus => i,
         Some(i) => {
             return Err(Error::Format {
@@ -90,11 +93,10 @@ pub(crate) fn read_fits(
             kind: kind_of(d),
         })
         .collect();
-    let layout = Layout::resolve(path, &columns, &params.columns)?;
-    let epoch = table::fallback_epoch(path, params, None, table::infer_release(&columns))?;
+    let slots = sink.columns(path, &columns, &|_| None)?;
 
-    let mut data: Vec<Option<Column>> = Vec::with_capacity(N_FIELDS);
-    for col in layout.column {
+    let mut data: Vec<Option<Column>> = Vec::with_capacity(slots.len());
+    for col in slots {
         let Some(i) = col else {
             data.push(None);
             continue;
@@ -118,16 +120,17 @@ pub(crate) fn read_fits(
                 let null = tnull.map(|t| (t as f64 * scale + zero).round() as i64);
                 Column::Int { values, null }
             }
+            Kind::Text => Column::Text(hdu.read_col::<String>(&mut f, name).map_err(col_err)?),
             _ => Column::Float(hdu.read_col::<f64>(&mut f, name).map_err(col_err)?),
         };
         data.push(Some(column));
     }
 
-    let mut builder = Builder::new(path, params, layout, epoch);
+    let mut cells = Vec::with_capacity(data.len());
     for r in 0..num_rows {
-        let mut cells = [Cell::Null; N_FIELDS];
-        for (k, col) in data.iter().enumerate() {
-            cells[k] = match col {
+        cells.clear();
+        for col in &data {
+            cells.push(match col {
                 None => Cell::Null,
                 Some(Column::Int { values, null }) => match values.get(r) {
                     Some(&v) if Some(v) != *null => Cell::Int(v),
@@ -136,9 +139,12 @@ pub(crate) fn read_fits(
                 Some(Column::Float(values)) => {
                     values.get(r).map_or(Cell::Null, |&v| Cell::Float(v))
                 }
-            };
+                Some(Column::Text(values)) => {
+                    values.get(r).map_or(Cell::Null, |v| Cell::Text(v.as_str()))
+                }
+            });
         }
-        builder.push(&cells, &|| format!("HDU {index}, row {}", r + 1))?;
+        sink.push(&cells, &|| format!("HDU {index}, row {}", r + 1))?;
     }
-    Ok((builder.stars, builder.stats))
+    Ok(())
 }

@@ -21,7 +21,7 @@ pub mod kdtree;
 mod params;
 pub mod projection;
 pub mod propagate;
-mod table;
+pub(crate) mod table;
 mod votable;
 mod write;
 mod xml;
@@ -232,16 +232,12 @@ pub fn centre_deg(stars: &[CatalogStar]) -> Option<(f64, f64)> {
 /// Reads a reference catalogue, detecting the format unless `params.format` names it.
 pub fn read(path: &Path, params: &Params) -> Result<Catalog, Error> {
     check_params(path, params)?;
-    let format = match params.format {
-        Format::Auto => detect_format(path)?,
-        f => f,
-    };
-    let (stars, stats) = match format {
-        Format::Csv | Format::Auto => csv_reader::read_csv(path, params)?,
-        Format::Ecsv => ecsv::read_ecsv(path, params)?,
-        Format::Fits => fits_table::read_fits(path, params)?,
-        Format::Votable => votable::read_votable(path, params)?,
-    };
+    let mut sink = table::StarSink::new(params);
+    read_rows(path, params.format, params.fits_hdu, &mut sink)?;
+    let (stars, stats) = sink.finish().ok_or_else(|| Error::Format {
+        path: path.to_path_buf(),
+        message: "no table header".into(),
+    })?;
     refuse_duplicate_ids(path, &stars)?;
     if stars.is_empty() {
         let hint = match (stats.rows, stats.dropped_solution) {
@@ -317,6 +313,26 @@ fn check_params(path: &Path, p: &Params) -> Result<(), Error> {
 }
 
 /// By extension first (.csv, .ecsv, .fits/.fit/.fts/.fits.gz, .vot/.xml/.votable), then by content.
+/// Reads any table in the formats catalogues come in (CSV, ECSV, FITS, VOTable; `Auto` decides
+/// by extension, then content) into `sink`: the catalogue's readers serve the centroid tables too.
+pub(crate) fn read_rows(
+    path: &Path,
+    format: Format,
+    fits_hdu: Option<usize>,
+    sink: &mut dyn table::RowSink,
+) -> Result<(), Error> {
+    let format = match format {
+        Format::Auto => detect_format(path)?,
+        f => f,
+    };
+    match format {
+        Format::Csv | Format::Auto => csv_reader::read_csv(path, sink),
+        Format::Ecsv => ecsv::read_ecsv(path, sink),
+        Format::Fits => fits_table::read_fits(path, fits_hdu, sink),
+        Format::Votable => votable::read_votable(path, sink),
+    }
+}
+
 fn detect_format(path: &Path) -> Result<Format, Error> {
     let name = path
         .file_name()

@@ -448,6 +448,63 @@ impl ReadStats {
     }
 }
 
+/// What a format reader hands its rows to: the catalogue's stars, or any other table read through
+/// the same readers (a centroid table). `columns` sees the header's declarations and says which
+/// file column fills each of the sink's slots (None: not in the file); `push` then gets each row's
+/// cells in slot order. `declared_epoch` gives the epoch the file declares for the positions in
+/// a given column (VOTable's COOSYS; None in the other formats).
+pub(crate) trait RowSink {
+    fn columns(
+        &mut self,
+        path: &Path,
+        columns: &[ColumnInfo],
+        declared_epoch: &dyn Fn(Option<usize>) -> Option<f64>,
+    ) -> Result<Vec<Option<usize>>, Error>;
+    /// One row; `at` says where it is in the file, for messages.
+    fn push(&mut self, cells: &[Cell<'_>], at: &dyn Fn() -> String) -> Result<(), Error>;
+}
+
+/// The catalogue's sink: the column mapping, units, epochs and filters of `params`.
+pub(crate) struct StarSink<'p> {
+    params: &'p Params,
+    builder: Option<Builder<'p>>,
+}
+
+impl<'p> StarSink<'p> {
+    pub(crate) fn new(params: &'p Params) -> Self {
+        StarSink {
+            params,
+            builder: None,
+        }
+    }
+    /// The stars and counts; None if the reader never reached a header.
+    pub(crate) fn finish(self) -> Option<(Vec<CatalogStar>, ReadStats)> {
+        self.builder.map(|b| (b.stars, b.stats))
+    }
+}
+
+impl RowSink for StarSink<'_> {
+    fn columns(
+        &mut self,
+        path: &Path,
+        columns: &[ColumnInfo],
+        declared_epoch: &dyn Fn(Option<usize>) -> Option<f64>,
+    ) -> Result<Vec<Option<usize>>, Error> {
+        let layout = Layout::resolve(path, columns, &self.params.columns)?;
+        let declared = declared_epoch(layout.column[Field::Ra.index()]);
+        let epoch = fallback_epoch(path, self.params, declared, infer_release(columns))?;
+        let slots = layout.column.to_vec();
+        self.builder = Some(Builder::new(path, self.params, layout, epoch));
+        Ok(slots)
+    }
+
+    fn push(&mut self, cells: &[Cell<'_>], at: &dyn Fn() -> String) -> Result<(), Error> {
+        let b = self.builder.as_mut().expect("columns() comes first");
+        let cells: &[Cell<'_>; N_FIELDS] = cells.try_into().expect("one cell a field");
+        b.push(cells, at)
+    }
+}
+
 /// Turns rows of cells into filtered [`CatalogStar`]s.
 pub(crate) struct Builder<'p> {
     path: PathBuf,
@@ -526,10 +583,6 @@ impl<'p> Builder<'p> {
             stars: Vec::new(),
             stats: ReadStats::default(),
         }
-    }
-
-    pub(crate) fn layout(&self) -> &Layout {
-        &self.layout
     }
 
     /// Reads one row. `at` describes where the row is in the file, for error messages.

@@ -6,9 +6,9 @@
 use std::path::Path;
 
 use super::params::DataRelease;
-use super::table::{self, Builder, Cell, ColumnInfo, Kind, Layout, N_FIELDS};
+use super::table::{self, Cell, ColumnInfo, Kind, RowSink};
 use super::xml::{Event, Tokenizer};
-use super::{CatalogStar, Error, Params, ReadStats, Syntax};
+use super::{Error, Syntax};
 
 #[derive(Debug, Clone, Default)]
 struct VoField {
@@ -68,10 +68,7 @@ fn parse_release(s: &str) -> Option<DataRelease> {
     }
 }
 
-pub(crate) fn read_votable(
-    path: &Path,
-    params: &Params,
-) -> Result<(Vec<CatalogStar>, ReadStats), Error> {
+pub(crate) fn read_votable(path: &Path, sink: &mut dyn RowSink) -> Result<(), Error> {
     let text = table::read_text(path)?;
     let fmt = |message: String| Error::Format {
         path: path.to_path_buf(),
@@ -84,8 +81,9 @@ pub(crate) fn read_votable(
     let mut tables_seen = 0;
     let mut in_table = false;
     let mut in_field = false;
-    let mut result: Option<(Vec<CatalogStar>, ReadStats)> = None;
-    let mut builder: Option<Builder<'_>> = None;
+    // The sink's slots once the first TABLE's DATA has begun; `done` once that TABLE has ended.
+    let mut slots: Option<Vec<Option<usize>>> = None;
+    let mut done = false;
 
     while let Some(ev) = tok.next_event().map_err(|e| fmt(e.0))? {
         let (name, attrs, is_start) = match &ev {
@@ -96,9 +94,7 @@ pub(crate) fn read_votable(
                     "FIELD" => in_field = false,
                     "TABLE" if in_table => {
                         in_table = false;
-                        if let Some(b) = builder.take() {
-                            result = Some((b.stars, b.stats));
-                        }
+                        done = slots.is_some();
                     }
                     _ => {}
                 }
@@ -120,7 +116,7 @@ pub(crate) fn read_votable(
                 tables_seen += 1;
                 if tables_seen == 1 {
                     in_table = true;
-                } else if result.is_some() {
+                } else if done {
                     break;
                 }
             }
@@ -154,25 +150,24 @@ pub(crate) fn read_votable(
                         kind: f.kind(),
                     })
                     .collect();
-                let layout = Layout::resolve(path, &columns, &params.columns)?;
-                let declared = declared_epoch(&fields, &layout, &coosys)
-                    .or(release.map(DataRelease::ref_epoch_jyear));
-                let epoch =
-                    table::fallback_epoch(path, params, declared, table::infer_release(&columns))?;
-                builder = Some(Builder::new(path, params, layout, epoch));
+                let declared = |ra: Option<usize>| {
+                    declared_epoch(&fields, ra, &coosys)
+                        .or(release.map(DataRelease::ref_epoch_jyear))
+                };
+                slots = Some(sink.columns(path, &columns, &declared)?);
             }
             "TABLEDATA" if is_start => {
-                let b = builder
-                    .as_mut()
+                let s = slots
+                    .as_deref()
                     .ok_or_else(|| fmt("TABLEDATA outside DATA".into()))?;
-                read_tabledata(path, &mut tok, &fields, b)?;
+                read_tabledata(path, &mut tok, &fields, s, sink)?;
             }
             "BINARY" | "BINARY2" if is_start => {
-                let b = builder
-                    .as_mut()
+                let s = slots
+                    .as_deref()
                     .ok_or_else(|| fmt(format!("{name} outside DATA")))?;
                 let bytes = read_stream(&mut tok, name).map_err(|e| fmt(e.0))?;
-                read_binary(path, &bytes, &fields, name == "BINARY2", b)?;
+                read_binary(path, &bytes, &fields, name == "BINARY2", s, sink)?;
             }
             "FITS" if in_table => {
                 return Err(fmt("FITS serialisation inside a VOTable is not supported; use TABLEDATA or BINARY2".into()));
@@ -180,25 +175,20 @@ pub(crate) fn read_votable(
             _ => {}
         }
     }
-    if let Some(b) = builder.take() {
-        result = Some((b.stars, b.stats));
+    match (slots, tables_seen) {
+        (Some(_), _) => Ok(()),
+        (None, 0) => Err(fmt("no TABLE".into())),
+        (None, _) => Err(fmt("the first TABLE has no DATA".into())),
     }
-    result.ok_or_else(|| {
-        fmt(if tables_seen == 0 {
-            "no TABLE".into()
-        } else {
-            "the first TABLE has no DATA".into()
-        })
-    })
 }
 
 /// The epoch of the COOSYS that the `ra` column references, or of all COOSYS if they agree.
 fn declared_epoch(
     fields: &[VoField],
-    layout: &Layout,
+    ra: Option<usize>,
     coosys: &[(Option<String>, Option<f64>)],
 ) -> Option<f64> {
-    let ra = layout.column[table::Field::Ra.index()].map(|i| &fields[i]);
+    let ra = ra.map(|i| &fields[i]);
     if let Some(r) = ra.and_then(|f| f.coosys_ref.as_deref())
         && let Some((_, e)) = coosys.iter().find(|(id, _)| id.as_deref() == Some(r))
     {
@@ -213,7 +203,8 @@ fn read_tabledata(
     path: &Path,
     tok: &mut Tokenizer<'_>,
     fields: &[VoField],
-    b: &mut Builder<'_>,
+    slots: &[Option<usize>],
+    sink: &mut dyn RowSink,
 ) -> Result<(), Error> {
     let fmt = |message: String| Error::Format {
         path: path.to_path_buf(),
@@ -221,12 +212,12 @@ fn read_tabledata(
     };
     // For each file column, the field slot it feeds (None: not read).
     let mut slot_of: Vec<Option<usize>> = vec![None; fields.len()];
-    for (k, c) in b.layout().column.iter().enumerate() {
+    for (k, c) in slots.iter().enumerate() {
         if let Some(i) = *c {
             slot_of[i] = Some(k);
         }
     }
-    let mut texts: Vec<String> = vec![String::new(); N_FIELDS];
+    let mut texts: Vec<String> = vec![String::new(); slots.len()];
     let mut row = 0usize;
     let mut row_line = 0usize;
     let mut td = 0usize;
@@ -263,16 +254,20 @@ fn read_tabledata(
                         ),
                     });
                 }
-                let mut cells = [Cell::Null; N_FIELDS];
-                for (k, c) in b.layout().column.iter().enumerate() {
-                    if let Some(i) = *c {
-                        let t = texts[k].trim();
-                        let is_null = fields[i].null.as_deref().is_some_and(|n| n.trim() == t);
-                        cells[k] = if is_null { Cell::Null } else { Cell::Text(t) };
-                    }
-                }
+                let cells: Vec<Cell<'_>> = slots
+                    .iter()
+                    .zip(&texts)
+                    .map(|(c, text)| match *c {
+                        None => Cell::Null,
+                        Some(i) => {
+                            let t = text.trim();
+                            let is_null = fields[i].null.as_deref().is_some_and(|n| n.trim() == t);
+                            if is_null { Cell::Null } else { Cell::Text(t) }
+                        }
+                    })
+                    .collect();
                 let (r, l) = (row, row_line);
-                b.push(&cells, &|| format!("TABLEDATA row {r} (line {l})"))?;
+                sink.push(&cells, &|| format!("TABLEDATA row {r} (line {l})"))?;
             }
             Event::End { name: "TABLEDATA" } => return Ok(()),
             _ => {}
@@ -372,11 +367,12 @@ fn read_binary(
     data: &[u8],
     fields: &[VoField],
     binary2: bool,
-    b: &mut Builder<'_>,
+    slots: &[Option<usize>],
+    sink: &mut dyn RowSink,
 ) -> Result<(), Error> {
     let kind = if binary2 { "BINARY2" } else { "BINARY" };
     let mut slot_of: Vec<Option<usize>> = vec![None; fields.len()];
-    for (k, c) in b.layout().column.iter().enumerate() {
+    for (k, c) in slots.iter().enumerate() {
         if let Some(i) = *c {
             slot_of[i] = Some(k);
         }
@@ -414,7 +410,7 @@ fn read_binary(
     let mask_len = if binary2 { fields.len().div_ceil(8) } else { 0 };
     let mut pos = 0usize;
     let mut row = 0usize;
-    let mut texts: Vec<String> = vec![String::new(); N_FIELDS];
+    let mut texts: Vec<String> = vec![String::new(); slots.len()];
     while pos < data.len() {
         row += 1;
         let truncated = |row: usize| Error::Row {
@@ -426,7 +422,7 @@ fn read_binary(
             .get(pos..pos + mask_len)
             .ok_or_else(|| truncated(row))?;
         pos += mask_len;
-        let mut values: [Option<Value>; N_FIELDS] = [None; N_FIELDS];
+        let mut values: Vec<Option<Value>> = vec![None; slots.len()];
         for (i, f) in fields.iter().enumerate() {
             let (count, size) = shapes[i];
             let n = match count {
@@ -456,17 +452,18 @@ fn read_binary(
                 values[k] = None;
             }
         }
-        let mut cells = [Cell::Null; N_FIELDS];
-        for k in 0..N_FIELDS {
-            cells[k] = match values[k] {
+        let cells: Vec<Cell<'_>> = values
+            .iter()
+            .zip(&texts)
+            .map(|(v, text)| match v {
                 None => Cell::Null,
-                Some(Value::Int(v)) => Cell::Int(v),
-                Some(Value::Float(v)) => Cell::Float(v),
-                Some(Value::Text) => Cell::Text(texts[k].as_str()),
-            };
-        }
+                Some(Value::Int(v)) => Cell::Int(*v),
+                Some(Value::Float(v)) => Cell::Float(*v),
+                Some(Value::Text) => Cell::Text(text.as_str()),
+            })
+            .collect();
         let r = row;
-        b.push(&cells, &|| format!("{kind} row {r}"))?;
+        sink.push(&cells, &|| format!("{kind} row {r}"))?;
     }
     Ok(())
 }

@@ -1,4 +1,4 @@
-//! The `load_centers` stage: centroids measured elsewhere, one CSV row per star per frame, in
+//! The `load_centers` stage: centroids measured elsewhere, one table row per star per frame, in
 //! place of `detect` + `center`, with an optional per-frame table of pointings and epochs.
 //!
 //! An input of its own, beside FITS frames (`image`): it neither matches nor centres, it hands
@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::catalog::Format;
+use crate::catalog::table::{Cell, ColumnInfo, RowSink};
 use crate::center::Center;
 use crate::image::time::{EpochText, parse_epoch};
 
@@ -69,6 +71,10 @@ pub struct Params {
     pub columns: CenterColumns,
     pub frames_path: Option<PathBuf>,
     pub frame_columns: FrameColumns,
+    /// Format of the centroid table: auto (by extension, then content), csv, ecsv, fits, votable.
+    pub format: Format,
+    /// Format of the frame table.
+    pub frames_format: Format,
     /// Pixel coordinate of the first pixel's centre in the file: 1 (FITS, default) or 0.
     pub pixel_origin: f64,
     /// Frame size in pixels; when absent, the largest coordinate of any star, rounded up.
@@ -83,6 +89,8 @@ impl Default for Params {
             columns: CenterColumns::default(),
             frames_path: None,
             frame_columns: FrameColumns::default(),
+            format: Format::Auto,
+            frames_format: Format::Auto,
             pixel_origin: 1.0,
             width_px: None,
             height_px: None,
@@ -154,7 +162,7 @@ const MAX_COORDINATE_PX: f64 = 1e5;
 
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    #[error("load_centers: key `path` is required (the centroid CSV)")]
+    #[error("load_centers: key `path` is required (the centroid table)")]
     NoPath,
     #[error("load_centers: path: no such file {}", path.display())]
     NoFile { path: PathBuf },
@@ -163,8 +171,9 @@ pub enum Error {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("load_centers: {path}")]
-    Csv { path: PathBuf, source: csv::Error },
+    /// The reader's own complaint: a broken row or header, an unreadable format.
+    #[error("load_centers: {path}: {message}")]
+    Table { path: PathBuf, message: String },
     #[error("load_centers: {path}: no column `{column}` (key `{key}`); the header has: {header}")]
     MissingColumn {
         path: PathBuf,
@@ -172,10 +181,11 @@ pub enum Error {
         key: String,
         header: String,
     },
-    #[error("load_centers: {path} line {line}: column `{column}`: cannot read `{value}` as {what}")]
+    #[error("load_centers: {path} {at}: column `{column}`: cannot read `{value}` as {what}")]
     BadValue {
         path: PathBuf,
-        line: u64,
+        /// Where the row is, as the reader says it ("line 3 (data row 2)", "HDU 1, row 2").
+        at: String,
         column: String,
         value: String,
         what: &'static str,
@@ -204,81 +214,54 @@ pub fn run(params: &Params, base_dir: &Path) -> Result<LoadedCenters, Error> {
         )));
     }
     let path = base_dir.join(&params.path);
-    let mut rdr = open(&path)?;
-    let header = headers(&mut rdr, &path)?;
     let c = &params.columns;
-    let col = |name: &str, key: &str| column(&header, name, key, &path);
-    let i_frame = col(&c.frame, "columns.frame")?;
-    let i_x = col(&c.x, "columns.x")?;
-    let i_y = col(&c.y, "columns.y")?;
-    let i_flux = col(&c.flux, "columns.flux")?;
-    let i_mag = c
-        .mag
-        .as_deref()
-        .map(|m| col(m, "columns.mag"))
-        .transpose()?;
-    let i_flags = c
-        .flags
-        .as_deref()
-        .map(|m| col(m, "columns.flags"))
-        .transpose()?;
+    let mut wanted = vec![
+        (c.frame.as_str(), "columns.frame"),
+        (c.x.as_str(), "columns.x"),
+        (c.y.as_str(), "columns.y"),
+        (c.flux.as_str(), "columns.flux"),
+    ];
+    let i_mag = c.mag.as_deref().map(|m| {
+        wanted.push((m, "columns.mag"));
+        wanted.len() - 1
+    });
+    let i_flags = c.flags.as_deref().map(|f| {
+        wanted.push((f, "columns.flags"));
+        wanted.len() - 1
+    });
+    let rows = read_table(&path, params.format, &wanted)?;
 
     let mut frames: Vec<LoadedFrame> = Vec::new();
     let mut by_name: HashMap<String, usize> = HashMap::new();
     let (mut max_x, mut max_y) = (0.0f64, 0.0f64);
-    for rec in rdr.records() {
-        let rec = rec.map_err(|source| Error::Csv {
-            path: path.clone(),
-            source,
-        })?;
-        let line = rec.position().map_or(0, |p| p.line());
-        let field = |i: usize| rec.get(i).unwrap_or("").trim();
-        let num = |i: usize, name: &str| -> Result<f64, Error> {
-            let v = field(i);
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| Error::BadValue {
-                    path: path.clone(),
-                    line,
-                    column: name.to_string(),
-                    value: v.to_string(),
-                    what: "a finite number",
-                })
-        };
-        let name = field(i_frame).to_string();
+    for row in &rows {
+        let bad = |k: usize, what: &'static str| row.bad(&path, wanted[k].0, k, what);
+        let num = |k: usize| row.number(k).ok_or_else(|| bad(k, "a finite number"));
         // A coordinate beyond any detector is a broken row, which would otherwise make the
         // inferred frame that large and every frame miss the catalogue ("no overlap").
-        let coordinate = |i: usize, name: &str| -> Result<f64, Error> {
-            let v = num(i, name)?;
+        let coordinate = |k: usize| -> Result<f64, Error> {
+            let v = num(k)?;
             if v.abs() > MAX_COORDINATE_PX {
-                return Err(Error::BadValue {
-                    path: path.clone(),
-                    line,
-                    column: name.to_string(),
-                    value: field(i).to_string(),
-                    what: "a pixel coordinate within +-100000 px (no detector is larger)",
-                });
+                return Err(bad(
+                    k,
+                    "a pixel coordinate within +-100000 px (no detector is larger)",
+                ));
             }
             Ok(v - params.pixel_origin)
         };
-        let x = coordinate(i_x, &c.x)?;
-        let y = coordinate(i_y, &c.y)?;
-        let flux = num(i_flux, &c.flux)?;
-        let mag = match (i_mag, &c.mag) {
-            (Some(i), Some(n)) if !field(i).is_empty() => Some(num(i, n)?),
+        let name = row.text(0);
+        let x = coordinate(1)?;
+        let y = coordinate(2)?;
+        let flux = num(3)?;
+        let mag = match i_mag {
+            Some(k) if !row.is_null(k) => Some(num(k)?),
             _ => None,
         };
-        let flags = match (i_flags, &c.flags) {
-            (Some(i), Some(n)) if !field(i).is_empty() => {
-                let v = field(i);
-                v.parse::<u32>().map_err(|_| Error::BadValue {
-                    path: path.clone(),
-                    line,
-                    column: n.clone(),
-                    value: v.to_string(),
-                    what: "an unsigned integer",
-                })?
+        let flags = match i_flags {
+            Some(k) if !row.is_null(k) => {
+                row.number(k)
+                    .filter(|v| v.fract() == 0.0 && (0.0..=u32::MAX as f64).contains(v))
+                    .ok_or_else(|| bad(k, "an unsigned integer"))? as u32
             }
             _ => 0,
         };
@@ -306,12 +289,7 @@ pub fn run(params: &Params, base_dir: &Path) -> Result<LoadedCenters, Error> {
         return Err(Error::Empty { path });
     }
     if let Some(fp) = &params.frames_path {
-        read_frame_table(
-            &base_dir.join(fp),
-            &params.frame_columns,
-            &path,
-            &mut frames,
-        )?;
+        read_frame_table(&base_dir.join(fp), params, &path, &mut frames)?;
     }
     // The largest 0-based coordinate lies inside the last pixel, which ends at coordinate + 0.5.
     let width_px = params.width_px.unwrap_or((max_x + 0.5).ceil());
@@ -325,56 +303,38 @@ pub fn run(params: &Params, base_dir: &Path) -> Result<LoadedCenters, Error> {
 
 fn read_frame_table(
     fpath: &Path,
-    fc: &FrameColumns,
+    params: &Params,
     centers_path: &Path,
     frames: &mut [LoadedFrame],
 ) -> Result<(), Error> {
-    let mut rdr = open(fpath)?;
-    let header = headers(&mut rdr, fpath)?;
-    let col = |name: &str, key: &str| column(&header, name, key, fpath);
-    let i_frame = col(&fc.frame, "frame_columns.frame")?;
-    let i_ra = col(&fc.ra, "frame_columns.ra")?;
-    let i_dec = col(&fc.dec, "frame_columns.dec")?;
-    let i_epoch = fc
-        .epoch
-        .as_deref()
-        .map(|e| col(e, "frame_columns.epoch"))
-        .transpose()?;
+    let fc = &params.frame_columns;
+    let mut wanted = vec![
+        (fc.frame.as_str(), "frame_columns.frame"),
+        (fc.ra.as_str(), "frame_columns.ra"),
+        (fc.dec.as_str(), "frame_columns.dec"),
+    ];
+    if let Some(e) = fc.epoch.as_deref() {
+        wanted.push((e, "frame_columns.epoch"));
+    }
+    let rows = read_table(fpath, params.frames_format, &wanted)?;
     let mut table: HashMap<String, (f64, f64, Option<f64>)> = HashMap::new();
-    for rec in rdr.records() {
-        let rec = rec.map_err(|source| Error::Csv {
-            path: fpath.to_path_buf(),
-            source,
-        })?;
-        let line = rec.position().map_or(0, |p| p.line());
-        let field = |i: usize| rec.get(i).unwrap_or("").trim();
-        let bad = |i: usize, column: &str, what: &'static str| Error::BadValue {
-            path: fpath.to_path_buf(),
-            line,
-            column: column.to_string(),
-            value: field(i).to_string(),
-            what,
-        };
-        let ra = field(i_ra)
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| bad(i_ra, &fc.ra, "degrees"))?;
-        let dec = field(i_dec)
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite() && v.abs() <= 90.0)
-            .ok_or_else(|| bad(i_dec, &fc.dec, "degrees in [-90, 90]"))?;
-        let epoch = match (i_epoch, &fc.epoch) {
-            (Some(i), Some(n)) if !field(i).is_empty() => Some(
-                parse_epoch(field(i))
+    for row in &rows {
+        let bad = |k: usize, what: &'static str| row.bad(fpath, wanted[k].0, k, what);
+        let ra = row.number(1).ok_or_else(|| bad(1, "degrees"))?;
+        let dec = row
+            .number(2)
+            .filter(|v| v.abs() <= 90.0)
+            .ok_or_else(|| bad(2, "degrees in [-90, 90]"))?;
+        let epoch = match wanted.len() {
+            4 if !row.is_null(3) => Some(
+                parse_epoch(&row.text(3))
                     .ok()
                     .and_then(EpochText::julian_year_tt)
-                    .ok_or_else(|| bad(i, n, "an epoch (ISO 8601 UTC, Julian year or JD)"))?,
+                    .ok_or_else(|| bad(3, "an epoch (ISO 8601 UTC, Julian year or JD)"))?,
             ),
             _ => None,
         };
-        table.insert(field(i_frame).to_string(), (ra, dec, epoch));
+        table.insert(row.text(0), (ra, dec, epoch));
     }
     for f in frames.iter_mut() {
         let Some(&(ra, dec, epoch)) = table.get(&f.name) else {
@@ -391,36 +351,150 @@ fn read_frame_table(
     Ok(())
 }
 
-fn open(path: &Path) -> Result<csv::Reader<std::fs::File>, Error> {
-    let f = std::fs::File::open(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    Ok(csv::ReaderBuilder::new().flexible(false).from_reader(f))
+/// One cell as read, owned: the readers lend theirs only for the row.
+#[derive(Debug, Clone, PartialEq)]
+enum Value {
+    Null,
+    Text(String),
+    Float(f64),
+    Int(i64),
 }
 
-fn headers(rdr: &mut csv::Reader<std::fs::File>, path: &Path) -> Result<Vec<String>, Error> {
-    Ok(rdr
-        .headers()
-        .map_err(|source| Error::Csv {
-            path: path.to_path_buf(),
-            source,
-        })?
-        .iter()
-        .map(|h| h.trim().to_string())
-        .collect())
+/// One row of the wanted columns, with where it stands in the file.
+struct Row {
+    at: String,
+    cells: Vec<Value>,
 }
 
-fn column(header: &[String], name: &str, key: &str, path: &Path) -> Result<usize, Error> {
-    header
-        .iter()
-        .position(|h| h.eq_ignore_ascii_case(name))
-        .ok_or_else(|| Error::MissingColumn {
+impl Row {
+    fn is_null(&self, k: usize) -> bool {
+        match &self.cells[k] {
+            Value::Null => true,
+            Value::Text(t) => t.is_empty(),
+            _ => false,
+        }
+    }
+    /// The cell as text; an integral float (a frame number in a FITS double column) without
+    /// its ".0", so that it names the same frame as in a text table.
+    fn text(&self, k: usize) -> String {
+        match &self.cells[k] {
+            Value::Null => String::new(),
+            Value::Text(t) => t.clone(),
+            Value::Int(v) => v.to_string(),
+            Value::Float(v) if v.fract() == 0.0 && v.abs() < 9e15 => (*v as i64).to_string(),
+            Value::Float(v) => v.to_string(),
+        }
+    }
+    /// The cell as a finite number.
+    fn number(&self, k: usize) -> Option<f64> {
+        match &self.cells[k] {
+            Value::Null => None,
+            Value::Text(t) => t.parse::<f64>().ok(),
+            Value::Float(v) => Some(*v),
+            Value::Int(v) => Some(*v as f64),
+        }
+        .filter(|v| v.is_finite())
+    }
+    fn bad(&self, path: &Path, column: &str, k: usize, what: &'static str) -> Error {
+        Error::BadValue {
             path: path.to_path_buf(),
-            column: name.to_string(),
-            key: key.to_string(),
-            header: header.join(","),
-        })
+            at: self.at.clone(),
+            column: column.to_string(),
+            value: self.text(k),
+            what,
+        }
+    }
+}
+
+/// Collects the wanted columns (name, key), found by case-insensitive name.
+struct Collect<'a> {
+    wanted: &'a [(&'a str, &'static str)],
+    missing: Option<Error>,
+    rows: Vec<Row>,
+}
+
+impl RowSink for Collect<'_> {
+    fn columns(
+        &mut self,
+        path: &Path,
+        columns: &[ColumnInfo],
+        _: &dyn Fn(Option<usize>) -> Option<f64>,
+    ) -> Result<Vec<Option<usize>>, crate::catalog::Error> {
+        let mut slots = Vec::with_capacity(self.wanted.len());
+        for &(name, key) in self.wanted {
+            let i = columns
+                .iter()
+                .position(|c| c.name.trim().eq_ignore_ascii_case(name.trim()));
+            if i.is_none() {
+                let header: Vec<&str> = columns.iter().map(|c| c.name.as_str()).collect();
+                let e = Error::MissingColumn {
+                    path: path.to_path_buf(),
+                    column: name.to_string(),
+                    key: key.to_string(),
+                    header: header.join(","),
+                };
+                let message = e.to_string();
+                self.missing = Some(e);
+                return Err(crate::catalog::Error::Format {
+                    path: path.to_path_buf(),
+                    message,
+                });
+            }
+            slots.push(i);
+        }
+        Ok(slots)
+    }
+
+    fn push(
+        &mut self,
+        cells: &[Cell<'_>],
+        at: &dyn Fn() -> String,
+    ) -> Result<(), crate::catalog::Error> {
+        let cells = cells
+            .iter()
+            .map(|c| match c {
+                Cell::Null => Value::Null,
+                Cell::Text(t) => Value::Text(t.trim().to_string()),
+                Cell::Float(v) => Value::Float(*v),
+                Cell::Int(v) => Value::Int(*v),
+            })
+            .collect();
+        self.rows.push(Row { at: at(), cells });
+        Ok(())
+    }
+}
+
+/// The wanted columns of every row of the table at `path`, through the catalogue's readers
+/// (CSV, ECSV, FITS, VOTable).
+fn read_table(
+    path: &Path,
+    format: Format,
+    wanted: &[(&str, &'static str)],
+) -> Result<Vec<Row>, Error> {
+    let mut sink = Collect {
+        wanted,
+        missing: None,
+        rows: Vec::new(),
+    };
+    match crate::catalog::read_rows(path, format, None, &mut sink) {
+        Ok(()) => Ok(sink.rows),
+        Err(_) if sink.missing.is_some() => Err(sink.missing.take().expect("just seen")),
+        Err(crate::catalog::Error::Io { path, source }) => Err(Error::Io { path, source }),
+        Err(
+            crate::catalog::Error::Row { path, at, message }
+            | crate::catalog::Error::Value {
+                path, at, message, ..
+            },
+        ) => Err(Error::Table {
+            path,
+            message: format!("{at}: {message}"),
+        }),
+        Err(crate::catalog::Error::Format { path, message }) => Err(Error::Table { path, message }),
+        Err(e) => Err(Error::Table {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        }),
+    }
 }
 
 #[cfg(test)]
