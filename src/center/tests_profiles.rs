@@ -1,11 +1,12 @@
-//! docs/method/centering.md#moffat-and-asymmetric-profiles: the Moffat beta = 1.2 pixel-phase bias, set 2 at sigma_P = 3,
-//! and the flux-dependent offset of wG for the asymmetric set-4 stand-in.
+//! docs/method/centering.md#moffat-and-asymmetric-profiles: the Moffat beta = 1.2 pixel-phase bias and the
+//! flux-dependent offset of wG for the asymmetric set-4 stand-in (set 2 at sigma_P = 3 is in
+//! center::epsf::tests_accept, beside the true profile's fit).
 
 use super::*;
-use crate::detect::{self, Detection};
+use crate::detect::Detection;
 use crate::psf::Epsf;
 use crate::simulate::profile::{self as prof, Mixture};
-use crate::testkit::{PEDESTAL, grid_frame, nearest, std_mean};
+use crate::testkit::PEDESTAL;
 use std::sync::Arc;
 
 /// A noise-free frame of one star at (x, y): pedestal + F psi.
@@ -99,50 +100,6 @@ fn item4_moffat_pixel_phase_bias_of_g() {
             );
         }
     }
-}
-
-#[test]
-fn item6_set2_sigma_p3_g_and_wg() {
-    let psf = prof::Moffat::new(prof::paper_set2(5.0));
-    let sp = prof::sigma_p(&psf, 5.0);
-    let dparams = detect::Params {
-        fwhm_px: 5.0,
-        ..Default::default()
-    };
-    let cparams = Params::default();
-    let noise = NoiseModel::synthetic(1.0);
-    let (mut g, mut wg) = (Vec::new(), Vec::new());
-    for f in 0..4 {
-        // 52 px apart: the R_s = 25 px truncation discs do not overlap.
-        let (img, truth) = grid_frame(&psf, 2e6, 1.0, 15, 52.0, 600 + f, true);
-        let det = detect::run(&img, None, &dparams).expect("detection");
-        let centers = run_analytic(&img, &det.detections, sp, &noise, &cparams).expect("center");
-        let n = det.detections.len();
-        assert_eq!(n, truth.len(), "every star detected once");
-        for (k, d) in det.detections.iter().enumerate() {
-            let (cg, cw) = (&centers[k], &centers[n + k]);
-            if (cg.flags | cw.flags) & flags::FIT_FAILED != 0 {
-                continue;
-            }
-            let t = truth[nearest(&truth, d.x, d.y, 2.0).expect("matched")];
-            g.push(cg.x - t.0);
-            wg.push(cw.x - t.0);
-        }
-    }
-    let (sg, sw) = (std_mean(&g).0, std_mean(&wg).0);
-    // 3 x the Monte-Carlo error, plus the rounding of the two-digit reference values.
-    let tol = 3.0 / (2.0 * (g.len() as f64 - 1.0)).sqrt();
-    eprintln!(
-        "set 2, sigma_P {sp:.4}: G {sg:.5} wG {sw:.5} (n {}, tol {:.1} %)",
-        g.len(),
-        100.0 * tol
-    );
-    assert!(g.len() >= 880);
-    assert!((sg / 0.0041 - 1.0).abs() < tol + 0.00005 / 0.0041, "G {sg}");
-    assert!(
-        (sw / 0.0038 - 1.0).abs() < tol + 0.00005 / 0.0038,
-        "wG {sw}"
-    );
 }
 
 #[test]

@@ -1,5 +1,5 @@
 //! Acceptance on seeded frames: docs/method/bounds.md#set-1-reference-figures (set 1 E and T against the table there,
-//! G/T ratio and the bound), 7 (no T drift for the asymmetric set-4 stand-in) and 8 (set 5,
+//! G/T ratio and the bound), 6 (set 2 at sigma_P = 3: G, wG and T), 7 (no T drift for the asymmetric set-4 stand-in) and 8 (set 5,
 //! spatially variable PSF, before and after a 30-constant mapping).
 
 use super::build::{BuildParams, BuiltEpsf, build};
@@ -253,6 +253,108 @@ fn item7_set4_t_and_e_do_not_drift() {
     let drift = e_means.iter().copied().fold(f64::MIN, f64::max)
         - e_means.iter().copied().fold(f64::MAX, f64::min);
     assert!(drift < 0.005, "E drift {drift} px (wG drifts ~0.024)");
+}
+
+/// Item 6 of docs/method/centering.md: set 2 at sigma_P = 3 (Moffat beta 1.2 truncated at
+/// R_s = 25 px, F = 2e6, default window, no clipping), T fitted with the true profile and the
+/// true background as in docs/method/bounds.md, weights 1/M as wG's. At sigma_B = 1: std(x) G
+/// 0.0041, wG 0.0038, T 0.0036 px (two-digit values: +-0.00005 beside 3 Monte-Carlo errors);
+/// measured 0.00408, 0.00384, 0.00371. At sigma_B = 100 the three agree with T within 2 % (plus
+/// 2 bootstrap errors of the paired ratio); measured G/T 0.981 +- 0.013, wG/T 1.022 +- 0.008.
+#[test]
+fn item6_set2_sigma_p3_g_wg_and_t() {
+    let psf = Moffat::new(crate::simulate::profile::paper_set2(5.0));
+    let sp = crate::simulate::profile::sigma_p(&psf, 5.0);
+    let field = Constant(Arc::new(psf.clone()) as Arc<dyn Epsf>);
+    let dparams = detect::Params {
+        fwhm_px: 5.0,
+        ..Default::default()
+    };
+    let cparams = center::Params::default();
+    let mut runs = Vec::new();
+    for (sigma_b, seed) in [(1.0, 600), (100.0, 700)] {
+        let noise = NoiseModel::synthetic(sigma_b);
+        let mut fp = FitParams::new(cparams.fit_radius_sigma * sp);
+        fp.noise = noise;
+        let mut dx: [Vec<f64>; 3] = Default::default();
+        for f in 0..4 {
+            // 52 px apart: the R_s = 25 px truncation discs do not overlap.
+            let (img, truth) = grid_frame(&psf, 2e6, sigma_b, 15, 52.0, seed + f, true);
+            let det = detect::run(&img, None, &dparams).expect("detection");
+            let n = det.detections.len();
+            assert_eq!(
+                n,
+                truth.len(),
+                "sigma_B {sigma_b}: every star detected once"
+            );
+            let c = center::run_analytic(&img, &det.detections, sp, &noise, &cparams)
+                .expect("gauss and wgauss");
+            let starts: Vec<FitStar> = c[..n]
+                .iter()
+                .zip(&det.detections)
+                .map(|(c, d)| FitStar {
+                    x: if c.x.is_finite() { c.x } else { d.x },
+                    y: if c.y.is_finite() { c.y } else { d.y },
+                    background: Some(crate::testkit::PEDESTAL),
+                    flags: 0,
+                })
+                .collect();
+            let t = fit_all(&img, &starts, &field, &fp);
+            for (k, d) in det.detections.iter().enumerate() {
+                let (cg, cw) = (&c[k], &c[n + k]);
+                if (cg.flags | cw.flags) & flags::FIT_FAILED != 0 || !t[k].ok() {
+                    continue;
+                }
+                let tx = truth[nearest(&truth, d.x, d.y, 2.0).expect("matched")].0;
+                for (v, x) in dx.iter_mut().zip([cg.x, cw.x, t[k].x]) {
+                    v.push(x - tx);
+                }
+            }
+        }
+        assert!(
+            dx[0].len() >= 880,
+            "sigma_B {sigma_b}: {} stars",
+            dx[0].len()
+        );
+        runs.push(dx);
+    }
+    let std = |v: &[f64]| std_mean(v).0;
+    let [g, wg, t] = &runs[0];
+    let n = g.len();
+    let tol = 3.0 / (2.0 * (n as f64 - 1.0)).sqrt();
+    eprintln!(
+        "set 2, sigma_B 1: G {:.5} wG {:.5} T {:.5} (n {n})",
+        std(g),
+        std(wg),
+        std(t)
+    );
+    for (name, v, want) in [("G", g, 0.0041), ("wG", wg, 0.0038), ("T", t, 0.0036)] {
+        let got = std(v);
+        assert!(
+            (got / want - 1.0).abs() < tol + 0.00005 / want,
+            "sigma_B 1: {name} {got} against {want}"
+        );
+    }
+    // The ratios at sigma_B = 100, with bootstrap errors over the stars (the methods share
+    // each star's noise, so a ratio is far better known than either std).
+    let [g, wg, t] = &runs[1];
+    let mut r = rng(701);
+    for (name, a) in [("G", g), ("wG", wg)] {
+        let ratio = std(a) / std(t);
+        let draws: Vec<f64> = (0..200)
+            .map(|_| {
+                let idx: Vec<usize> = (0..a.len()).map(|_| r.random_range(0..a.len())).collect();
+                let pick = |v: &[f64]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+                std(&pick(a)) / std(&pick(t))
+            })
+            .collect();
+        let se = std(&draws);
+        eprintln!("set 2, sigma_B 100: {name}/T {ratio:.4} +- {se:.4}");
+        assert!(
+            (ratio - 1.0).abs() < 0.02 + 2.0 * se,
+            "sigma_B 100: {name}/T {ratio} +- {se}"
+        );
+    }
 }
 
 /// Least-squares mapping of measured onto true x with the 15 terms of order <= 4 in normalised
