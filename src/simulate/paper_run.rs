@@ -11,7 +11,7 @@ use super::output::{TruthRow, write_frame};
 use super::paper::{
     PaperFrameSpec, SkyNoise, TruthStar, central_psf, frame, ladder, sampling_frame,
 };
-use super::profile::{paper_set2, paper_set3, paper_set4, paper_set5, psi_max};
+use super::profile::{SET5_COMA, paper_set2, paper_set3, paper_set4, paper_set5, psi_max};
 use super::spec::{Part, ProfileSpec};
 use crate::image::Card;
 
@@ -284,14 +284,39 @@ pub fn set4_spec() -> ProfileSpec {
     }
 }
 
-/// The set-5 stand-in field on a width x height frame.
+/// The set-5 stand-in field on a width x height frame: each fiducial's core with its coma
+/// (`SET5_COMA`, docs/simulate.md), the true position at the core's centre.
 pub fn set5_spec(width: usize, height: usize) -> ProfileSpec {
+    let (weight, shift) = SET5_COMA;
+    let tables = paper_set5()
+        .into_iter()
+        .enumerate()
+        .map(|(k, core)| {
+            let (u, v) = ((k % 3) as f64 - 1.0, (k / 3) as f64 - 1.0);
+            ProfileSpec::Mixture {
+                parts: vec![
+                    Part {
+                        weight: 1.0 - weight,
+                        dx: 0.0,
+                        dy: 0.0,
+                        profile: ProfileSpec::Moffat(core),
+                    },
+                    Part {
+                        weight,
+                        dx: shift * u,
+                        dy: shift * v,
+                        profile: ProfileSpec::Moffat(core),
+                    },
+                ],
+            }
+        })
+        .collect();
     ProfileSpec::Fiducial {
         width,
         height,
         nx: 3,
         ny: 3,
-        tables: paper_set5().into_iter().map(ProfileSpec::Moffat).collect(),
+        tables,
     }
 }
 

@@ -600,9 +600,15 @@ pub fn paper_set4() -> Vec<(f64, f64, f64, MoffatShape)> {
     vec![(0.8, 0.0, 0.0, c(3.6)), (0.2, 1.2, 0.6, c(5.4))]
 }
 
-/// The set-5 stand-in's nine fiducial shapes (row-major): Moffat beta 2.2, FWHM 4.05 px, the
-/// ellipticity growing from 0 at the centre to 0.15 at the corners and the major axis radial,
-/// as field astigmatism would make it.
+/// The set-5 stand-in's coma: each fiducial is its core shape plus a copy of weight
+/// `SET5_COMA.0` displaced outwards by `SET5_COMA.1` px per grid unit from the central fiducial
+/// (0.57 px at a corner), so that the light's centre, and with it any symmetric model's, moves
+/// with position while the true position (the core's centre) does not.
+pub const SET5_COMA: (f64, f64) = (0.2, 0.2);
+
+/// The set-5 stand-in's nine fiducial core shapes (row-major): Moffat beta 2.2, FWHM 4.05 px,
+/// the ellipticity growing from 0 at the centre to 0.15 at the corners and the major axis
+/// radial, as field astigmatism would make it; `SET5_COMA` adds the asymmetry.
 pub fn paper_set5() -> Vec<MoffatShape> {
     let mut out = Vec::with_capacity(9);
     for r in 0..3 {

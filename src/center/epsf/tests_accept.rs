@@ -12,10 +12,8 @@ use crate::detect;
 use crate::flags;
 use crate::lsq::Weighting;
 use crate::lsq::linalg::{Matrix, lstsq_svd};
-use crate::psf::{Constant, Epsf, PsfField};
-use crate::simulate::profile::{
-    FiducialField, Mixture, Moffat, PixelGaussian, paper_set4, paper_set5,
-};
+use crate::psf::{Constant, Epsf};
+use crate::simulate::profile::{Mixture, Moffat, PixelGaussian, paper_set4};
 use crate::testkit::{Scene, Truth, grid_frame, grid_positions, nearest, rng, std_mean};
 use rand::RngExt;
 use std::sync::Arc;
@@ -382,17 +380,18 @@ fn poly_residuals(meas: &[(f64, f64)], true_x: &[f64], half: f64, centre: (f64, 
         .collect()
 }
 
-/// Item 8: set 5 (3 x 3 fiducial Moffat beta 2.2 tables, FWHM 4.05): raw std of E and G exceed
-/// T's; after the mapping E returns to T's level and stays below G.
+/// Item 8: set 5 (3 x 3 fiducial Moffat beta 2.2 tables, FWHM 4.05, with a coma that grows
+/// outwards): G's centres move with position, so its raw std is several times T's; E, built as
+/// a 3 x 3 field from the frame's stars, follows the variation; after the 30-constant mapping
+/// G's systematic is gone, E is at T's level and G above E, the constant-PSF ordering.
 #[test]
 fn item8_set5_variable_psf() {
     let (nx, ny, cell) = (20usize, 18usize, 44.0);
     let (w, h) = (nx * cell as usize, ny * cell as usize);
-    let tables: Vec<Arc<dyn Epsf>> = paper_set5()
-        .into_iter()
-        .map(|s| Arc::new(Moffat::new(s)) as Arc<dyn Epsf>)
-        .collect();
-    let truth_field = FiducialField::new(w, h, 3, 3, tables);
+    let truth_field = crate::simulate::paper_run::set5_spec(w, h)
+        .build()
+        .expect("set-5 field");
+    let truth_field = truth_field.as_ref();
     let sigma_p = 2.0;
     let fwhm = 4.05;
     let noise = NoiseModel::synthetic(1.0);
@@ -407,7 +406,7 @@ fn item8_set5_variable_psf() {
             truth.push(Truth { x, y, flux });
         }
     }
-    let img = Scene::new(w, h, &truth, &truth_field, 21.0).noisy(1.0, 809);
+    let img = Scene::new(w, h, &truth, truth_field, 21.0).noisy(1.0, 809);
     let dparams = detect::Params {
         fwhm_px: fwhm,
         ..Default::default()
@@ -453,7 +452,7 @@ fn item8_set5_variable_psf() {
             flags: 0,
         })
         .collect();
-    let t = fit_all(&img, &starts, &truth_field, &fp);
+    let t = fit_all(&img, &starts, truth_field, &fp);
     let (mut pos_g, mut pos_e, mut pos_t, mut tx) = (vec![], vec![], vec![], vec![]);
     for k in 0..cands.len() {
         let Some(i) = truth
@@ -481,7 +480,12 @@ fn item8_set5_variable_psf() {
         "set 5 raw std G {rg:.5} E {re:.5} T {rt:.5}; after mapping G {mg:.5} E {me:.5} T {mt:.5}; {}",
         field.warnings().join("; ")
     );
-    assert!(re > rt && rg > rt, "raw: E {re} G {rg} T {rt}");
+    assert!(
+        rg > 3.0 * rt,
+        "raw G {rg} against T {rt}: no position-dependent systematic"
+    );
+    assert!(re > rt, "raw: E {re} T {rt}");
+    assert!(mg < 0.5 * rg, "mapping left G at {mg} of {rg}");
     assert!(me <= 1.10 * mt, "mapped E {me} vs T {mt}");
     assert!(mg > me, "mapped G {mg} vs E {me}");
 }
