@@ -377,3 +377,71 @@ fn diag_quadratic_peak_bias() {
         }
     }
 }
+
+/// Figure 10 of the paper (docs/method/centering.md#pixel-phase-bias): on the critically sampled
+/// Moffat beta 1.2 of FWHM 2 px, G's centre is pulled towards the pixel centre by up to 0.0071 px
+/// (center::tests_profiles::item4), while an ePSF built at the oversampling the builder chooses
+/// there (6) from a noisy sampling frame leaves a pattern a fifth of G's: noise-free stars over 40
+/// phases, E's error rms 0.00095 px (max 0.0020) against G's 0.0048 (max 0.0071). What is left is
+/// no smooth function of phase but jumps where the fit disc gains or loses a pixel, with the built
+/// table's small misfit; ovs 4 and 8 give the same (measured max 0.0018 both).
+#[test]
+fn fig10_epsf_removes_most_of_the_pixel_phase_bias() {
+    let case = moffat(2.0, 1.1989);
+    let rf = 2.5 * case.sigma;
+    let mut bp = BuildParams::new(case.fwhm, rf);
+    bp.fit.noise = crate::center::NoiseModel::synthetic(1.0);
+    assert_eq!(bp.ovs, 6, "the builder's oversampling below FWHM 2.5");
+    let (img, stars) = sampling_frame(
+        case.psf.clone(),
+        15 * bp.ovs,
+        case.cell,
+        case.render_radius,
+        rf,
+        case.fwhm,
+        1.0,
+        1010,
+    );
+    let built = build(&img, &stars, &bp).expect("build");
+    let field = Constant(built.grid.clone());
+    let truth_field = Constant(case.psf.clone());
+    let fit = FitParams::new(rf);
+    let n = 40;
+    let truth: Vec<Truth> = (0..n)
+        .map(|k| Truth {
+            x: 26.0 + 52.0 * k as f64 + (-0.5 + (k as f64 + 0.5) / n as f64),
+            y: 26.0,
+            flux: case.flux,
+        })
+        .collect();
+    let stamp = Scene::new(52 * n, 52, &truth, &truth_field, case.render_radius).exact();
+    let starts: Vec<FitStar> = truth
+        .iter()
+        .map(|t| FitStar {
+            x: t.x + 0.1,
+            y: t.y - 0.1,
+            background: Some(crate::testkit::PEDESTAL),
+            flags: 0,
+        })
+        .collect();
+    let e = fit_all(&stamp, &starts, &field, &fit);
+    let t = fit_all(&stamp, &starts, &truth_field, &fit);
+    assert!(e.iter().chain(&t).all(|f| f.ok()));
+    let errors = |fits: &[super::fit::EpsfFit]| -> Vec<f64> {
+        fits.iter().zip(&truth).map(|(f, s)| f.x - s.x).collect()
+    };
+    let (de, dt) = (errors(&e), errors(&t));
+    // A constant offset is the ePSF's origin convention, not a phase pattern.
+    let mean = de.iter().sum::<f64>() / n as f64;
+    let max_e = de.iter().fold(0.0f64, |m, d| m.max((d - mean).abs()));
+    let rms_e = (de.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+    let max_t = dt.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+    eprintln!(
+        "FWHM 2, ovs 6: E over phase max {max_e:.5} rms {rms_e:.5} px (offset {mean:+.5}), T {max_t:.1e}"
+    );
+    assert!(max_t < 1e-6, "the true profile: {max_t}");
+    assert!(
+        rms_e < 0.0048 / 4.0,
+        "E's rms over phase {rms_e} px against G's 0.0048"
+    );
+}
