@@ -122,6 +122,8 @@ struct Case {
     flux: f64,
     cell: f64,
     render_radius: f64,
+    /// Sampling stars per node of oversampling (the paper's 15).
+    stars_per_ovs: usize,
 }
 
 fn ratio_e_over_t(
@@ -139,7 +141,7 @@ fn ratio_e_over_t(
         bp.kernel_size = n;
     }
     tweak(&mut bp);
-    let count = 15 * bp.ovs;
+    let count = case.stars_per_ovs * bp.ovs;
     let (img, stars) = sampling_frame(
         case.psf.clone(),
         count,
@@ -181,6 +183,7 @@ fn set1() -> Case {
         sigma: 3.0,
         cell: 40.0,
         render_radius: 24.0,
+        stars_per_ovs: 15,
     }
 }
 
@@ -192,6 +195,7 @@ fn moffat(fwhm: f64, sigma_p: f64) -> Case {
         flux: 2e6,
         cell: 52.0,
         render_radius: 25.0,
+        stars_per_ovs: 15,
     }
 }
 
@@ -444,4 +448,43 @@ fn fig10_epsf_removes_most_of_the_pixel_phase_bias() {
         rms_e < 0.0048 / 4.0,
         "E's rms over phase {rms_e} px against G's 0.0048"
     );
+}
+
+/// How many sampling stars an accurate ePSF needs (the paper's "15 x grid points per pixel"):
+/// std(E)/std(T) on set 1's brightest level with 2, 5, 15 and 30 stars per ovs (ovs 4), each
+/// the mean of three sampling frames, with the builder's kernel widening below 15 ovs and
+/// without it. Measured: 1.032, 1.037, 1.000, 1.001 with it; 1.005 and 1.004 at 2 and 5 without.
+/// For this smooth profile even 8 stars are within 5 %, and the widening costs 3 % where it acts.
+#[test]
+fn sampling_stars_an_accurate_epsf_needs() {
+    let no_widening = |bp: &mut BuildParams| bp.min_stars_per_ovs = 0.0;
+    let mut means = Vec::new();
+    for (per_ovs, widen) in [
+        (2, true),
+        (5, true),
+        (15, true),
+        (30, true),
+        (2, false),
+        (5, false),
+    ] {
+        let case = Case {
+            stars_per_ovs: per_ovs,
+            ..set1()
+        };
+        let tweak: &dyn Fn(&mut BuildParams) = if widen { &keep } else { &no_widening };
+        let ratios: Vec<f64> = [41, 42, 43]
+            .iter()
+            .map(|&seed| ratio_e_over_t(&case, None, tweak, false, seed).0)
+            .collect();
+        let mean = ratios.iter().sum::<f64>() / 3.0;
+        eprintln!(
+            "set 1, {per_ovs} stars per ovs, widening {widen}: std(E)/std(T) {ratios:.4?}, mean {mean:.4}"
+        );
+        means.push(mean);
+    }
+    assert!(
+        means[2] <= 1.01 && means[3] <= 1.01,
+        "15 and 30 per ovs: {means:?}"
+    );
+    assert!(means.iter().all(|&m| m <= 1.05), "{means:?}");
 }
