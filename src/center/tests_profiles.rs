@@ -152,6 +152,35 @@ fn item7_set4_wg_offset_drifts_with_flux_g_does_not() {
             "G offset depends on flux: {g_mean:?}"
         );
     }
+    // What the plate's magnitude term (a constant plus a term linear in m, docs/method/plate.md)
+    // can take out of the drift: the line through (m, offset) by least squares, m = -2.5 log10
+    // peak. Measured: the 0.0241 px range leaves 0.0039 px of residual at most.
+    let mags: Vec<f64> = peaks.iter().map(|p| -2.5 * p.log10()).collect();
+    let n = mags.len() as f64;
+    let (mm, om) = (
+        mags.iter().sum::<f64>() / n,
+        wg_mean.iter().sum::<f64>() / n,
+    );
+    let slope = mags
+        .iter()
+        .zip(&wg_mean)
+        .map(|(m, o)| (m - mm) * (o - om))
+        .sum::<f64>()
+        / mags.iter().map(|m| (m - mm).powi(2)).sum::<f64>();
+    let left = mags
+        .iter()
+        .zip(&wg_mean)
+        .map(|(m, o)| (o - om - slope * (m - mm)).abs())
+        .fold(0.0f64, f64::max);
+    eprintln!(
+        "wG drift {:.4} px; after a linear magnitude term at most {left:.4} px",
+        top - faint
+    );
+    assert!(
+        left < 0.2 * (top - faint),
+        "the magnitude term leaves {left} of {}",
+        top - faint
+    );
 }
 
 #[test]
