@@ -88,3 +88,22 @@ pub(super) fn sample_std(v: &[f64]) -> f64 {
     let m = v.iter().sum::<f64>() / v.len() as f64;
     (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
 }
+
+/// How well errors cover the spread of repeated measurements: for each bin measured on at least
+/// 15 nights, each night's deviation from the bin's mean over the nights in units of its error
+/// (scaled by sqrt(n / (n - 1)) for the mean's own share). Returns the number of bin-nights,
+/// the std of those deviations (1 for right errors) and the fraction within one error (68 %).
+/// For checking bin errors against many seeded nights (docs/method/premium.md#bin-errors).
+pub fn error_coverage<'a>(
+    bins: impl IntoIterator<Item = &'a Vec<(f64, f64)>>,
+) -> (usize, f64, f64) {
+    let mut z = Vec::new();
+    for v in bins.into_iter().filter(|v| v.len() >= 15) {
+        let mean = v.iter().map(|p| p.0).sum::<f64>() / v.len() as f64;
+        let shrink = (v.len() as f64 / (v.len() - 1) as f64).sqrt();
+        z.extend(v.iter().map(|p| shrink * (p.0 - mean) / p.1));
+    }
+    let std = (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt();
+    let within = z.iter().filter(|x| x.abs() < 1.0).count() as f64 / z.len() as f64;
+    (z.len(), std, within)
+}

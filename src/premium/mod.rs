@@ -11,6 +11,7 @@ mod pairs;
 
 use crate::params_check::{positive, require, within_count};
 
+pub use bootstrap::error_coverage;
 pub use curve::{Curve, CurveErrors, CurveFit, MIN_BINS, MIN_F, NoCurve, fit_curve};
 pub use paired::{Difference, paired, signed_sqrt};
 pub use pairs::{Bin, PairStat, Residual, StarInfo, bin_pairs, pair_statistics, separation_arcsec};

@@ -432,22 +432,13 @@ fn flat_bins_and_too_few_bins_get_no_curve() {
     assert!(matches!(e, NoCurve::Falls { .. }), "{e:?}");
 }
 
-/// (value, error) per bin over many nights: how many bin-nights, the std of their deviations
-/// from the bin's mean over the nights in units of their errors, and the fraction within one.
+/// (value, error) per bin over many nights: `error_coverage`, printed.
 fn coverage(by_bin: &HashMap<usize, Vec<(f64, f64)>>) -> (usize, f64, f64) {
-    let mut z = Vec::new();
-    for v in by_bin.values().filter(|v| v.len() >= 15) {
-        let mean = v.iter().map(|p| p.0).sum::<f64>() / v.len() as f64;
-        let shrink = (v.len() as f64 / (v.len() - 1) as f64).sqrt();
-        z.extend(v.iter().map(|p| shrink * (p.0 - mean) / p.1));
-    }
-    let std = (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt();
-    let within = z.iter().filter(|x| x.abs() < 1.0).count() as f64 / z.len() as f64;
+    let (n, std, within) = super::error_coverage(by_bin.values());
     eprintln!(
-        "{} bin-nights: std of the normalised deviations {std:.3}, {within:.3} within one error",
-        z.len()
+        "{n} bin-nights: std of the normalised deviations {std:.3}, {within:.3} within one error"
     );
-    (z.len(), std, within)
+    (n, std, within)
 }
 
 /// Issue 12: each bin's bootstrap error (frames drawn with replacement) against the spread of

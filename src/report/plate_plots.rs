@@ -108,14 +108,7 @@ fn vectors(path: &Path, title: &str, stars: &[PlotStar], w: f64, h: f64) -> Resu
             )
             .map_err(|x| e(&x))?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font((FAMILY, 14))
-        .draw()
-        .map_err(|x| e(&x))?;
+    legend(&mut chart, 14).map_err(|x| e(&x))?;
     // Key arrow, bottom left.
     let (kx, ky) = (0.05 * w, 0.04 * h);
     chart
@@ -204,17 +197,30 @@ fn versus_mag(path: &Path, title: &str, stars: &[PlotStar]) -> Result<(), Error>
                 .legend(move |(x, y)| Circle::new((x + 9, y), 3, colour.filled()));
         }
         if k == 0 {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.9))
-                .border_style(BLACK)
-                .label_font((FAMILY, 13))
-                .draw()
-                .map_err(|x| e(&x))?;
+            legend(&mut chart, 13).map_err(|x| e(&x))?;
         }
     }
     root.present().map_err(|x| e(&x))
+}
+
+type Chart<'a> = ChartContext<
+    'a,
+    BitMapBackend<'a>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// The box naming the used and the clipped stars' colours, top right, in both plots.
+fn legend<'b>(
+    chart: &mut Chart<'b>,
+    font_size: u32,
+) -> Result<(), DrawingAreaErrorKind<<BitMapBackend<'b> as DrawingBackend>::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font((FAMILY, font_size))
+        .draw()
 }
 
 #[cfg(test)]

@@ -309,19 +309,11 @@ fn bin_errors_cover_the_spread_over_twenty_nights() {
         }
         std::fs::remove_dir_all(&out).unwrap();
     }
-    let mut z = Vec::new();
-    for v in by_bin.values().filter(|v| v.len() >= 15) {
-        let mean = v.iter().map(|p| p.0).sum::<f64>() / v.len() as f64;
-        let shrink = (v.len() as f64 / (v.len() - 1) as f64).sqrt();
-        z.extend(v.iter().map(|p| shrink * (p.0 - mean) / p.1));
-    }
-    let std = (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64).sqrt();
-    let within = z.iter().filter(|x| x.abs() < 1.0).count() as f64 / z.len() as f64;
+    let (n, std, within) = astroplate::premium::error_coverage(by_bin.values());
     eprintln!(
-        "{} bin-nights: normalised deviations std {std:.3}, {:.1} % within one error",
-        z.len(),
+        "{n} bin-nights: normalised deviations std {std:.3}, {:.1} % within one error",
         100.0 * within
     );
-    assert!(z.len() >= 200, "{} bin-nights", z.len());
+    assert!(n >= 200, "{n} bin-nights");
     assert!((0.6..=0.8).contains(&within), "coverage {within}");
 }
