@@ -12,6 +12,7 @@ pub mod catalog;
 pub mod center;
 pub mod crossmatch;
 pub mod detect;
+pub mod experiment;
 pub mod flags;
 pub mod image;
 pub mod load_centers;

@@ -12,7 +12,7 @@ use clap::{Parser, Subcommand};
     version,
     about = "Precise star positions from runs of CCD frames: detection, least-squares centering \
              (gauss, wgauss, moffat, epsf), Gaia cross-match, plate models and the precision premium.",
-    after_help = "Examples:\n  astroplate run pipelines/demo.toml\n  astroplate run my-night.toml --out out/night1 --threads 2\n  astroplate run my-night.toml --resume      # finish an interrupted run\n  astroplate run my-night.toml --force       # replace an earlier run's products\n  astroplate check my-night.toml\n  astroplate simulate pipelines/paper/set1.toml --out sim/\n  astroplate compare out/m35 out/ngc1664 --out out/compare"
+    after_help = "Examples:\n  astroplate run pipelines/demo.toml\n  astroplate run my-night.toml --out out/night1 --threads 2\n  astroplate run my-night.toml --resume      # finish an interrupted run\n  astroplate run my-night.toml --force       # replace an earlier run's products\n  astroplate check my-night.toml\n  astroplate simulate pipelines/demo.toml --out sim/\n  astroplate compare out/m35 out/ngc1664 --out out/compare\n  astroplate run pipelines/paper/flux-std-set1.toml --quick"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -37,6 +37,10 @@ enum Command {
         /// frames and redo the rest (the products are those of an uninterrupted run).
         #[arg(long)]
         resume: bool,
+        /// Run an `experiment` stage at its quick scale (a quarter of the frames per level,
+        /// every third level, a quarter of the phases): the findings in seconds instead of minutes.
+        #[arg(long)]
+        quick: bool,
     },
     /// Validate FILE (keys, types, ranges, paths, stage order) and read its catalogue and
     /// centroid tables without running; print every stage with its resolved parameters and units.
@@ -100,7 +104,8 @@ fn main() -> ExitCode {
             threads,
             force,
             resume,
-        } => astroplate::pipeline::cli::run(&file, out, threads, mode(force, resume)),
+            quick,
+        } => astroplate::pipeline::cli::run(&file, out, threads, mode(force, resume), quick),
         Command::Check { file } => astroplate::pipeline::cli::check(&file),
         Command::Simulate { file, out, force } => {
             astroplate::pipeline::cli::simulate(&file, out, mode(force, false))

@@ -91,6 +91,13 @@ pub const RANGES: &[(&str, &str, f64, f64)] = &[
     ("simulate", "hot_pixels", 0.0, 1_000_000.0),
     ("simulate", "frames_per_level", 1.0, 1000.0),
     ("simulate", "ovs", 1.0, 16.0),
+    // An experiment's frames stay in memory, several per thread: 8192 px square is 512 MiB each.
+    ("experiment", "width", 64.0, 8192.0),
+    ("experiment", "height", 64.0, 8192.0),
+    ("experiment", "frames_per_level", 1.0, 100.0),
+    ("experiment", "level_step", 1.0, 100.0),
+    ("experiment", "phases", 4.0, 10_000.0),
+    ("experiment", "ovs", 1.0, 16.0),
 ];
 
 /// The range of `key` in `section`, if it has one.

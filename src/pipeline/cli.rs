@@ -49,14 +49,26 @@ pub fn check(file: &Path) -> Result<(), PipelineError> {
     Ok(())
 }
 
-/// `astroplate run FILE [--out DIR] [--threads N] [--force | --resume]`.
+/// `astroplate run FILE [--out DIR] [--threads N] [--force | --resume] [--quick]`.
 pub fn run(
     file: &Path,
     out: Option<PathBuf>,
     threads: Option<usize>,
     mode: OutputMode,
+    quick: bool,
 ) -> Result<(), PipelineError> {
-    let f = load(file)?;
+    let mut f = load(file)?;
+    if quick {
+        let Some(super::Stage::Experiment(p)) =
+            f.stages.iter_mut().find(|s| s.name() == "experiment")
+        else {
+            return Err(PipelineError::Invalid {
+                path: file.to_path_buf(),
+                message: "--quick scales an `experiment` stage, and the file has none".into(),
+            });
+        };
+        p.scale = crate::experiment::Scale::Quick;
+    }
     let out = out.unwrap_or_else(|| f.resolve(&f.output.dir));
     runner::run(&f, &out, threads, mode)
 }

@@ -209,6 +209,8 @@ pub enum Stage {
     Match(crate::crossmatch::Params),
     Plate(crate::plate::Params),
     Premium(crate::premium::Params),
+    // Boxed as the simulator's: its lists make it large beside the others.
+    Experiment(Box<crate::experiment::Params>),
 }
 
 impl Stage {
@@ -222,6 +224,7 @@ impl Stage {
             Stage::Match(_) => "match",
             Stage::Plate(_) => "plate",
             Stage::Premium(_) => "premium",
+            Stage::Experiment(_) => "experiment",
         }
     }
 
@@ -235,6 +238,7 @@ impl Stage {
             Stage::Match(Default::default()),
             Stage::Plate(Default::default()),
             Stage::Premium(Default::default()),
+            Stage::Experiment(Default::default()),
         ]
     }
 
@@ -254,6 +258,7 @@ impl Stage {
             }
             Stage::Match(p) => p.validate()?,
             Stage::Plate(p) => p.validate()?,
+            Stage::Experiment(p) => p.validate()?,
             Stage::Premium(p) => {
                 p.validate()?;
                 let methods = file.method_names();

@@ -82,6 +82,8 @@ pub enum StageError {
     #[error(transparent)]
     Premium(#[from] crate::premium::Error),
     #[error(transparent)]
+    Experiment(#[from] crate::experiment::Error),
+    #[error(transparent)]
     Report(#[from] crate::report::Error),
     #[error(transparent)]
     Simulate(#[from] crate::simulate::Error),

@@ -117,6 +117,20 @@ fn execute(
     let mut catalog_path = file.input.catalog.as_ref().map(|c| file.resolve(c));
     let find = |name: &str| file.stages.iter().find(|s| s.name() == name);
 
+    if let Some(Stage::Experiment(p)) = find("experiment") {
+        let s = crate::experiment::run(p, out, file.output.plots)
+            .map_err(|e| stage_err("experiment", e))?;
+        for line in &s.log {
+            log.line(format!("experiment: {line}"))?;
+        }
+        return log.line(format!(
+            "done: experiment, {} rows -> {}, {} plots",
+            s.rows,
+            s.table.display(),
+            s.plots.len()
+        ));
+    }
+
     if let Some(Stage::Simulate(p)) = find("simulate") {
         // Alone (`astroplate simulate`) it writes into the output folder itself; before other
         // stages into `sim/` beside their products.

@@ -185,6 +185,7 @@ fn range_table_covers_the_sizing_keys() {
         ("detect", "min_area_px"),        // a threshold on a segment's area
         ("center", "epsf.min_stars"),     // a threshold on the sampling stars
         ("match", "min_matches"),         // a threshold on the matches
+        ("experiment", "seed"),           // a seed
     ];
     let mut missing = Vec::new();
     for stage in config::Stage::defaults() {

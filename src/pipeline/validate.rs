@@ -79,6 +79,11 @@ pub fn validate(file: &PipelineFile) -> Result<(), PipelineError> {
         if names[..k].contains(name) {
             return Err(invalid(format!("stage `{name}` appears twice")));
         }
+        if *name == "experiment" && names.len() > 1 {
+            return Err(invalid(
+                "`experiment` makes its own frames and runs alone: remove the other stages".into(),
+            ));
+        }
         if *name == "simulate" && k != 0 {
             return Err(invalid("`simulate` must be the first stage".into()));
         }

@@ -205,10 +205,19 @@ pub fn sampling_frame(
     ovs: usize,
     seed: u64,
 ) -> Result<(Image, Vec<TruthStar>), Error> {
+    sampling_frame_of(spec, 15 * ovs.max(1), seed)
+}
+
+/// A sampling frame of `n` stars (how many an ePSF needs: docs/experiments.md).
+pub fn sampling_frame_of(
+    spec: &PaperFrameSpec,
+    n: usize,
+    seed: u64,
+) -> Result<(Image, Vec<TruthStar>), Error> {
     spec.check()?;
     let field = spec.profile.build()?;
     let pmax = psi_max(central_psf(field.as_ref(), spec.width, spec.height).as_ref());
-    let n = 15 * ovs.max(1);
+    let n = n.max(1);
     let gx = (n as f64).sqrt().ceil() as usize;
     let gy = n.div_ceil(gx);
     let mut rng = rng_for(seed, 2);

@@ -6,6 +6,7 @@ mod check;
 mod epochs;
 mod fail_alone;
 mod golden;
+mod paper;
 mod pipelines;
 mod premium_expected;
 mod report;
