@@ -20,6 +20,7 @@ mod tests;
 use std::path::{Path, PathBuf};
 
 pub use error::Error;
+pub use ladder::mapped_residuals;
 
 use crate::center::Method;
 use crate::lsq::Weighting;

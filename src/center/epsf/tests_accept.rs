@@ -9,9 +9,9 @@ use super::{Candidate, FiducialGrid, Params, run_frame};
 use crate::center::tests_set1::{BRIGHTEST, reference_table, tolerance, top_flux};
 use crate::center::{self, Method, NoiseModel};
 use crate::detect;
+use crate::experiment::mapped_residuals;
 use crate::flags;
 use crate::lsq::Weighting;
-use crate::lsq::linalg::{Matrix, lstsq_svd};
 use crate::psf::{Constant, Epsf};
 use crate::simulate::profile::{Mixture, Moffat, PixelGaussian, paper_set4};
 use crate::testkit::{Scene, Truth, grid_frame, grid_positions, nearest, rng, std_mean};
@@ -355,31 +355,6 @@ fn item6_set2_sigma_p3_g_wg_and_t() {
     }
 }
 
-/// Least-squares mapping of measured onto true x with the 15 terms of order <= 4 in normalised
-/// coordinates (the x half of the 30-constant model of docs/method/plate.md#polynomial-orders); returns the residuals.
-fn poly_residuals(meas: &[(f64, f64)], true_x: &[f64], half: f64, centre: (f64, f64)) -> Vec<f64> {
-    let terms: Vec<(i32, i32)> = (0..=4)
-        .flat_map(|d| (0..=d).map(move |q| (d - q, q)))
-        .collect();
-    let rows = meas.len();
-    let mut a = Matrix::zeros(rows, terms.len());
-    let mut b = Matrix::zeros(rows, 1);
-    for (k, &(x, y)) in meas.iter().enumerate() {
-        let (u, v) = ((x - centre.0) / half, (y - centre.1) / half);
-        for (c, &(p, q)) in terms.iter().enumerate() {
-            a[(k, c)] = u.powi(p) * v.powi(q);
-        }
-        b[(k, 0)] = true_x[k] - x;
-    }
-    let coef = lstsq_svd(a.clone(), b.clone(), 1e-12).expect("SVD least squares");
-    (0..rows)
-        .map(|k| {
-            let fit: f64 = (0..terms.len()).map(|c| a[(k, c)] * coef[(c, 0)]).sum();
-            b[(k, 0)] - fit
-        })
-        .collect()
-}
-
 /// Item 8: set 5 (3 x 3 fiducial Moffat beta 2.2 tables, FWHM 4.05, with a coma that grows
 /// outwards): G's centres move with position, so its raw std is several times T's; E, built as
 /// a 3 x 3 field from the frame's stars, follows the variation; after the 30-constant mapping
@@ -473,7 +448,7 @@ fn item8_set5_variable_psf() {
     let raw =
         |p: &[(f64, f64)]| std_mean(&p.iter().zip(&tx).map(|(a, b)| a.0 - b).collect::<Vec<_>>()).0;
     let centre = (w as f64 / 2.0, h as f64 / 2.0);
-    let mapped = |p: &[(f64, f64)]| std_mean(&poly_residuals(p, &tx, w as f64 / 2.0, centre)).0;
+    let mapped = |p: &[(f64, f64)]| std_mean(&mapped_residuals(p, &tx, w as f64 / 2.0, centre)).0;
     let (rg, re, rt) = (raw(&pos_g), raw(&pos_e), raw(&pos_t));
     let (mg, me, mt) = (mapped(&pos_g), mapped(&pos_e), mapped(&pos_t));
     eprintln!(
