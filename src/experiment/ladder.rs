@@ -231,6 +231,9 @@ fn group_rows(p: &Params, g: &Group, rf: f64, per_ovs: usize) -> Result<(Vec<Row
         })
         .collect::<Result<_, Error>>()?;
     let mut rows = Vec::new();
+    // The predictions' star: the frame centre's profile on the frames' own pedestal.
+    let psf = central_psf(g.field.as_ref(), p.width, p.height);
+    let pedestal = g.spec(p, 0.0).pedestal_adu;
     for (l, &(k, peak, flux, snr)) in levels.iter().enumerate() {
         let of_level: Vec<&FrameResiduals> = jobs
             .iter()
@@ -238,11 +241,10 @@ fn group_rows(p: &Params, g: &Group, rf: f64, per_ovs: usize) -> Result<(Vec<Row
             .filter(|((jl, _), _)| *jl == l)
             .map(|(_, f)| f)
             .collect();
-        let psf = central_psf(g.field.as_ref(), p.width, p.height);
         let star = Star {
             psf: psf.as_ref(),
             flux,
-            pedestal: 1000.0,
+            pedestal,
             sigma_b: g.sigma_b,
             poisson_sky: false,
             sigma_p: g.sigma_p,
@@ -343,11 +345,7 @@ fn measure_frame(
     let (img, truth) = frame(spec, seed)?;
     let det = detect::run(&img, None, &epsf_from::detect_params(g.fwhm))
         .map_err(|e| g.err(e.to_string()))?;
-    let noise = if p.noise_free {
-        NoiseModel::synthetic(0.0)
-    } else {
-        NoiseModel::synthetic(g.sigma_b)
-    };
+    let noise = NoiseModel::synthetic(if p.noise_free { 0.0 } else { g.sigma_b });
     let dets = &det.detections;
     let analytic = |m: Method| {
         let mut cp = epsf_from::center_params(rf);
