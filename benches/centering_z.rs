@@ -11,7 +11,10 @@
 //! `2.4m` (the presets' frames, smaller), `1m-wide` (beta 2.2-2.6 on the 1-m frames), `2.4m-vary`
 //! (FWHM and ellipticity +-25 % across the field), `1m-under` (FWHM 1.9-2.2 px). Z_FRAMES sets
 //! the frames per case (default 3); Z_ALL=1 takes every star the detector left unflagged, isolated
-//! or not. Figures: docs/center.md#centering-against-the-bound.
+//! or not; Z_WARN=1 prints the ePSF builds' warnings, Z_LOG=k the builder log of frame k,
+//! Z_WORST=method the stars of that method with pulls over 6. Each case also counts the unflagged
+//! detections of stars with S/N > 10 that a method left without a position. Figures:
+//! docs/center.md#centering-against-the-bound.
 
 use astroplate::center::{self, FrameNoise, Method, NoiseModel, SimulatedTruth};
 use astroplate::detect;
@@ -68,6 +71,7 @@ fn run_case(name: &str, cfg: &NightConfig, params: &center::Params) -> Pulls {
     };
     let mut pulls: Pulls = METHODS.iter().map(|_| Default::default()).collect();
     let mut failed = vec![(0usize, 0usize); METHODS.len()];
+    let mut unplaced = vec![(0usize, 0usize); METHODS.len()];
     for k in 0..cfg.frames {
         let fr = night.frame(k).expect("frame");
         let field = fr.profile.build().expect("profile");
@@ -88,6 +92,58 @@ fn run_case(name: &str, cfg: &NightConfig, params: &center::Params) -> Pulls {
         for r in &out.reports {
             if let Some(e) = &r.unavailable {
                 eprintln!("{name} frame {k}: {} unavailable: {e}", r.method.name());
+            }
+            if std::env::var("Z_WARN").is_ok() {
+                for w in &r.warnings {
+                    eprintln!("{name} frame {k}: {}: {w}", r.method.name());
+                }
+            }
+        }
+        if std::env::var("Z_LOG").is_ok_and(|f| f == k.to_string()) {
+            for t in out.epsf.iter().flat_map(|e| e.tables()) {
+                eprintln!("{}", t.log_text());
+            }
+        }
+        // Issue 11's failure figure: unflagged detections with S/N > 10 of a star (one within
+        // 1.5 px of a true position; the others are unflagged defects, which may not fit) left
+        // without a position.
+        let of_a_star: Vec<bool> = det
+            .detections
+            .iter()
+            .map(|d| {
+                fr.truth
+                    .iter()
+                    .any(|t| (t.x - 1.0 - d.x).hypot(t.y - 1.0 - d.y) < 1.5)
+            })
+            .collect();
+        for (mi, &m) in METHODS.iter().enumerate() {
+            let Some(cs) = out.centers.get(m) else {
+                continue;
+            };
+            for ((d, c), &star) in det.detections.iter().zip(cs).zip(&of_a_star) {
+                if star && d.flags & astroplate::flags::UNUSABLE == 0 && d.snr > 10.0 {
+                    unplaced[mi].1 += 1;
+                    if c.x.is_nan() {
+                        unplaced[mi].0 += 1;
+                        if std::env::var("Z_WARN").is_ok() {
+                            let mut near: Vec<(f64, f64)> = fr
+                                .truth
+                                .iter()
+                                .map(|t| ((t.x - 1.0 - d.x).hypot(t.y - 1.0 - d.y), t.flux))
+                                .filter(|(r, _)| *r < 15.0)
+                                .collect();
+                            near.sort_by(|a, b| a.0.total_cmp(&b.0));
+                            eprintln!(
+                                "{name} frame {k} {}: no position at ({:.1}, {:.1}) S/N {:.0}: {}; true stars within 15 px (distance, flux): {near:.1?}",
+                                m.name(),
+                                d.x,
+                                d.y,
+                                d.snr,
+                                astroplate::flags::describe(c.flags)
+                            );
+                        }
+                    }
+                }
             }
         }
         let fwhm = fr.profile.fwhm_px();
@@ -205,6 +261,14 @@ fn run_case(name: &str, cfg: &NightConfig, params: &center::Params) -> Pulls {
         }
     }
     for (mi, &m) in METHODS.iter().enumerate() {
+        let (nu, n) = unplaced[mi];
+        if n > 0 {
+            eprintln!(
+                "{name}: {} left {nu} of {n} unflagged S/N > 10 stars without a position ({:.2} %)",
+                m.name(),
+                100.0 * nu as f64 / n as f64
+            );
+        }
         let (nf, n) = failed[mi];
         if n > 0 {
             eprintln!(

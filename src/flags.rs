@@ -33,6 +33,9 @@ pub const FIT_TOO_FEW_PIXELS: u32 = 1 << 12;
 /// its centering error (docs/method/plate.md#catalogue-blends); the star's position errors carry
 /// that shift. Set by the plate stage, so it shows in astrometry.csv only. Informational.
 pub const CATALOGUE_BLEND: u32 = 1 << 13;
+/// The star had its window to itself and was fitted within `[center] isolated_radius_sigma`
+/// instead of `fit_radius_sigma` (docs/method/centering.md#window). Informational.
+pub const WIDE_WINDOW: u32 = 1 << 14;
 
 /// Any flag that means the fit gave no usable position.
 pub const FIT_FAILED: u32 =
@@ -43,7 +46,7 @@ pub const UNUSABLE: u32 = SATURATED | EDGE | NEIGHBOUR | BLENDED | MASKED | COSM
 
 /// Names of the set bits, `|`-separated, for logs and docs.
 pub fn describe(flags: u32) -> String {
-    const NAMES: [(u32, &str); 14] = [
+    const NAMES: [(u32, &str); 15] = [
         (SATURATED, "saturated"),
         (EDGE, "edge"),
         (NEIGHBOUR, "neighbour"),
@@ -58,6 +61,7 @@ pub fn describe(flags: u32) -> String {
         (FIT_BAD_WIDTH, "bad_width"),
         (FIT_TOO_FEW_PIXELS, "too_few_pixels"),
         (CATALOGUE_BLEND, "catalogue_blend"),
+        (WIDE_WINDOW, "wide_window"),
     ];
     let names: Vec<&str> = NAMES
         .iter()

@@ -67,6 +67,7 @@ pub const RANGES: &[(&str, &str, f64, f64)] = &[
     ("detect", "fwhm_stars", 1.0, 100_000.0),
     ("detect", "fwhm_min_stars", 1.0, 100_000.0),
     ("center", "fit_radius_sigma", 0.1, 20.0),
+    ("center", "isolated_radius_sigma", 0.0, 20.0),
     ("center", "max_iter", 1.0, 10_000.0),
     ("center", "max_rebuilds", 0.0, 100.0),
     // 16 nodes per pixel is four times the finest sampling docs/method/epsf.md uses.

@@ -11,6 +11,7 @@ pub mod epsf;
 mod frame;
 mod neighbours;
 mod truth;
+mod window;
 
 #[cfg(test)]
 mod tests_hits;
@@ -105,6 +106,10 @@ pub struct Params {
     pub methods: Vec<Method>,
     /// R_f = fit_radius_sigma x the frame sigma (unrounded), px.
     pub fit_radius_sigma: f64,
+    /// Gauss, wgauss and moffat fit a star that has its wider window to itself within this
+    /// many sigma instead (docs/method/centering.md#window); 0 fits every star within
+    /// `fit_radius_sigma`, as the paper does.
+    pub isolated_radius_sigma: f64,
     /// Overrides every method's own weighting when set.
     pub weights: Option<Weighting>,
     pub max_iter: usize,
@@ -133,6 +138,7 @@ impl Default for Params {
         Params {
             methods: vec![Method::Gauss, Method::Wgauss],
             fit_radius_sigma: 2.5,
+            isolated_radius_sigma: 3.5,
             weights: None,
             max_iter: 50,
             tol_position_px: 1e-6,
@@ -170,6 +176,12 @@ impl Params {
             "fit_radius_sigma",
             self.fit_radius_sigma,
             self.fit_radius_sigma,
+        )?;
+        within(
+            "center",
+            "isolated_radius_sigma",
+            self.isolated_radius_sigma,
+            self.isolated_radius_sigma,
         )?;
         within_count("center", "max_iter", self.max_iter)?;
         within_count("center", "max_rebuilds", self.max_rebuilds)?;
@@ -328,24 +340,50 @@ pub fn run_analytic(
         }
     }
     let mut scratch = Scratch::default();
+    // A "wider" window no wider than R_f is no wider.
+    let wide_sigma = match params.isolated_radius_sigma > params.fit_radius_sigma {
+        true => params.isolated_radius_sigma,
+        false => 0.0,
+    };
+    let wide = window::isolated(
+        image,
+        detections,
+        wide_sigma * frame_sigma_px,
+        frame_sigma_px,
+    );
     let mut out = Vec::with_capacity(detections.len() * params.methods.len());
     for &m in &params.methods {
-        for d in detections {
-            out.push(center_one(
+        for (d, &wide) in detections.iter().zip(&wide) {
+            let mut c = center_within(
                 image,
                 d,
                 m,
                 frame_sigma_px,
                 noise,
                 params,
+                if wide {
+                    params.isolated_radius_sigma
+                } else {
+                    params.fit_radius_sigma
+                },
                 &mut scratch,
-            ));
+            );
+            if wide {
+                c.flags |= flags::WIDE_WINDOW;
+                // What the wider window took in (a hit, a faint neighbour) must not cost the
+                // star its position: it gets the ordinary window.
+                if c.flags & flags::FIT_FAILED != 0 {
+                    c = center_one(image, d, m, frame_sigma_px, noise, params, &mut scratch);
+                }
+            }
+            out.push(c);
         }
     }
     Ok(out)
 }
 
-/// Centres one detection by one analytic method (gauss, wgauss, moffat).
+/// Centres one detection by one analytic method (gauss, wgauss, moffat) within
+/// `fit_radius_sigma`.
 pub fn center_one(
     image: &Image,
     det: &Detection,
@@ -353,6 +391,30 @@ pub fn center_one(
     frame_sigma_px: f64,
     noise: &NoiseModel,
     params: &Params,
+    scratch: &mut Scratch,
+) -> Center {
+    center_within(
+        image,
+        det,
+        method,
+        frame_sigma_px,
+        noise,
+        params,
+        params.fit_radius_sigma,
+        scratch,
+    )
+}
+
+/// [`center_one`] within `radius_sigma` x the frame sigma.
+#[allow(clippy::too_many_arguments)]
+fn center_within(
+    image: &Image,
+    det: &Detection,
+    method: Method,
+    frame_sigma_px: f64,
+    noise: &NoiseModel,
+    params: &Params,
+    radius_sigma: f64,
     scratch: &mut Scratch,
 ) -> Center {
     let weighting = params.weights.unwrap_or(method.default_weighting());
@@ -366,7 +428,7 @@ pub fn center_one(
         image,
         det,
         frame_sigma_px,
-        radius: params.fit_radius_sigma * frame_sigma_px,
+        radius: radius_sigma * frame_sigma_px,
         weighting,
         opts: params.options(),
         max_rebuilds: params.max_rebuilds,

@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::detect;
+use crate::flags;
 use crate::image::{Wcs, read_image};
 use crate::testkit::shared_real;
 use std::path::PathBuf;
@@ -32,7 +33,7 @@ fn tile_stars(path: &std::path::Path) -> Vec<(f64, f64, f64)> {
     out.detections
         .iter()
         .zip(&cs)
-        .filter(|(d, c)| c.flags == 0 && d.snr > 100.0)
+        .filter(|(d, c)| c.flags & !flags::WIDE_WINDOW == 0 && d.snr > 100.0)
         .map(|(_, c)| {
             let (ra, dec) = wcs.pixel_to_world(c.x, c.y);
             (

@@ -25,6 +25,7 @@ pub(super) fn run_level(flux: f64, sigma_b: f64, rf_sigma: f64, frames: usize, s
     let cparams = Params {
         methods: vec![Method::Gauss, Method::Wgauss],
         fit_radius_sigma: rf_sigma,
+        isolated_radius_sigma: 0.0,
         ..Default::default()
     };
     let noise = NoiseModel::synthetic(sigma_b);
@@ -168,6 +169,7 @@ fn set1_model_weights_reach_the_variance_weighted_column() {
         let cparams = Params {
             methods: vec![Method::Wgauss],
             weights: Some(Weighting::Model),
+            isolated_radius_sigma: 0.0,
             ..Default::default()
         };
         let noise = NoiseModel::synthetic(1.0);

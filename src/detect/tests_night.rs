@@ -118,7 +118,7 @@ fn ynao_1m_m35_completeness_false_rate_and_gauss_against_bound() {
         let cs = center::run_analytic(&fr.image, &out.detections, sigma, &noise, &cparams)
             .expect("center");
         for (d, c) in out.detections.iter().zip(&cs) {
-            if c.flags != 0 || c.snr <= 100.0 {
+            if c.flags & !crate::flags::WIDE_WINDOW != 0 || c.snr <= 100.0 {
                 continue;
             }
             if let Some(i) = near(d.x, d.y, 1.5).filter(|&i| isolated[i]) {

@@ -70,11 +70,12 @@ pub fn detect_params(fwhm_px: f64) -> detect::Params {
     }
 }
 
-/// The paper's fitting choices: R_f = r_f_sigma sigma_P for every method, every pixel fitted,
+/// The paper's fitting choices: R_f = r_f_sigma sigma_P for every method and star, every pixel fitted,
 /// no neighbour subtraction (the stars are isolated).
 pub fn center_params(r_f_sigma: f64) -> center::Params {
     let mut p = center::Params {
         fit_radius_sigma: r_f_sigma,
+        isolated_radius_sigma: 0.0,
         clip_hits: false,
         subtract_neighbours: false,
         ..Default::default()

@@ -99,6 +99,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("detect", "halo_flux_ratio", "", "flux ratio of the halo rule"),
     ("center", "methods", "", "gauss, wgauss, moffat, epsf, true_epsf (simulated frames)"),
     ("center", "fit_radius_sigma", "sigma", "R_f = fit_radius_sigma x the frame sigma (unrounded), px"),
+    ("center", "isolated_radius_sigma", "sigma", "gauss, wgauss and moffat fit a star whose wider window is its own (inside the frame, no detection above 1 % of its peak within this + 3 sigma) within this x the frame sigma (flag wide_window); 0: every star within fit_radius_sigma, as the paper"),
     ("center", "weights", "", "Overrides every method's own weighting when set"),
     ("center", "max_iter", "", "Levenberg-Marquardt iterations per window"),
     ("center", "tol_position_px", "px", "stop when the centre moves less than this ..."),

@@ -116,7 +116,10 @@ order = 1
     let rows = read_csv(&out.join("centers.csv"));
     let fitted: Vec<(f64, f64)> = rows
         .iter()
-        .filter(|r| r["x"] != "NaN" && r["flags"] == "0")
+        .filter(|r| {
+            r["x"] != "NaN"
+                && r["flags"].parse::<u32>().unwrap() & !astroplate::flags::WIDE_WINDOW == 0
+        })
         .map(|r| {
             assert_eq!(r["radec_source"], "wcs");
             (r["ra"].parse().unwrap(), r["dec"].parse().unwrap())

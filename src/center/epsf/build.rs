@@ -255,6 +255,19 @@ pub fn build(
     build_weighted(image, stars, &w, params)
 }
 
+/// A non-converged build ends on the table of its best iteration when its last one fits the
+/// sampling stars this much worse (median reduced chi2); below it the difference is noise.
+const DIVERGED_CHI2_RATIO: f64 = 1.5;
+
+/// The iteration whose refits had the lowest median reduced chi2, with what it left.
+struct Best {
+    iteration: usize,
+    chi2: f64,
+    grid: EpsfGrid,
+    states: Vec<State>,
+    counts: Vec<u32>,
+}
+
 #[derive(Clone, Copy)]
 struct State {
     x: f64,
@@ -290,8 +303,23 @@ pub fn build_weighted(
     let (kernel_size, kernel) = choose_kernel(&st, geo.n, params, &mut warnings)?;
     let mut it = Iteration::new(geo.n);
     let mut converged = false;
+    let mut best: Option<Best> = None;
     for iteration in 1..=params.max_iter {
-        if it.step(image, &mut st, &kernel, geo, params, iteration)? {
+        let done = it.step(image, &mut st, &kernel, geo, params, iteration)?;
+        let chi2 = it.log.last().map_or(f64::NAN, |l| l.median_reduced_chi2);
+        if let Some(grid) = &it.grid
+            && chi2.is_finite()
+            && best.as_ref().is_none_or(|b| chi2 < b.chi2)
+        {
+            best = Some(Best {
+                iteration,
+                chi2,
+                grid: grid.clone(),
+                states: st.clone(),
+                counts: it.counts.clone(),
+            });
+        }
+        if done {
             converged = true;
             break;
         }
@@ -303,6 +331,20 @@ pub fn build_weighted(
             it.log.last().map_or(f64::NAN, |l| l.max_shift_px),
             params.tol_px
         ));
+        let last = it.log.last().map_or(f64::NAN, |l| l.median_reduced_chi2);
+        // A build that wandered off (sparse nodes, one mis-centred star pulling the table)
+        // fits its own stars worse than an earlier table did: that table is kept, as a damped
+        // solver keeps its best step (measured: 1-m frames at R_f 3.5 sigma, 36 stars, median
+        // reduced chi2 0.83 at iteration 1 and 20-36 after; z 8 -> see docs/epsf.md).
+        if let Some(b) = best.take_if(|b| last.is_nan() || last > DIVERGED_CHI2_RATIO * b.chi2) {
+            warnings.push(format!(
+                "median reduced chi2 {last:.2} at the last iteration against {:.2} at iteration {}: that iteration's table kept",
+                b.chi2, b.iteration
+            ));
+            it.grid = Some(b.grid);
+            it.counts = b.counts;
+            st = b.states;
+        }
     }
     let Some(grid) = it.grid else {
         return Err(BuildError::Invalid("no iteration ran".into()));

@@ -25,6 +25,8 @@ mod tests_api;
 #[cfg(test)]
 mod tests_build;
 #[cfg(test)]
+mod tests_diverge;
+#[cfg(test)]
 mod tests_real;
 #[cfg(test)]
 mod testutil;

@@ -47,6 +47,7 @@ fn set1_level(
     let cparams = center::Params {
         methods: vec![Method::Gauss],
         fit_radius_sigma: rf_sigma,
+        isolated_radius_sigma: 0.0,
         ..Default::default()
     };
     let noise = NoiseModel::synthetic(sigma_b);
@@ -268,7 +269,11 @@ fn item6_set2_sigma_p3_g_wg_and_t() {
         fwhm_px: 5.0,
         ..Default::default()
     };
-    let cparams = center::Params::default();
+    // The paper's window for every star.
+    let cparams = center::Params {
+        isolated_radius_sigma: 0.0,
+        ..Default::default()
+    };
     let mut runs = Vec::new();
     for (sigma_b, seed) in [(1.0, 600), (100.0, 700)] {
         let noise = NoiseModel::synthetic(sigma_b);
@@ -389,6 +394,7 @@ fn item8_set5_variable_psf() {
     let det = detect::run(&img, None, &dparams).expect("detection");
     let cparams = center::Params {
         methods: vec![Method::Gauss],
+        isolated_radius_sigma: 0.0,
         ..Default::default()
     };
     let g = center::run_analytic(&img, &det.detections, sigma_p, &noise, &cparams).expect("gauss");
