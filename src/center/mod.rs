@@ -354,28 +354,30 @@ pub fn run_analytic(
     let mut out = Vec::with_capacity(detections.len() * params.methods.len());
     for &m in &params.methods {
         for (d, &wide) in detections.iter().zip(&wide) {
-            let mut c = center_within(
-                image,
-                d,
-                m,
-                frame_sigma_px,
-                noise,
-                params,
-                if wide {
-                    params.isolated_radius_sigma
-                } else {
-                    params.fit_radius_sigma
+            let mut within = |radius_sigma: f64| {
+                center_within(
+                    image,
+                    d,
+                    m,
+                    frame_sigma_px,
+                    noise,
+                    params,
+                    radius_sigma,
+                    &mut scratch,
+                )
+            };
+            let c = match wide {
+                true => match within(params.isolated_radius_sigma) {
+                    c if c.flags & flags::FIT_FAILED == 0 => Center {
+                        flags: c.flags | flags::WIDE_WINDOW,
+                        ..c
+                    },
+                    // What the wider window took in (a hit, a faint neighbour) must not cost
+                    // the star its position: it gets the ordinary window.
+                    _ => within(params.fit_radius_sigma),
                 },
-                &mut scratch,
-            );
-            if wide {
-                c.flags |= flags::WIDE_WINDOW;
-                // What the wider window took in (a hit, a faint neighbour) must not cost the
-                // star its position: it gets the ordinary window.
-                if c.flags & flags::FIT_FAILED != 0 {
-                    c = center_one(image, d, m, frame_sigma_px, noise, params, &mut scratch);
-                }
-            }
+                false => within(params.fit_radius_sigma),
+            };
             out.push(c);
         }
     }

@@ -1,6 +1,7 @@
 //! docs/method/centering.md#neighbours: pairs of Moffat stars 1.6 FWHM apart, whose wings reach
 //! each other's window; with the neighbours' models subtracted gauss and wgauss come closer to
-//! the truth, and isolated stars keep their first fit.
+//! the truth, and isolated stars keep their first fit; the isolated stars, and only they, get the
+//! wide window.
 
 use super::*;
 use crate::simulate::profile::{Moffat as MoffatProfile, MoffatShape};
@@ -132,5 +133,34 @@ fn subtracted_neighbours_bring_crowded_epsf_fits_closer_to_the_truth() {
     assert!(after < 0.5 * before, "{before} -> {after}");
     for (k, t) in truth.iter().enumerate() {
         assert_eq!(t.2, again[k] == first[k], "star {k}");
+    }
+}
+
+#[test]
+fn stars_alone_get_the_wide_window_and_pairs_the_ordinary_one() {
+    // docs/method/centering.md#window: the first row's stars are 48 px from any other, the
+    // pairs' 8 px, inside 3.5 + 3 sigma.
+    let (img, truth) = frame();
+    let dets = detections(&img, &truth);
+    let sigma = FWHM / FWHM_PER_SIGMA;
+    let noise = NoiseModel::synthetic(5.0);
+    let fit = |isolated_radius_sigma: f64| {
+        let params = Params {
+            methods: vec![Method::Wgauss],
+            isolated_radius_sigma,
+            ..Default::default()
+        };
+        run_analytic(&img, &dets, sigma, &noise, &params).unwrap()
+    };
+    let (wide, fixed) = (fit(3.5), fit(0.0));
+    for (k, t) in truth.iter().enumerate() {
+        assert_eq!(wide[k].flags & flags::WIDE_WINDOW != 0, t.2, "star {k}");
+        if t.2 {
+            // (3.5 / 2.5)^2 = 1.96 times the pixels.
+            let ratio = wide[k].npix as f64 / fixed[k].npix as f64;
+            assert!((1.8..2.1).contains(&ratio), "star {k}: {ratio}");
+        } else {
+            assert_eq!(wide[k], fixed[k], "star {k}");
+        }
     }
 }
