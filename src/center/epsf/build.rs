@@ -334,8 +334,8 @@ pub fn build_weighted(
         let last = it.log.last().map_or(f64::NAN, |l| l.median_reduced_chi2);
         // A build that wandered off (sparse nodes, one mis-centred star pulling the table)
         // fits its own stars worse than an earlier table did: that table is kept, as a damped
-        // solver keeps its best step (measured: 1-m frames at R_f 3.5 sigma, 36 stars, median
-        // reduced chi2 0.83 at iteration 1 and 20-36 after; z 8 -> see docs/epsf.md).
+        // solver keeps its best step (a 1-m frame at R_f 3.5 sigma, 36 stars: median reduced
+        // chi2 4.4 at pass 1 and 24-35 after; bright stars 0.27 -> 0.062 px, docs/epsf.md).
         if let Some(b) = best.take_if(|b| last.is_nan() || last > DIVERGED_CHI2_RATIO * b.chi2) {
             warnings.push(format!(
                 "median reduced chi2 {last:.2} at the last iteration against {:.2} at iteration {}: that iteration's table kept",
