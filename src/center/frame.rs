@@ -146,7 +146,7 @@ pub fn run(
                 } else {
                     match truth.and_then(|t| t.profile.clone()) {
                         Some(profile) => {
-                            let fp = ep.fit_params(sigma, &noise);
+                            let fp = ep.fit_params(fwhm, sigma, &noise);
                             let stars: Vec<epsf::FitStar> =
                                 candidates.iter().map(epsf::FitStar::from).collect();
                             let mut fits = epsf::fit_all(image, &stars, profile.as_ref(), &fp);
@@ -158,7 +158,7 @@ pub fn run(
                         None => Err(Error::NoTrueProfile),
                     }
                 };
-                let rf = ep.fit_radius_sigma * sigma;
+                let rf = ep.radius_sigma(fwhm) * sigma;
                 fitted.map(|(mut fits, psf)| {
                     if params.subtract_neighbours {
                         super::neighbours::refit_crowded_epsf(
@@ -166,7 +166,7 @@ pub fn run(
                             &candidates,
                             &mut fits,
                             psf.as_ref(),
-                            &ep.fit_params(sigma, &noise),
+                            &ep.fit_params(fwhm, sigma, &noise),
                             fwhm,
                         );
                     }

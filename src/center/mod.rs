@@ -194,8 +194,9 @@ impl Params {
         }
         within_count("center", "epsf.max_iter", e.max_iter)?;
         within_count("center", "epsf.clip_passes", e.clip_passes)?;
-        let r = e.fit_radius_sigma;
-        within("center", "epsf.fit_radius_sigma", r, r)?;
+        if let Some(r) = e.fit_radius_sigma {
+            within("center", "epsf.fit_radius_sigma", r, r)?;
+        }
         self.epsf.validate()?;
         Ok(())
     }

@@ -80,7 +80,7 @@ pub fn center_params(r_f_sigma: f64) -> center::Params {
         subtract_neighbours: false,
         ..Default::default()
     };
-    p.epsf.fit_radius_sigma = r_f_sigma;
+    p.epsf.fit_radius_sigma = Some(r_f_sigma);
     p.epsf.clip_hits = false;
     p
 }

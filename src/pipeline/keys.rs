@@ -122,7 +122,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("center", "epsf.grid", "", "fiducial grid \"1x1\" (constant) or e.g. \"3x3\" (variable)"),
     ("center", "epsf.weights", "", "Weights of the E fits (builder refits and final fits)"),
     ("center", "epsf.background_free", "", "fit the background instead of fixing it at the annulus median"),
-    ("center", "epsf.fit_radius_sigma", "sigma", "R_f = fit_radius_sigma x the frame sigma"),
+    ("center", "epsf.fit_radius_sigma", "sigma", "R_f = fit_radius_sigma x the frame sigma; default 2.5, or 3.5 when the FWHM is under 2.5 px"),
     ("center", "epsf.min_stars", "", "Refuse to build from fewer sampling stars"),
     ("center", "epsf.min_stars_per_ovs", "", "Warn and widen the kernel 1.5x below this many (effective) stars per ovs"),
     ("center", "epsf.fallback_stars_per_ovs", "", "Fiducial grids fall back to one ePSF below this many effective stars per ovs"),

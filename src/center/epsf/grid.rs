@@ -55,8 +55,12 @@ pub struct EpsfGrid {
 
 /// Oversampling of docs/method/epsf.md#oversampling: 4, or 6 when FWHM < 2.5 px.
 pub fn auto_ovs(fwhm_px: f64) -> usize {
-    if fwhm_px < 2.5 { 6 } else { 4 }
+    if fwhm_px < UNDERSAMPLED_FWHM_PX { 6 } else { 4 }
 }
+
+/// Below this FWHM a frame is undersampled: the ePSF's defaults sample it finer (ovs 6) and
+/// fit it within a wider window.
+pub const UNDERSAMPLED_FWHM_PX: f64 = 2.5;
 
 /// Half-size R_E = max(ceil(1.5 FWHM), ceil(R_f) + 3) px.
 pub fn half_size_px(fwhm_px: f64, fit_radius_px: f64) -> usize {

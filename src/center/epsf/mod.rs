@@ -127,8 +127,9 @@ pub struct Params {
     /// Weights of the E fits (builder refits and final fits).
     pub weights: Weighting,
     pub background_free: bool,
-    /// R_f = fit_radius_sigma x the frame sigma.
-    pub fit_radius_sigma: f64,
+    /// R_f = fit_radius_sigma x the frame sigma; None: 2.5, or 3.5 when FWHM < 2.5 px
+    /// ([`Params::radius_sigma`]).
+    pub fit_radius_sigma: Option<f64>,
     /// Refuse to build from fewer sampling stars.
     pub min_stars: usize,
     /// Warn and widen the kernel 1.5x below this many (effective) stars per ovs.
@@ -167,7 +168,7 @@ impl Default for Params {
             },
             weights: Weighting::Counts,
             background_free: false,
-            fit_radius_sigma: 2.5,
+            fit_radius_sigma: None,
             min_stars: 5,
             min_stars_per_ovs: 15.0,
             fallback_stars_per_ovs: 5.0,
@@ -204,7 +205,7 @@ impl Params {
         }
         for (key, v) in [
             ("tol_px", self.tol_px),
-            ("fit_radius_sigma", self.fit_radius_sigma),
+            ("fit_radius_sigma", self.fit_radius_sigma.unwrap_or(1.0)),
             ("clip_sigma", self.clip_sigma),
             ("chi2_drop_factor", self.chi2_drop_factor),
             ("max_shift_px", self.max_shift_px),
@@ -220,9 +221,21 @@ impl Params {
         Ok(())
     }
 
-    /// The fit settings for a frame of PSF sigma `sigma_px`.
-    pub fn fit_params(&self, sigma_px: f64, noise: &NoiseModel) -> FitParams {
-        let mut f = FitParams::new(self.fit_radius_sigma * sigma_px);
+    /// R_f in sigma for a frame of FWHM `fwhm_px`: the set value, else the paper's 2.5, or 3.5
+    /// on undersampled frames, where the wider window brings E from 1.16 to 1.01-1.02 times the
+    /// bound at S/N > 150 while on well-sampled frames it makes E worse (docs/center.md).
+    pub fn radius_sigma(&self, fwhm_px: f64) -> f64 {
+        self.fit_radius_sigma
+            .unwrap_or(if fwhm_px < grid::UNDERSAMPLED_FWHM_PX {
+                3.5
+            } else {
+                2.5
+            })
+    }
+
+    /// The fit settings for a frame of FWHM `fwhm_px` and PSF sigma `sigma_px`.
+    pub fn fit_params(&self, fwhm_px: f64, sigma_px: f64, noise: &NoiseModel) -> FitParams {
+        let mut f = FitParams::new(self.radius_sigma(fwhm_px) * sigma_px);
         f.weighting = self.weights;
         f.noise = *noise;
         f.background_free = self.background_free;
@@ -233,7 +246,7 @@ impl Params {
 
     /// The resolved builder settings for a frame of FWHM `fwhm_px` and sigma `sigma_px`.
     pub fn build_params(&self, fwhm_px: f64, sigma_px: f64, noise: &NoiseModel) -> BuildParams {
-        let fit = self.fit_params(sigma_px, noise);
+        let fit = self.fit_params(fwhm_px, sigma_px, noise);
         let mut b = BuildParams::new(fwhm_px, fit.fit_radius_px);
         b.ovs = self.ovs.unwrap_or(b.ovs);
         b.kernel = self.kernel;

@@ -423,7 +423,7 @@ fn item8_set5_variable_psf() {
         "a 3 x 3 field: {:?}",
         field.warnings()
     );
-    let fp = params.fit_params(sigma_p, &noise);
+    let fp = params.fit_params(fwhm, sigma_p, &noise);
     let starts: Vec<FitStar> = cands
         .iter()
         .map(|c| FitStar {

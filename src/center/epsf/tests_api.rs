@@ -22,6 +22,13 @@ fn params_from_toml_with_defaults_and_clear_errors() {
     assert_eq!(p.max_iter, 10);
     assert_eq!(p.tol_px, 1e-3);
     assert_eq!(p.ovs, None);
+    // The window: 2.5 sigma, 3.5 on undersampled frames, unless set.
+    assert_eq!((p.radius_sigma(3.0), p.radius_sigma(2.2)), (2.5, 3.5));
+    let set = Params {
+        fit_radius_sigma: Some(2.5),
+        ..Default::default()
+    };
+    assert_eq!(set.radius_sigma(2.2), 2.5);
     let e = toml::from_str::<Params>("kernal = \"quartic\"")
         .unwrap_err()
         .to_string();

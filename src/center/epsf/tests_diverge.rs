@@ -29,7 +29,7 @@ fn a_diverging_build_keeps_its_best_iteration() {
         methods: vec![Method::Gauss, Method::Epsf],
         ..Default::default()
     };
-    params.epsf.fit_radius_sigma = 3.5;
+    params.epsf.fit_radius_sigma = Some(3.5);
     let frame = FrameNoise {
         gain_e_per_adu: Some(cfg.gain),
         read_noise_e: Some(cfg.read_noise_e),
