@@ -122,6 +122,8 @@ pub fn run(
                     clip_hits: params.clip_hits,
                     ..params.epsf.clone()
                 };
+                // One window for T's fits, the neighbours' refits and the reported bound.
+                let fp = ep.fit_params(fwhm, sigma, &noise);
                 let fitted: Result<(Vec<EpsfFit>, Arc<dyn PsfField>), Error> = if m == Method::Epsf
                 {
                     match epsf::run_frame(
@@ -146,7 +148,6 @@ pub fn run(
                 } else {
                     match truth.and_then(|t| t.profile.clone()) {
                         Some(profile) => {
-                            let fp = ep.fit_params(fwhm, sigma, &noise);
                             let stars: Vec<epsf::FitStar> =
                                 candidates.iter().map(epsf::FitStar::from).collect();
                             let mut fits = epsf::fit_all(image, &stars, profile.as_ref(), &fp);
@@ -158,7 +159,7 @@ pub fn run(
                         None => Err(Error::NoTrueProfile),
                     }
                 };
-                let rf = ep.radius_sigma(fwhm) * sigma;
+                let rf = fp.fit_radius_px;
                 fitted.map(|(mut fits, psf)| {
                     if params.subtract_neighbours {
                         super::neighbours::refit_crowded_epsf(
@@ -166,7 +167,7 @@ pub fn run(
                             &candidates,
                             &mut fits,
                             psf.as_ref(),
-                            &ep.fit_params(fwhm, sigma, &noise),
+                            &fp,
                             fwhm,
                         );
                     }

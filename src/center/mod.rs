@@ -356,7 +356,7 @@ pub fn run_analytic(
     for &m in &params.methods {
         for (d, &wide) in detections.iter().zip(&wide) {
             let mut within = |radius_sigma: f64| {
-                center_within(
+                center_one(
                     image,
                     d,
                     m,
@@ -385,32 +385,10 @@ pub fn run_analytic(
     Ok(out)
 }
 
-/// Centres one detection by one analytic method (gauss, wgauss, moffat) within
-/// `fit_radius_sigma`.
-pub fn center_one(
-    image: &Image,
-    det: &Detection,
-    method: Method,
-    frame_sigma_px: f64,
-    noise: &NoiseModel,
-    params: &Params,
-    scratch: &mut Scratch,
-) -> Center {
-    center_within(
-        image,
-        det,
-        method,
-        frame_sigma_px,
-        noise,
-        params,
-        params.fit_radius_sigma,
-        scratch,
-    )
-}
-
-/// [`center_one`] within `radius_sigma` x the frame sigma.
+/// Centres one detection by one analytic method (gauss, wgauss, moffat) within `radius_sigma` x
+/// the frame sigma (`params.fit_radius_sigma`, or `isolated_radius_sigma` for a star alone).
 #[allow(clippy::too_many_arguments)]
-fn center_within(
+pub fn center_one(
     image: &Image,
     det: &Detection,
     method: Method,

@@ -117,6 +117,7 @@ fn frame_wings(
             frame_sigma_px,
             noise,
             params,
+            params.fit_radius_sigma,
             &mut scratch,
         );
         if let Some(beta) = c
@@ -189,6 +190,7 @@ pub fn refit_crowded(
             frame_sigma_px,
             noise,
             params,
+            params.fit_radius_sigma,
             &mut scratch,
         );
         if let Some(m) = own {

@@ -45,6 +45,7 @@ fn analytic(img: &Image, truth: &[(f64, f64)], method: Method, clip: bool) -> (f
             SIGMA,
             &noise,
             &params,
+            params.fit_radius_sigma,
             &mut scratch,
         );
         assert_eq!(

@@ -33,6 +33,7 @@ fn fit_x(img: &Image, det: &Detection, method: Method, sigma: f64, scratch: &mut
         sigma,
         &NoiseModel::synthetic(1.0),
         &Params::default(),
+        Params::default().fit_radius_sigma,
         scratch,
     );
     assert_eq!(
@@ -207,6 +208,7 @@ fn moffat_method_recovers_a_moffat_star() {
             sp,
             &NoiseModel::synthetic(1.0),
             &params,
+            params.fit_radius_sigma,
             &mut scratch,
         );
         assert_eq!(c.flags, 0, "{}", flags::describe(c.flags));

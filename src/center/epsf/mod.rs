@@ -203,13 +203,16 @@ impl Params {
         if self.max_iter == 0 {
             return bad("max_iter", "must be at least 1".into());
         }
+        let set_radius = self.fit_radius_sigma.map(|v| ("fit_radius_sigma", v));
         for (key, v) in [
             ("tol_px", self.tol_px),
-            ("fit_radius_sigma", self.fit_radius_sigma.unwrap_or(1.0)),
             ("clip_sigma", self.clip_sigma),
             ("chi2_drop_factor", self.chi2_drop_factor),
             ("max_shift_px", self.max_shift_px),
-        ] {
+        ]
+        .into_iter()
+        .chain(set_radius)
+        {
             positive_finite(key, v, format!("must be positive and finite, got {v}"))?;
         }
         if self.min_stars < 3 {
