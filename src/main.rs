@@ -12,7 +12,7 @@ use clap::{Parser, Subcommand};
     version,
     about = "Precise star positions from runs of CCD frames: detection, least-squares centering \
              (gauss, wgauss, moffat, epsf), Gaia cross-match, plate models and the precision premium.",
-    after_help = "Examples:\n  astroplate run pipelines/demo.toml\n  astroplate run my-night.toml --out out/night1 --threads 2\n  astroplate run my-night.toml --resume      # finish an interrupted run\n  astroplate run my-night.toml --force       # replace an earlier run's products\n  astroplate check my-night.toml\n  astroplate simulate pipelines/demo.toml --out sim/\n  astroplate compare out/m35 out/ngc1664 --out out/compare\n  astroplate run pipelines/paper/flux-std-set1.toml --quick"
+    after_help = "Examples:\n  astroplate run pipelines/demo.toml\n  astroplate run my-night.toml --out out/night1 --threads 2\n  astroplate run my-night.toml --resume      # finish an interrupted run\n  astroplate run my-night.toml --force       # replace an earlier run's products\n  astroplate run my-night.toml --shard 2/3 --out part2   # a third of the frames\n  astroplate merge part1 part2 part3 --out night       # the run's products of the shards\n  astroplate check my-night.toml\n  astroplate simulate pipelines/demo.toml --out sim/\n  astroplate compare out/m35 out/ngc1664 --out out/compare\n  astroplate run pipelines/paper/flux-std-set1.toml --quick"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -41,6 +41,10 @@ enum Command {
         /// every third level, a quarter of the phases): the findings in seconds instead of minutes.
         #[arg(long)]
         quick: bool,
+        /// Reduce only the K-th of N equal blocks of the frames, writing only their per-frame
+        /// products; `astroplate merge` then makes the run's products of the N folders.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<astroplate::pipeline::shard::Shard>,
     },
     /// Validate FILE (keys, types, ranges, paths, stage order) and read its catalogue and
     /// centroid tables without running; print every stage with its resolved parameters and units.
@@ -50,6 +54,20 @@ enum Command {
         file: PathBuf,
         #[arg(long)]
         out: Option<PathBuf>,
+        /// The output folder holds an earlier run's products: remove them first.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Combine the folders of a run's shards (`run --shard K/N`) into the run's products, as the
+    /// unsharded run would have written them.
+    Merge {
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder; default the pipeline's [output] dir.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        threads: Option<usize>,
         /// The output folder holds an earlier run's products: remove them first.
         #[arg(long)]
         force: bool,
@@ -105,7 +123,16 @@ fn main() -> ExitCode {
             force,
             resume,
             quick,
-        } => astroplate::pipeline::cli::run(&file, out, threads, mode(force, resume), quick),
+            shard,
+        } => {
+            astroplate::pipeline::cli::run(&file, out, threads, mode(force, resume), (quick, shard))
+        }
+        Command::Merge {
+            dirs,
+            out,
+            threads,
+            force,
+        } => astroplate::pipeline::cli::merge(&dirs, out, threads, mode(force, false)),
         Command::Check { file } => astroplate::pipeline::cli::check(&file),
         Command::Simulate { file, out, force } => {
             astroplate::pipeline::cli::simulate(&file, out, mode(force, false))

@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use super::outdir::OutputMode;
+use super::shard::{Merge, Part, Shard};
 use super::{PipelineError, PipelineFile, describe, runner, validate};
 
 fn load(file: &Path) -> Result<PipelineFile, PipelineError> {
@@ -49,15 +50,26 @@ pub fn check(file: &Path) -> Result<(), PipelineError> {
     Ok(())
 }
 
-/// `astroplate run FILE [--out DIR] [--threads N] [--force | --resume] [--quick]`.
+/// `astroplate run FILE [--out DIR] [--threads N] [--force | --resume] [--quick] [--shard K/N]`.
 pub fn run(
     file: &Path,
     out: Option<PathBuf>,
     threads: Option<usize>,
     mode: OutputMode,
-    quick: bool,
+    (quick, shard): (bool, Option<Shard>),
 ) -> Result<(), PipelineError> {
     let mut f = load(file)?;
+    if let Some(s) = shard {
+        let per_frame = ["detect", "load_centers"];
+        if !f.stages.iter().any(|st| per_frame.contains(&st.name())) {
+            return Err(PipelineError::Invalid {
+                path: file.to_path_buf(),
+                message: format!(
+                    "--shard {s} splits a run's frame stages, and the file has none (no `detect` or `load_centers` stage)"
+                ),
+            });
+        }
+    }
     if quick {
         let Some(super::Stage::Experiment(p)) =
             f.stages.iter_mut().find(|s| s.name() == "experiment")
@@ -70,7 +82,22 @@ pub fn run(
         p.scale = crate::experiment::Scale::Quick;
     }
     let out = out.unwrap_or_else(|| f.resolve(&f.output.dir));
-    runner::run(&f, &out, threads, mode)
+    let part = shard.map_or(Part::Whole, Part::Shard);
+    runner::run(&f, &out, threads, mode, &part)
+}
+
+/// `astroplate merge DIR... [--out DIR] [--threads N] [--force]`: the shards' frames in one
+/// folder, with the run-level products; `out` defaults to the pipeline's `[output] dir`.
+pub fn merge(
+    dirs: &[PathBuf],
+    out: Option<PathBuf>,
+    threads: Option<usize>,
+    mode: OutputMode,
+) -> Result<(), PipelineError> {
+    let m = Merge::read(dirs)?;
+    let f = m.pipeline()?;
+    let out = out.unwrap_or_else(|| f.resolve(&f.output.dir));
+    runner::run(&f, &out, threads, mode, &Part::Merge(m))
 }
 
 /// `astroplate simulate FILE [--out DIR] [--force]`: only the file's `simulate` stage.
@@ -84,7 +111,7 @@ pub fn simulate(file: &Path, out: Option<PathBuf>, mode: OutputMode) -> Result<(
     }
     f.stages.truncate(1);
     let out = out.unwrap_or_else(|| f.resolve(&f.output.dir));
-    runner::run(&f, &out, None, mode)
+    runner::run(&f, &out, None, mode, &Part::Whole)
 }
 
 /// `astroplate compare DIR... [--out DIR]`.

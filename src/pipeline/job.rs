@@ -576,7 +576,14 @@ order = 1
         let file = PipelineFile::parse(&text, &toml).expect("parses");
         validate::validate(&file).expect("valid");
         let out = dir.path().join("out");
-        runner::run(&file, &out, Some(1), Default::default()).expect("the frame is reduced");
+        runner::run(
+            &file,
+            &out,
+            Some(1),
+            Default::default(),
+            &Default::default(),
+        )
+        .expect("the frame is reduced");
         let log = std::fs::read_to_string(out.join("run.log")).expect("run.log");
         assert!(
             log.contains("center: warning: method epsf cannot run on this frame")

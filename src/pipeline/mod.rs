@@ -22,6 +22,7 @@ mod report;
 pub mod resume;
 pub mod rows;
 pub mod runner;
+pub mod shard;
 mod stage_errors;
 pub mod validate;
 

@@ -21,9 +21,10 @@ pub enum OutputMode {
 /// The files a run writes at the top of its output folder (docs/products.md). Only these, the
 /// product-named files under `frames/` and a `sim/` that holds a `truth.csv` are removed by
 /// `--force`, so an output folder that also holds the frames or a folder of the user's keeps them.
-pub const RUN_FILES: [&str; 10] = [
+pub const RUN_FILES: [&str; 11] = [
     "pipeline.resolved.toml",
     "run.log",
+    super::shard::SHARD_FILE,
     "centers.csv",
     "astrometry.csv",
     "plates.csv",
@@ -68,6 +69,33 @@ fn frame_products(dir: &Path) -> Vec<PathBuf> {
 pub fn clear_frame(dir: &Path) -> Result<(), PipelineError> {
     for p in frame_products(dir) {
         std::fs::remove_file(&p).map_err(|e| io_err(&p, e))?;
+    }
+    Ok(())
+}
+
+/// Copies a finished frame's products from its folder `from` (a shard's) into `to` (the merged
+/// run's), through temporary names, so that a merge cut short leaves no half-copied table.
+pub fn copy_frame(from: &Path, to: &Path) -> Result<(), PipelineError> {
+    let entries = std::fs::read_dir(from).map_err(|source| PipelineError::Read {
+        path: from.to_path_buf(),
+        source,
+    })?;
+    let mut names: Vec<std::ffi::OsString> = entries
+        .flatten()
+        .filter(|e| e.path().is_file())
+        .map(|e| e.file_name())
+        .filter(|n| {
+            n.to_str().is_some_and(is_frame_product) && !n.to_string_lossy().contains(".tmp")
+        })
+        .collect();
+    // The checkpoint last, as the run writes it: it vouches for the rest.
+    names.sort_by_key(|n| (n == super::resume::CHECKPOINT, n.clone()));
+    for n in names {
+        let bytes = std::fs::read(from.join(&n)).map_err(|source| PipelineError::Read {
+            path: from.join(&n),
+            source,
+        })?;
+        super::products::write_atomic(&to.join(&n), &bytes)?;
     }
     Ok(())
 }

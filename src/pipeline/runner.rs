@@ -15,17 +15,23 @@ use super::outdir::{self, OutputMode};
 use super::plan::Plan;
 use super::resume;
 use super::rows::{ASTROMETRY_COLUMNS, CENTER_COLUMNS, PLATE_COLUMNS, PREMIUM_COLUMNS, PremiumRow};
+use super::shard::{Failed, Merge, Part};
 use super::{PipelineError, PipelineFile, products};
 use crate::{catalog, premium};
 
 /// Runs `file` with outputs in `out`; `mode` says what to do with an earlier run's products
-/// there (docs/products.md#the-output-folder).
+/// there (docs/products.md#the-output-folder), `part` which of the run's work is this
+/// process's (docs/cluster.md).
 pub fn run(
     file: &PipelineFile,
     out: &Path,
     threads: Option<usize>,
     mode: OutputMode,
+    part: &Part,
 ) -> Result<(), PipelineError> {
+    if let Part::Merge(m) = part {
+        m.check_out(out)?;
+    }
     let resolved = file.to_resolved_toml()?;
     let frames = if file.input.frames.is_empty() {
         (Vec::new(), 0)
@@ -61,7 +67,7 @@ pub fn run(
     let pool = builder
         .build()
         .map_err(|source| stage_err("run", StageError::Threads { threads, source }))?;
-    let result = pool.install(|| execute(file, out, frames, mode, &log));
+    let result = pool.install(|| execute(file, out, frames, (mode, part), &log));
     match &result {
         Err(e @ PipelineError::Interrupted { .. }) => {
             let _ = log.line(one_line(e));
@@ -106,7 +112,7 @@ fn execute(
     file: &PipelineFile,
     out: &Path,
     (mut inputs, left_out): (Vec<FrameInput>, usize),
-    mode: OutputMode,
+    (mode, part): (OutputMode, &Part),
     log: &RunLog,
 ) -> Result<(), PipelineError> {
     if left_out > 0 {
@@ -207,14 +213,37 @@ fn execute(
     let mut tables: Vec<PathBuf> = catalog_path.iter().cloned().collect();
     tables.extend(centroid_tables(file));
     let key = resume::run_key(&tables)?;
-    let (results, errors) = run_frames(
+    let shard_frames;
+    let mine: &[FrameInput] = match part {
+        Part::Shard(s) => {
+            shard_frames = s.take(&inputs);
+            &shard_frames
+        }
+        Part::Merge(m) => {
+            log.line(m.describe())?;
+            m.gather(&inputs, &plan.parts_dir)?;
+            &inputs
+        }
+        Part::Whole => &inputs,
+    };
+    let (results, failures) = run_frames(
         &plan,
-        &inputs,
+        mine,
         loaded.as_ref(),
         (mode == OutputMode::Resume, &key),
-        file.run.on_frame_error,
+        (part, file.run.on_frame_error),
         log,
     )?;
+    if let Part::Shard(s) = part {
+        let failed: Vec<Failed> = failures.into_iter().flatten().collect();
+        let n_failed = failed.len();
+        super::shard::record(out, file, *s, mine, failed)?;
+        return log.line(format!(
+            "done: shard {s}, {} frames reduced, {n_failed} failed; `astroplate merge` makes the run's products of the shards",
+            mine.len() - n_failed
+        ));
+    }
+    let errors: Vec<Option<String>> = failures.into_iter().map(|f| f.map(|f| f.error)).collect();
     write_products(out, &results)?;
     if let Some(Stage::Premium(p)) = find("premium") {
         let order = file.method_names();
@@ -249,19 +278,23 @@ fn execute(
 }
 
 /// The frames' results in frame order (None for a failed frame), and why each failed frame failed.
-type FrameOutcomes = (Vec<Option<FrameResult>>, Vec<Option<String>>);
+type FrameOutcomes = (Vec<Option<FrameResult>>, Vec<Option<Failed>>);
 
 /// The per-frame pass, in parallel; results in frame order (None for a failed frame), and why
 /// each failed frame failed. With `resume`, a frame whose checkpoint matches its input is taken
-/// from its products.
+/// from its products; a merge takes every frame so, or as it failed in its shard.
 fn run_frames(
     plan: &Plan,
     inputs: &[FrameInput],
     loaded: Option<&crate::load_centers::LoadedCenters>,
     (resume, key): (bool, &str),
-    policy: OnFrameError,
+    (part, policy): (&Part, OnFrameError),
     log: &RunLog,
 ) -> Result<FrameOutcomes, PipelineError> {
+    let merge: Option<&Merge> = match part {
+        Part::Merge(m) => Some(m),
+        _ => None,
+    };
     if resume {
         // A frame that has left the frame list leaves no products behind, as in a new run.
         let names: Vec<&str> = inputs.iter().map(|f| f.name.as_str()).collect();
@@ -281,15 +314,20 @@ fn run_frames(
     let progress = super::progress::Progress::new(inputs.len());
     let reused = std::sync::atomic::AtomicUsize::new(0);
     // None: not started, a stop having been asked for.
-    type Outcome = Option<Result<FrameResult, String>>;
+    type Outcome = Option<Result<FrameResult, Failed>>;
     let outcomes: Vec<Result<Outcome, PipelineError>> = inputs
         .par_iter()
         .map(|f| {
             if interrupt::requested() {
                 return Ok(None);
             }
+            if let Some(failed) = merge.and_then(|m| m.failed(&f.name)) {
+                progress.done(&f.name, false);
+                log.frame(f.index, &f.name, &failed.log(), Some(&failed.error))?;
+                return Ok(Some(Err(failed.clone())));
+            }
             let input = resume::fingerprint(f, key);
-            let earlier = match (resume, &input) {
+            let earlier = match (resume || merge.is_some(), &input) {
                 (true, Some(input)) => resume::load(&plan.parts_dir, f, input),
                 _ => None,
             };
@@ -299,6 +337,9 @@ fn run_frames(
                     (Ok(r), flog)
                 }
                 None => {
+                    if let Some(m) = merge {
+                        return Err(m.stale(&f.name));
+                    }
                     if resume {
                         outdir::clear_frame(&plan.parts_dir.join(&f.name))?;
                     }
@@ -327,7 +368,7 @@ fn run_frames(
                 &flog,
                 r.as_ref().err().map(String::as_str),
             )?;
-            Ok(Some(r))
+            Ok(Some(r.map_err(|e| Failed::new(&f.name, &e, &flog))))
         })
         .collect();
     progress.finish();
@@ -356,15 +397,17 @@ fn run_frames(
         .flatten()
         .map(|r| match r {
             Ok(res) => (Some(res), None),
-            Err(text) => (None, Some(text)),
+            Err(failed) => (None, Some(failed)),
         })
         .unzip();
-    let failures: Vec<&String> = errors.iter().flatten().collect();
-    if !failures.is_empty() && (policy == OnFrameError::Fail || failures.len() == inputs.len()) {
+    let failures: Vec<&Failed> = errors.iter().flatten().collect();
+    // A shard whose frames all failed is not a run that did: the merge judges the whole.
+    let all_failed = failures.len() == inputs.len() && !matches!(part, Part::Shard(_));
+    if !failures.is_empty() && (policy == OnFrameError::Fail || all_failed) {
         return Err(PipelineError::FramesFailed {
             failed: failures.len(),
             total: inputs.len(),
-            first: failures[0].clone(),
+            first: failures[0].error.clone(),
         });
     }
     Ok((results, errors))

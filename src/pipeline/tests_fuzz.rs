@@ -214,7 +214,8 @@ fn in_range_parameter_sets_never_panic_or_hang() {
             let r = catch_unwind(|| {
                 let f = PipelineFile::read(&p2).map_err(|e| one_line(&e))?;
                 super::validate::validate(&f).map_err(|e| one_line(&e))?;
-                super::runner::run(&f, &o2, Some(1), Default::default()).map_err(|e| one_line(&e))
+                super::runner::run(&f, &o2, Some(1), Default::default(), &Default::default())
+                    .map_err(|e| one_line(&e))
             });
             let _ = tx.send(r);
         });

@@ -44,21 +44,17 @@ const RELATIVE_TOLERANCE: f64 = 1e-9;
 
 #[test]
 fn demo_products_are_unchanged() {
-    check_pipeline("demo", "pipelines/demo.toml");
+    check_products("demo", demo_run());
 }
 
 #[test]
 fn m67_products_are_unchanged() {
-    check_pipeline("m67", "pipelines/m67-centroids.toml");
-}
-
-fn check_pipeline(name: &str, pipeline: &str) {
     let out = tempfile::tempdir().unwrap();
     let o = astroplate(
         &root(),
         &[
             "run",
-            pipeline,
+            "pipelines/m67-centroids.toml",
             "--out",
             out.path().to_str().unwrap(),
             "--threads",
@@ -66,8 +62,12 @@ fn check_pipeline(name: &str, pipeline: &str) {
         ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
+    check_products("m67", out.path());
+}
+
+fn check_products(name: &str, out: &Path) {
     let golden = root().join("data/golden").join(name);
-    let products = Products::read(out.path());
+    let products = Products::read(out);
     if std::env::var("ASTROPLATE_RECORD_GOLDEN").as_deref() == Ok("1") {
         products.record(&golden);
         return;

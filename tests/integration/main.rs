@@ -11,4 +11,5 @@ mod pipelines;
 mod premium_expected;
 mod report;
 mod resume;
+mod shard;
 mod support;

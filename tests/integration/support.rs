@@ -15,6 +15,29 @@ pub fn astroplate(dir: &Path, args: &[&str]) -> Output {
         .expect("the astroplate binary runs")
 }
 
+/// The shipped demo (`pipelines/demo.toml`) run once per test binary, on two threads, into
+/// `target/tmp/demo-run`: the golden test and the shard test both compare with it.
+pub fn demo_run() -> &'static Path {
+    static RUN: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| {
+        let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("demo-run");
+        let _ = std::fs::remove_dir_all(&out);
+        let o = astroplate(
+            &root(),
+            &[
+                "run",
+                "pipelines/demo.toml",
+                "--out",
+                out.to_str().unwrap(),
+                "--threads",
+                "2",
+            ],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    })
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
