@@ -26,7 +26,25 @@ pub trait Epsf: Send + Sync {
 
     /// Radius (px) beyond which psi is zero or negligible.
     fn support_radius(&self) -> f64;
+
+    /// For a separable table (interpolation weights along x times weights along y): the weights
+    /// along one axis at offset `d`, which a fit's window shares along each pixel column and row,
+    /// so that it computes them once per column and row instead of once per pixel. None for an
+    /// ePSF that is not such a table.
+    fn axis_weights(&self, _d: f64) -> Option<AxisWeights> {
+        None
+    }
+
+    /// `value_grad` from the two axes' weights of `axis_weights`.
+    fn value_grad_from(&self, _x: &AxisWeights, _y: &AxisWeights) -> (f64, f64, f64) {
+        (0.0, 0.0, 0.0)
+    }
 }
+
+/// A separable table's interpolation along one axis at one offset: the stencil's first node,
+/// and the weights and their derivatives; None outside the table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisWeights(pub Option<(usize, [f64; 4], [f64; 4])>);
 
 /// An ePSF that may vary across the detector: the local ePSF of a star at (x, y), 0-based pixels.
 pub trait PsfField: Send + Sync {

@@ -203,6 +203,7 @@ pub fn refit_crowded(
             };
         }
     }
+    give_back(residual);
 }
 
 /// The stars `eligible` among `at` that have a modelled neighbour within `radius`.
@@ -227,13 +228,32 @@ fn crowded(
         .collect()
 }
 
-/// A copy of `image` with every model subtracted out to `reach` of its centre.
+thread_local! {
+    /// The frame-sized copy the neighbours are subtracted from, kept per thread between frames
+    /// and methods: a fresh copy of a 2048^2 frame faults in 32 MiB each time
+    /// (docs/performance.md). Every pixel is overwritten before it is read.
+    static RESIDUAL: std::cell::RefCell<Image> = std::cell::RefCell::new(Image::filled(0, 0, 0.0));
+}
+
+/// A copy of `image` with every model subtracted out to `reach` of its centre, in this thread's
+/// buffer; `give_back` returns it.
 fn subtracted(image: &Image, models: &[Option<Model>], reach: f64) -> Image {
-    let mut residual = image.clone();
+    let mut residual =
+        RESIDUAL.with(|r| std::mem::replace(&mut *r.borrow_mut(), Image::filled(0, 0, 0.0)));
+    residual.width = image.width;
+    residual.height = image.height;
+    residual.data.clear();
+    residual.data.extend_from_slice(&image.data);
+    residual.mask.clear();
+    residual.mask.extend_from_slice(&image.mask);
     for m in models.iter().flatten() {
         m.paint(&mut residual, reach, -1.0);
     }
     residual
+}
+
+fn give_back(residual: Image) {
+    RESIDUAL.with(|r| *r.borrow_mut() = residual);
 }
 
 /// The ePSF methods' second pass: every fitted star of `fits` (aligned with `candidates`) is its
@@ -288,4 +308,5 @@ pub fn refit_crowded_epsf(
             };
         }
     }
+    give_back(residual);
 }

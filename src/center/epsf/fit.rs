@@ -10,7 +10,7 @@ use crate::lsq::hits::{drop_hits, within as hits_within};
 use crate::lsq::models::VarianceModel;
 use crate::lsq::window::{gather, same_pixels};
 use crate::lsq::{self, HitTest, Model, Options, Pixel, Weighting};
-use crate::psf::{Epsf, PsfField};
+use crate::psf::{AxisWeights, Epsf, PsfField};
 
 /// Settings of one E/T fit.
 #[derive(Debug, Clone, Copy)]
@@ -130,12 +130,74 @@ struct EpsfModel<'a> {
     background: f64,
     weighting: Weighting,
     noise: NoiseModel,
+    /// A separable table's weights along x per pixel column and along y per pixel row, at the
+    /// centre being evaluated (None for an ePSF that is not separable).
+    axes: Option<std::cell::RefCell<[AxisCache; 2]>>,
+}
+
+/// One axis's interpolation weights by integer pixel coordinate, for one centre coordinate:
+/// the same numbers `value_grad` computes per pixel, computed once per column or row.
+struct AxisCache {
+    centre: f64,
+    /// The pixel coordinate of slot 0.
+    base: f64,
+    /// Bumped at each new centre: a slot is valid when it carries the current generation.
+    generation: u32,
+    slots: [(u32, AxisWeights); AXIS_SLOTS],
+}
+
+/// Slots per axis (on the stack: no allocation per star): windows up to 32 px in radius; a
+/// pixel beyond is computed directly.
+const AXIS_SLOTS: usize = 64;
+
+impl AxisCache {
+    fn new() -> Self {
+        AxisCache {
+            centre: f64::NAN,
+            base: 0.0,
+            generation: 0,
+            slots: [(0, AxisWeights(None)); AXIS_SLOTS],
+        }
+    }
+
+    #[inline]
+    fn get(&mut self, psf: &dyn Epsf, coord: f64, centre: f64) -> Option<AxisWeights> {
+        if centre.to_bits() != self.centre.to_bits() {
+            self.centre = centre;
+            self.base = coord.floor() - (AXIS_SLOTS / 2) as f64;
+            self.generation += 1;
+        }
+        let k = coord - self.base;
+        if k.fract() != 0.0 || !(0.0..AXIS_SLOTS as f64).contains(&k) {
+            return psf.axis_weights(coord - centre);
+        }
+        let slot = &mut self.slots[k as usize];
+        if slot.0 != self.generation {
+            *slot = (self.generation, psf.axis_weights(coord - centre)?);
+        }
+        Some(slot.1)
+    }
+}
+
+impl EpsfModel<'_> {
+    #[inline]
+    fn value_grad(&self, x: f64, y: f64, cx: f64, cy: f64) -> (f64, f64, f64) {
+        let Some(axes) = &self.axes else {
+            return self.psf.value_grad(x - cx, y - cy);
+        };
+        let mut axes = axes.borrow_mut();
+        let [ax, ay] = &mut *axes;
+        match (ax.get(self.psf, x, cx), ay.get(self.psf, y, cy)) {
+            (Some(wx), Some(wy)) => self.psf.value_grad_from(&wx, &wy),
+            _ => self.psf.value_grad(x - cx, y - cy),
+        }
+    }
 }
 
 impl<const N: usize> Model<N> for EpsfModel<'_> {
     #[inline]
     fn eval(&self, p: &[f64; N], x: f64, y: f64, g: &mut [f64; N]) -> f64 {
-        let (v, gx, gy) = self.psf.value_grad(x - p[0], y - p[1]);
+        let (v, gx, gy) = self.value_grad(x, y, p[0], p[1]);
         g[0] = -p[2] * gx;
         g[1] = -p[2] * gy;
         g[2] = v;
@@ -215,6 +277,9 @@ pub fn fit_star(
         background,
         weighting: params.weighting,
         noise: params.noise,
+        axes: psf
+            .axis_weights(0.0)
+            .map(|_| std::cell::RefCell::new([AxisCache::new(), AxisCache::new()])),
     };
     let hit_test = params.clip_hits.then(|| {
         HitTest::new(VarianceModel {

@@ -9,7 +9,7 @@
 //! table; an evaluation then reads 16 coefficients, and its derivatives come from the same 16.
 
 use crate::lsq::linalg::gauss_jordan_in_place;
-use crate::psf::Epsf;
+use crate::psf::{AxisWeights, Epsf};
 
 /// How the table is interpolated between nodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -188,6 +188,14 @@ impl EpsfGrid {
     }
 
     #[inline]
+    fn axis(&self, d: f64) -> AxisWeights {
+        AxisWeights(self.locate(d).map(|(i, u)| {
+            let (b, db) = self.basis(u);
+            (i, b, db)
+        }))
+    }
+
+    #[inline]
     fn basis(&self, u: f64) -> ([f64; 4], [f64; 4]) {
         match self.interpolation {
             Interpolation::Spline => bspline_basis(u),
@@ -218,11 +226,17 @@ impl Epsf for EpsfGrid {
     }
 
     fn value_grad(&self, dx: f64, dy: f64) -> (f64, f64, f64) {
-        let (Some((ix, ux)), Some((iy, uy))) = (self.locate(dx), self.locate(dy)) else {
+        self.value_grad_from(&self.axis(dx), &self.axis(dy))
+    }
+
+    fn axis_weights(&self, d: f64) -> Option<AxisWeights> {
+        Some(self.axis(d))
+    }
+
+    fn value_grad_from(&self, x: &AxisWeights, y: &AxisWeights) -> (f64, f64, f64) {
+        let (Some((ix, bx, dbx)), Some((iy, by, dby))) = (x.0, y.0) else {
             return (0.0, 0.0, 0.0);
         };
-        let (bx, dbx) = self.basis(ux);
-        let (by, dby) = self.basis(uy);
         let m = self.n + 2;
         let (mut v, mut gx, mut gy) = (0.0, 0.0, 0.0);
         for b in 0..4 {
