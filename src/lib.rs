@@ -29,3 +29,4 @@ pub mod stats;
 mod testkit;
 #[cfg(test)]
 mod tests_module_graph;
+pub mod timing;

@@ -7,8 +7,8 @@ Per stage, both programs on one thread, CPU seconds per frame:
 - ePSF: astroplate `epsf` (build + fit) / photutils EPSFBuilder (ovs 4) + PSFPhotometry;
 - plate: astroplate `match` + order-4 `plate` / nearest-neighbour match through the header WCS and
   astropy `fit_wcs_from_points` (TAN, SIP degree 4).
-astroplate's stage times are differences of whole runs of growing pipelines (each one process,
-reading the frames), the peers' are timed inside one process. Precision is against the
+astroplate's stage times are its own (ASTROPLATE_STAGE_TIMES, docs/performance.md), the peers' are
+timed around their calls; both include reading the frame in detection. Precision is against the
 simulation's truth on the stars both programs measured: rms of the centre error (px) and of the
 (ra cos dec, dec) error through the plate (mas), stars of G 12-17.
 """
@@ -16,7 +16,6 @@ import argparse
 import csv
 import math
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -39,28 +38,31 @@ from photutils.psf import EPSFBuilder, PSFPhotometry, extract_stars
 from scipy.spatial import cKDTree
 
 G_RANGE = (12.0, 17.0)
-STAGES = {
-    "detect": [],
-    "gauss": [("center", 'methods = ["gauss"]')],
-    "epsf": [("center", 'methods = ["epsf"]')],
-    "plate": [("center", 'methods = ["gauss"]'), ("match", ""), ("plate", "order = 4")],
+PIPELINE = """[run]
+name = "peers"
+[input]
+frames = ["sim/*.fits"]
+catalog = "sim/catalog_gaia.csv"
+[[stage]]
+stage = "detect"
+[[stage]]
+stage = "center"
+methods = ["gauss", "epsf"]
+[[stage]]
+stage = "match"
+[[stage]]
+stage = "plate"
+order = 4
+[instrument]
+scale_arcsec_per_px = 0.209
+"""
+# astroplate's stage spans (ASTROPLATE_STAGE_TIMES) that make each compared stage.
+SPANS = {
+    "detection": ["read", "checkpoint hash", "detect"],
+    "gauss centroids": ["center: gauss"],
+    "ePSF build + fit": ["center: epsf"],
+    "match + plate": ["match + plate"],
 }
-
-
-def pipeline(stages):
-    text = '[run]\nname = "peers"\n[input]\nframes = ["sim/*.fits"]\ncatalog = "sim/catalog_gaia.csv"\n'
-    text += '[[stage]]\nstage = "detect"\n'
-    for name, keys in stages:
-        text += f'[[stage]]\nstage = "{name}"\n{keys}\n'
-    return text + "[instrument]\nscale_arcsec_per_px = 0.209\n"
-
-
-def timed_child(argv, cwd):
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    subprocess.run(argv, cwd=cwd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return cpu, after.ru_maxrss / 1024.0
 
 
 def read_rows(path):
@@ -69,22 +71,22 @@ def read_rows(path):
 
 
 def astroplate(exe, work, frames):
-    """CPU s per frame of each stage (by differences of whole runs) and the runs' products."""
-    cpu = {}
-    for name, stages in STAGES.items():
-        with open(os.path.join(work, f"{name}.toml"), "w") as f:
-            f.write(pipeline(stages))
-        runs = []
-        for _ in range(3):
-            runs.append(timed_child([exe, "run", f"{name}.toml", "--out", f"ap_{name}", "--threads", "1", "--force"], work)[0])
-        cpu[name] = sorted(runs)[1] / frames
-    per_stage = {
-        "detection": cpu["detect"],
-        "gauss centroids": cpu["gauss"] - cpu["detect"],
-        "ePSF build + fit": cpu["epsf"] - cpu["detect"],
-        "match + plate": cpu["plate"] - cpu["gauss"],
-    }
-    return per_stage, cpu
+    """CPU s per frame of each stage, from the stage times of one run on one thread (the median
+    of three runs per stage)."""
+    with open(os.path.join(work, "peers.toml"), "w") as f:
+        f.write(PIPELINE)
+    runs = []
+    for _ in range(3):
+        env = dict(os.environ, ASTROPLATE_STAGE_TIMES="1")
+        p = subprocess.run([exe, "run", "peers.toml", "--out", "ap", "--threads", "1", "--force"], cwd=work,
+                           check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+        spans = {}
+        for line in p.stderr.splitlines():
+            if line.startswith("  ") and ": " in line and " s in " in line:
+                name, rest = line.strip().rsplit(": ", 1)
+                spans[name] = float(rest.split()[0])
+        runs.append({k: sum(spans.get(n, 0.0) for n in names) / frames for k, names in SPANS.items()})
+    return {k: sorted(r[k] for r in runs)[1] for k in SPANS}
 
 
 def truth_by_frame(work):
@@ -195,7 +197,7 @@ def main():
         f.write(f'[[stage]]\nstage = "simulate"\npreset = "ynao-1m-m35"\nframes = {a.frames}\nseed = 7\n')
     subprocess.run([a.astroplate, "simulate", "sim.toml", "--out", "sim", "--force"], cwd=work, check=True,
                    stderr=subprocess.DEVNULL)
-    ap_stage, _ = astroplate(a.astroplate, work, a.frames)
+    ap_stage = astroplate(a.astroplate, work, a.frames)
     truth = truth_by_frame(work)
     cat = catalogue(work)
     names = sorted(truth)
@@ -205,11 +207,14 @@ def main():
     sky = {"peer": [], "astroplate": []}
     centers = {}
     for name in ["gauss", "epsf"]:
-        for r in read_rows(os.path.join(work, f"ap_{name}", "centers.csv")):
+        for r in read_rows(os.path.join(work, "ap", "centers.csv")):
+            if r["method"] != name:
+                continue
             centers.setdefault((r["frame"], name), []).append(r)
     astrometry = {}
-    for r in read_rows(os.path.join(work, "ap_plate", "astrometry.csv")):
-        astrometry[(r["frame"], r["source_id"])] = r
+    for r in read_rows(os.path.join(work, "ap", "astrometry.csv")):
+        if r["method"] == "gauss":
+            astrometry[(r["frame"], r["source_id"])] = r
     for frame in names:
         t = truth[frame]
         times, pos, (pra, pdec) = peers_on_frame(os.path.join(work, "sim", frame), cat)

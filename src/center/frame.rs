@@ -80,7 +80,13 @@ pub fn run(
             methods: vec![m],
             ..params.clone()
         };
+        let _timed = crate::timing::span(match m {
+            Method::Gauss => "center: gauss",
+            Method::Wgauss => "center: wgauss",
+            _ => "center: moffat",
+        });
         let mut centers = super::run_analytic(image, &det.detections, sigma, &noise, &one)?;
+        let _refits = crate::timing::span("center: neighbour refits (analytic)");
         if params.subtract_neighbours {
             super::neighbours::refit_crowded(
                 image,
@@ -117,6 +123,10 @@ pub fn run(
                     Some(own) => own,
                     None => out.centers.get(Method::Gauss).unwrap_or(&[]),
                 };
+                let _timed = crate::timing::span(match m {
+                    Method::Epsf => "center: epsf",
+                    _ => "center: true_epsf",
+                });
                 let candidates = candidates(det, g);
                 let ep = &epsf::Params {
                     clip_hits: params.clip_hits,

@@ -253,7 +253,9 @@ fn subtracted(image: &Image, models: &[Option<Model>], reach: f64) -> Image {
 }
 
 fn give_back(residual: Image) {
-    RESIDUAL.with(|r| *r.borrow_mut() = residual);
+    if residual.data.len() <= crate::image::KEEP_BUFFERS_MAX_PX {
+        RESIDUAL.with(|r| *r.borrow_mut() = residual);
+    }
 }
 
 /// The ePSF methods' second pass: every fitted star of `fits` (aligned with `candidates`) is its
@@ -268,6 +270,7 @@ pub fn refit_crowded_epsf(
     fit: &FitParams,
     fwhm_px: f64,
 ) {
+    let _timed = crate::timing::span("center: neighbour refits (epsf)");
     let reach = 2.0 * fwhm_px + fit.fit_radius_px;
     let not_a_model = flags::COSMIC | flags::SATURATED;
     let modelled: Vec<bool> = fits

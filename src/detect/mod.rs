@@ -21,7 +21,7 @@ use crate::image::Image;
 use crate::params_check::{positive, require, within, within_count};
 use crate::psf::FWHM_PER_SIGMA;
 
-/// Frame-sized working buffers, kept per thread between frames: fresh ones cost a page fault per
+/// Frame-sized working buffers, kept per thread between frames up to `KEEP_BUFFERS_MAX_PX`: fresh ones cost a page fault per
 /// 4 KiB and a zeroing pass, about a quarter of the detection time of a 2048^2 frame. Every
 /// element is overwritten before it is read, so stale contents never reach a result.
 #[derive(Default)]
@@ -264,7 +264,9 @@ pub fn run(
             ));
         }
     }
-    BUFFERS.with(|b| *b.borrow_mut() = buffers);
+    if image.data.len() <= crate::image::KEEP_BUFFERS_MAX_PX {
+        BUFFERS.with(|b| *b.borrow_mut() = buffers);
+    }
     Ok(DetectOutput {
         detections: dets,
         background: bg,

@@ -1,3 +1,8 @@
+/// The largest frame (pixels) whose frame-sized work buffers a thread keeps for the next frame:
+/// 4096^2. Keeping them saves their page faults on ordinary frames; beyond, a thread would hold
+/// gigabytes between frames (a 16000^2 frame's detection buffers are 3.3 GB), so they go.
+pub const KEEP_BUFFERS_MAX_PX: usize = 1 << 24;
+
 /// A 2-D image in memory, row-major: pixel (i, j) (column i, row j, 0-based) is
 /// `data[j * width + i]`. Values are counts (ADU) as f64; masked pixels (NaN or BLANK in the
 /// file) are flagged in `mask` and hold 0.0 in `data`, so no NaN reaches a fit.

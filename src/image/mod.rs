@@ -12,7 +12,7 @@ pub use error::Error;
 pub use fits::{
     Bitpix, Compression, HduSelector, WriteOptions, read_image, write_image, write_image_with,
 };
-pub use frame::Image;
+pub use frame::{Image, KEEP_BUFFERS_MAX_PX};
 pub use header::{Card, CardValue, Header};
 pub use meta::{Frame, FrameMeta, MetaOverrides, parse_sexagesimal, read_frame};
 pub use wcs::{Projection, Sip, Tpv, Wcs};

@@ -66,8 +66,10 @@ pub fn process(
     frame: &FrameInput,
     log: &mut FrameLog,
 ) -> Result<FrameResult, PipelineError> {
+    let read = crate::timing::span("read");
     let (image, header) = crate::image::read_image(&frame.path, plan.hdu.clone())
         .map_err(|e| fail(frame, "read", e))?;
+    drop(read);
     let ctx = FrameContext::new(&frame.path, &header, &image, plan)
         .map_err(|e| fail(frame, "read", e))?;
     let truth = SimulatedTruth::from_header(&header).map_err(|e| fail(frame, "read", e))?;
@@ -93,7 +95,9 @@ pub fn process(
     let Some(dp) = plan.detect else {
         return Ok(result);
     };
+    let timed = crate::timing::span("detect");
     let det = detect::run(&image, ctx.saturation_adu, dp).map_err(|e| fail(frame, "detect", e))?;
+    drop(timed);
     let n_flagged = det
         .detections
         .iter()
@@ -205,7 +209,10 @@ pub fn process(
         fwhm_px: Some(det.fwhm_px),
         ..ctx.info()
     };
+    let timed = crate::timing::span("match + plate");
     solve(plan, frame, &info, &stars, log, &mut result)?;
+    drop(timed);
+    let _timed = crate::timing::span("write");
     write_parts(&plan.parts_dir, frame, &result)?;
     Ok(result)
 }

@@ -77,6 +77,9 @@ pub fn run(
         }
         Ok(()) => {}
     }
+    if let Some(times) = crate::timing::report() {
+        eprint!("{times}");
+    }
     result
 }
 
@@ -326,7 +329,9 @@ fn run_frames(
                 log.frame(f.index, &f.name, &failed.log(), Some(&failed.error))?;
                 return Ok(Some(Err(failed.clone())));
             }
+            let hashing = crate::timing::span("checkpoint hash");
             let input = resume::fingerprint(f, key);
+            drop(hashing);
             let earlier = match (resume || merge.is_some(), &input) {
                 (true, Some(input)) => resume::load(&plan.parts_dir, f, input),
                 _ => None,

@@ -84,18 +84,41 @@ scale_arcsec_per_px = 0.209
     let mut outputs = Vec::new();
     for threads in ["1", "2"] {
         let out = dir.path().join(format!("out{threads}"));
-        let o = astroplate(
-            dir.path(),
-            &[
-                "run",
-                "night.toml",
-                "--out",
-                out.to_str().unwrap(),
-                "--threads",
-                threads,
-            ],
-        );
+        // The 2-thread run also prints its time per stage: the products must not change.
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_astroplate"))
+            .current_dir(dir.path())
+            .args(["run", "night.toml", "--out", out.to_str().unwrap()])
+            .args(["--threads", threads])
+            .env(
+                "ASTROPLATE_STAGE_TIMES",
+                if threads == "2" { "1" } else { "0" },
+            )
+            .output()
+            .unwrap();
         assert!(o.status.success(), "{}", stderr(&o));
+        let times = stderr(&o).contains("stage times (s, summed over frames and threads):");
+        assert_eq!(times, threads == "2", "{}", stderr(&o));
+        if threads == "2" {
+            for stage in [
+                "read",
+                "detect",
+                "center: gauss",
+                "center: epsf",
+                "match + plate",
+            ] {
+                let line = format!("  {stage}: ");
+                let found = stderr(&o)
+                    .lines()
+                    .find(|l| l.starts_with(&line))
+                    .map(String::from);
+                assert!(
+                    found
+                        .as_deref()
+                        .is_some_and(|l| l.ends_with(" s in 3 spans")),
+                    "{stage}: {found:?}"
+                );
+            }
+        }
         for f in [
             "centers.csv",
             "astrometry.csv",

@@ -399,6 +399,7 @@ pub fn run_frame(
         sigma_bg_adu,
         params,
     );
+    let timed = crate::timing::span("center: epsf build");
     let field = build_field(
         image,
         &stars,
@@ -407,6 +408,7 @@ pub fn run_frame(
         params.grid.fiducials_y,
         params.fallback_stars_per_ovs,
     )?;
+    drop(timed);
     let fit_stars: Vec<FitStar> = candidates
         .iter()
         .zip(&backgrounds)
