@@ -13,25 +13,6 @@ const NIGHT: &str = "[run]\nname = \"resume\"\n\
     [[stage]]\nstage = \"premium\"\ng_max = 18.0\n\
     [instrument]\nscale_arcsec_per_px = 0.209\n";
 
-/// Every file below `dir`, by its path relative to `dir`.
-fn files(dir: &Path) -> Vec<(String, PathBuf)> {
-    let mut v = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-                v.push((rel, p));
-            }
-        }
-    }
-    v.sort();
-    v
-}
-
 fn finished_frames(out: &Path) -> usize {
     std::fs::read_dir(out.join("frames")).map_or(0, |d| {
         d.filter(|e| {

@@ -9,16 +9,9 @@ use crate::support::*;
 /// Every file below `dir` by its path relative to `dir`, run.log with `dir` replaced by `OUT`
 /// and without the line that names the shards.
 fn products(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+    files(dir)
+        .into_iter()
+        .map(|(rel, p)| {
             let mut bytes = std::fs::read(&p).unwrap();
             if rel == "run.log" {
                 let text = String::from_utf8(bytes).unwrap();
@@ -30,11 +23,9 @@ fn products(dir: &Path) -> Vec<(String, Vec<u8>)> {
                     .collect::<String>()
                     .into_bytes();
             }
-            v.push((rel, bytes));
-        }
-    }
-    v.sort();
-    v
+            (rel, bytes)
+        })
+        .collect()
 }
 
 fn assert_same_products(whole: &Path, merged: &Path) {

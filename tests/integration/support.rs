@@ -38,6 +38,25 @@ pub fn demo_run() -> &'static Path {
     })
 }
 
+/// Every file below `dir`, by its path relative to `dir`.
+pub fn files(dir: &Path) -> Vec<(String, PathBuf)> {
+    let mut v = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                v.push((rel, p));
+            }
+        }
+    }
+    v.sort();
+    v
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
