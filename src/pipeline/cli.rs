@@ -97,6 +97,7 @@ pub fn merge(
     let m = Merge::read(dirs)?;
     let f = m.pipeline()?;
     let out = out.unwrap_or_else(|| f.resolve(&f.output.dir));
+    m.check_out(&out)?;
     runner::run(&f, &out, threads, mode, &Part::Merge(m))
 }
 

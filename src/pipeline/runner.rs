@@ -29,9 +29,6 @@ pub fn run(
     mode: OutputMode,
     part: &Part,
 ) -> Result<(), PipelineError> {
-    if let Part::Merge(m) = part {
-        m.check_out(out)?;
-    }
     let resolved = file.to_resolved_toml()?;
     let frames = if file.input.frames.is_empty() {
         (Vec::new(), 0)

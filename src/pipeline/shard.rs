@@ -136,6 +136,8 @@ fn invalid(path: &Path, message: impl Into<String>) -> PipelineError {
 pub struct Merge {
     /// By shard number.
     shards: Vec<(PathBuf, Record)>,
+    /// Their `pipeline.resolved.toml`, the same for all.
+    resolved: String,
 }
 
 impl Merge {
@@ -213,7 +215,10 @@ impl Merge {
                 ),
             ));
         }
-        Ok(Merge { shards })
+        Ok(Merge {
+            shards,
+            resolved: want,
+        })
     }
 
     /// The pipeline the shards ran, read again from its file, named as the shards named it;
@@ -222,8 +227,7 @@ impl Merge {
         let (dir, r) = &self.shards[0];
         let mut f = PipelineFile::read(&r.pipeline)?;
         super::validate::validate(&f)?;
-        let had = std::fs::read_to_string(dir.join("pipeline.resolved.toml")).unwrap_or_default();
-        if f.to_resolved_toml()? != had {
+        if f.to_resolved_toml()? != self.resolved {
             return Err(invalid(
                 &r.pipeline,
                 format!(

@@ -139,7 +139,8 @@ struct EpsfModel<'a> {
 /// the same numbers `value_grad` computes per pixel, computed once per column or row.
 struct AxisCache {
     centre: f64,
-    /// The pixel coordinate of slot 0.
+    /// The pixel coordinate of slot 0: 32 px below the centre, whatever order the window's
+    /// pixels come in.
     base: f64,
     /// Bumped at each new centre: a slot is valid when it carries the current generation.
     generation: u32,
@@ -164,7 +165,7 @@ impl AxisCache {
     fn get(&mut self, psf: &dyn Epsf, coord: f64, centre: f64) -> Option<AxisWeights> {
         if centre.to_bits() != self.centre.to_bits() {
             self.centre = centre;
-            self.base = coord.floor() - (AXIS_SLOTS / 2) as f64;
+            self.base = centre.floor() - (AXIS_SLOTS / 2) as f64;
             self.generation += 1;
         }
         let k = coord - self.base;
