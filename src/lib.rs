@@ -7,6 +7,7 @@
 //! Pixel convention inside the crate: 0-based, pixel (i, j) = column i, row j, centred on (i, j).
 //! Files use the FITS convention (first pixel centre at 1.0, 1.0); conversion happens only at I/O.
 
+pub mod advise;
 pub mod astrometry;
 pub mod catalog;
 pub mod center;

@@ -12,7 +12,7 @@ use clap::{Parser, Subcommand};
     version,
     about = "Precise star positions from runs of CCD frames: detection, least-squares centering \
              (gauss, wgauss, moffat, epsf), Gaia cross-match, plate models and the precision premium.",
-    after_help = "Examples:\n  astroplate run pipelines/demo.toml\n  astroplate run my-night.toml --out out/night1 --threads 2\n  astroplate run my-night.toml --resume      # finish an interrupted run\n  astroplate run my-night.toml --force       # replace an earlier run's products\n  astroplate run my-night.toml --shard 2/3 --out part2   # a third of the frames\n  astroplate merge part1 part2 part3 --out night       # the run's products of the shards\n  astroplate check my-night.toml\n  astroplate simulate pipelines/demo.toml --out sim/\n  astroplate compare out/m35 out/ngc1664 --out out/compare\n  astroplate run pipelines/paper/flux-std-set1.toml --quick"
+    after_help = "Examples:\n  astroplate run pipelines/demo.toml\n  astroplate run my-night.toml --out out/night1 --threads 2\n  astroplate run my-night.toml --resume      # finish an interrupted run\n  astroplate run my-night.toml --force       # replace an earlier run's products\n  astroplate run my-night.toml --shard 2/3 --out part2   # a third of the frames\n  astroplate merge part1 part2 part3 --out night       # the run's products of the shards\n  astroplate check my-night.toml\n  astroplate simulate pipelines/demo.toml --out sim/\n  astroplate compare out/m35 out/ngc1664 --out out/compare\n  astroplate advise frames/*.fits --out advice.csv\n  astroplate run pipelines/paper/flux-std-set1.toml --quick"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -71,6 +71,19 @@ enum Command {
         /// The output folder holds an earlier run's products: remove them first.
         #[arg(long)]
         force: bool,
+    },
+    /// Measure each FRAME, predict every centering method's error for its own stars, and say
+    /// which to use and what the others would lose (docs/advise.md).
+    Advise {
+        #[arg(required = true)]
+        frames: Vec<PathBuf>,
+        /// Take `[instrument]` and the `detect` and `center` stages' settings from this
+        /// pipeline file (default: the defaults).
+        #[arg(long)]
+        pipeline: Option<PathBuf>,
+        /// Also write the advice as CSV, one row per frame.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Overlay the precision-premium curves of several finished runs in one table and one plot.
     Compare {
@@ -138,6 +151,12 @@ fn main() -> ExitCode {
             astroplate::pipeline::cli::simulate(&file, out, mode(force, false))
         }
         Command::Compare { dirs, out } => astroplate::pipeline::cli::compare(&dirs, out),
+        Command::Advise {
+            frames,
+            pipeline,
+            out,
+        } => astroplate::pipeline::advise::run(&frames, pipeline.as_deref(), out.as_deref())
+            .map(|t| print!("{t}")),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -10,6 +10,7 @@ pub mod bound;
 pub mod epsf;
 mod frame;
 mod neighbours;
+pub mod predict;
 mod truth;
 mod window;
 

@@ -56,7 +56,7 @@ pub fn ladder(
             r.flux_adu,
             finite(r.snr, |v| format!("{v:.3}")),
             r.method.name(),
-            weights_name(r.weights),
+            r.weights.name(),
             r.n,
             r.std_x,
             r.std_x_err,
@@ -109,14 +109,6 @@ pub fn ladder(
         rows: rows.len(),
         log,
     })
-}
-
-fn weights_name(w: crate::lsq::Weighting) -> &'static str {
-    match w {
-        crate::lsq::Weighting::Unit => "unit",
-        crate::lsq::Weighting::Counts => "counts",
-        crate::lsq::Weighting::Model => "model",
-    }
 }
 
 fn ladder_plot(

@@ -3,11 +3,9 @@
 //! docs/method/bounds.md#least-squares-prediction), both averaged over pixel phase as the
 //! measured std averages over the stars' random phases.
 
+use crate::center::predict::{self, Analytic};
 use crate::center::{NoiseModel, cramer_rao};
-use crate::lsq::linalg::spd_inverse;
-use crate::lsq::models::Gaussian;
-use crate::lsq::window::disc;
-use crate::lsq::{Model, Weighting};
+use crate::lsq::Weighting;
 use crate::psf::Epsf;
 
 /// What one star of a ladder frame is, for the predictions.
@@ -65,104 +63,40 @@ pub fn bound_x(s: &Star) -> f64 {
     }))
 }
 
-/// The expected count and variance of the pixel at offset (dx, dy) from the star.
-fn pixel(s: &Star, dx: f64, dy: f64) -> (f64, f64) {
-    let lambda = s.flux * s.psf.value(dx, dy);
-    let sky = if s.poisson_sky { s.pedestal } else { 0.0 };
-    (
-        s.pedestal + lambda,
-        lambda.max(0.0) + sky + s.sigma_b * s.sigma_b,
-    )
-}
-
-fn weight(w: Weighting, m: f64, v: f64) -> f64 {
-    match w {
-        Weighting::Unit => 1.0,
-        Weighting::Counts => 1.0 / m.max(1.0),
-        Weighting::Model => 1.0 / v.max(1e-12),
+impl<'a> Star<'a> {
+    fn with<T>(&self, f: impl FnOnce(&predict::Star) -> T) -> T {
+        let noise = NoiseModel {
+            sky_adu: Some(if self.poisson_sky { self.pedestal } else { 0.0 }),
+            ..NoiseModel::synthetic(self.sigma_b)
+        };
+        f(&predict::Star {
+            psf: self.psf,
+            flux: self.flux,
+            background: self.pedestal,
+            noise: &noise,
+        })
     }
-}
-
-/// Var(x) of the linearised estimator: A^-1 (sum w^2 V J J^T) A^-1 with A = sum w J J^T.
-fn sandwich<const N: usize>(rows: impl Iterator<Item = (f64, f64, [f64; N])>) -> Option<f64> {
-    let (mut a, mut b) = ([[0.0; N]; N], [[0.0; N]; N]);
-    for (w, v, j) in rows {
-        for p in 0..N {
-            for q in 0..N {
-                a[p][q] += w * j[p] * j[q];
-                b[p][q] += w * w * v * j[p] * j[q];
-            }
-        }
-    }
-    let ai = spd_inverse(&a)?;
-    let mut var = 0.0;
-    for p in 0..N {
-        for q in 0..N {
-            var += ai[0][p] * b[p][q] * ai[q][0];
-        }
-    }
-    Some(var)
 }
 
 /// The std of x of a fit of the star's own profile with the background held (E, T), px.
 pub fn profile_fit_x(s: &Star, w: Weighting) -> f64 {
-    rms(phases().map(|(px, py)| {
-        sandwich(disc(px, py, s.r_f_px).map(|(_, _, dx, dy)| {
-            let (psi, gx, gy) = s.psf.value_grad(dx, dy);
-            let (m, v) = pixel(s, dx, dy);
-            (weight(w, m, v), v, [-s.flux * gx, -s.flux * gy, psi])
-        }))
-    }))
+    s.with(|star| {
+        rms(phases()
+            .map(|ph| predict::profile_fit(star, ph, s.r_f_px, w, &|_, _| 0.0).map(|p| p.var[0])))
+    })
 }
 
-/// The std of x of a sampled-Gaussian fit (G with unit weights, wG with 1/M), px: the Jacobian
-/// is taken at the Gaussian the weighted fit converges to on the noise-free star (Gauss-Newton
-/// from sigma_P), over the pixels within R_f of the star.
+/// The std of x of a sampled-Gaussian fit (G with unit weights, wG with 1/M), px: the noise
+/// part of its error, with the Jacobian taken where the weighted fit converges on the
+/// noise-free star, over the pixels within R_f of the star.
 pub fn gaussian_fit_x(s: &Star, w: Weighting) -> f64 {
-    let model = Gaussian { variance: None };
-    rms(phases().map(|(px, py)| {
-        let pix: Vec<(f64, f64, f64, f64)> = disc(px, py, s.r_f_px)
-            .map(|(i, j, dx, dy)| {
-                let (m, v) = pixel(s, dx, dy);
-                (i as f64, j as f64, m, v)
-            })
-            .collect();
-        let mut p = [
-            px,
-            py,
-            s.flux * s.psf.value(0.0, 0.0),
-            s.sigma_p,
-            s.pedestal,
-        ];
-        let mut g = [0.0; 5];
-        for _ in 0..30 {
-            let (mut a, mut r) = ([[0.0; 5]; 5], [0.0; 5]);
-            for &(x, y, m, v) in &pix {
-                let f = model.eval(&p, x, y, &mut g);
-                let wt = weight(w, m, v);
-                for k in 0..5 {
-                    r[k] += wt * g[k] * (m - f);
-                    for l in 0..5 {
-                        a[k][l] += wt * g[k] * g[l];
-                    }
-                }
-            }
-            let ai = spd_inverse(&a)?;
-            let mut step = 0.0f64;
-            for k in 0..5 {
-                let d: f64 = (0..5).map(|l| ai[k][l] * r[l]).sum();
-                p[k] += d;
-                step = step.max(d.abs() / p[k].abs().max(1e-3));
-            }
-            if step < 1e-12 {
-                break;
-            }
-        }
-        sandwich(pix.iter().map(|&(x, y, m, v)| {
-            model.eval(&p, x, y, &mut g);
-            (weight(w, m, v), v, g)
-        }))
-    }))
+    let model = Analytic::Gaussian {
+        sigma_px: s.sigma_p,
+    };
+    s.with(|star| {
+        rms(phases()
+            .map(|ph| predict::analytic_fit(star, ph, s.r_f_px, w, model).map(|p| p.var[0])))
+    })
 }
 
 #[cfg(test)]

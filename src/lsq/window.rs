@@ -17,6 +17,17 @@ pub enum Weighting {
     Model,
 }
 
+impl Weighting {
+    /// The name the pipeline file and the products use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Weighting::Unit => "unit",
+            Weighting::Counts => "counts",
+            Weighting::Model => "model",
+        }
+    }
+}
+
 /// What gathering a window found besides the pixels.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct WindowInfo {

@@ -6,7 +6,7 @@ use super::outdir::OutputMode;
 use super::shard::{Merge, Part, Shard};
 use super::{PipelineError, PipelineFile, describe, runner, validate};
 
-fn load(file: &Path) -> Result<PipelineFile, PipelineError> {
+pub(super) fn load(file: &Path) -> Result<PipelineFile, PipelineError> {
     let f = PipelineFile::read(file)?;
     validate::validate(&f)?;
     Ok(f)

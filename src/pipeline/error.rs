@@ -62,6 +62,8 @@ pub enum StageError {
     #[error(transparent)]
     Center(#[from] crate::center::Error),
     #[error(transparent)]
+    Advise(#[from] crate::advise::Error),
+    #[error(transparent)]
     Epsf(#[from] crate::center::epsf::Error),
     #[error(transparent)]
     Astrometry(#[from] crate::astrometry::Error),

@@ -3,6 +3,7 @@
 //! The file's stages are one closed enum; each variant holds its module's `Params` with the
 //! defaults of docs/method/, so `pipeline.resolved.toml` is simply the parsed file written back.
 
+pub mod advise;
 pub mod cli;
 pub mod compare;
 pub mod config;

@@ -1,6 +1,7 @@
 //! One integration-test binary for the command line and the shipped pipelines. A new test goes
 //! into the module of what it exercises.
 
+mod advise;
 mod bad_input;
 mod check;
 mod epochs;

@@ -1,0 +1,262 @@
+//! The linearised least-squares prediction of one star's centring error by a given model,
+//! weights and window (docs/method/bounds.md#least-squares-prediction): the sandwich
+//! A^-1 (sum w^2 V J J^T) A^-1 with A = sum w J J^T, with the Jacobian taken where the fit
+//! converges on the noise-free star. A model that is not the star's profile converges off the
+//! true centre at most pixel phases; that offset is the method's bias at this phase, and adds
+//! to the noise in its error.
+
+use super::NoiseModel;
+use crate::lsq::linalg::spd_inverse;
+use crate::lsq::models::{Gaussian, Moffat};
+use crate::lsq::window::disc;
+use crate::lsq::{Model, Weighting};
+use crate::psf::Epsf;
+
+/// The noise-free star a prediction is made for: its profile, flux and local background
+/// (ADU), and the frame's noise.
+#[derive(Clone, Copy)]
+pub struct Star<'a> {
+    pub psf: &'a dyn Epsf,
+    pub flux: f64,
+    pub background: f64,
+    pub noise: &'a NoiseModel,
+}
+
+impl Star<'_> {
+    /// The expected count and variance of the pixel at offset (dx, dy) from the star.
+    fn pixel(&self, dx: f64, dy: f64) -> (f64, f64) {
+        let lambda = self.flux * self.psf.value(dx, dy);
+        let sky = self.noise.sky_at(self.background);
+        let var = lambda.max(0.0) / self.noise.gain_e_per_adu + self.noise.floor_adu2(sky);
+        (self.background + lambda, var)
+    }
+}
+
+/// The predicted error of x and y: variance (px^2) and bias (px) of each.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prediction {
+    pub var: [f64; 2],
+    pub bias: [f64; 2],
+}
+
+impl Prediction {
+    /// Mean square error per axis, px^2.
+    pub fn mse(&self) -> f64 {
+        0.5 * (self.var[0] + self.bias[0].powi(2) + self.var[1] + self.bias[1].powi(2))
+    }
+}
+
+/// A fit's analytic model: which one, and its start on the star.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Analytic {
+    /// Sampled Gaussian + baseline, width starting at `sigma_px`.
+    Gaussian { sigma_px: f64 },
+    /// Moffat (free beta) + baseline.
+    Moffat { sigma_px: f64 },
+}
+
+fn weight(w: Weighting, m: f64, v: f64) -> f64 {
+    match w {
+        Weighting::Unit => 1.0,
+        Weighting::Counts => 1.0 / m.max(1.0),
+        Weighting::Model => 1.0 / v.max(1e-12),
+    }
+}
+
+/// Row 0 and 1 of A^-1 for the rows (w, J) of a fit.
+fn position_rows<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; 2]> {
+    let ai = spd_inverse(a)?;
+    Some([ai[0], ai[1]])
+}
+
+/// Var(x), Var(y) of the linearised estimator over rows (w, V, J); `extra` adds a variance
+/// of each row's data that is not pixel noise (an ePSF table's own error).
+fn sandwich<const N: usize>(rows: &[(f64, f64, [f64; N])], extra: &[f64]) -> Option<[f64; 2]> {
+    let mut a = [[0.0; N]; N];
+    for (w, _, j) in rows {
+        for p in 0..N {
+            for q in 0..N {
+                a[p][q] += w * j[p] * j[q];
+            }
+        }
+    }
+    let r = position_rows(&a)?;
+    let mut var = [0.0; 2];
+    for (k, (w, v, j)) in rows.iter().enumerate() {
+        let v = v + extra.get(k).copied().unwrap_or(0.0);
+        for (axis, row) in r.iter().enumerate() {
+            let g: f64 = row.iter().zip(j).map(|(a, b)| a * b).sum();
+            var[axis] += w * w * v * g * g;
+        }
+    }
+    var.iter().all(|v| v.is_finite()).then_some(var)
+}
+
+/// A fit of the star's own profile (`epsf` with the frame's table, `true_epsf` with the
+/// generating one) with the background held, at sub-pixel phase (px, py), within `r_f_px`.
+/// `table_var(dx, dy)` is the variance of the table's value at that offset (0 for an exact
+/// profile): the fit takes it for noise of the star's own pixels times its flux squared.
+pub fn profile_fit(
+    s: &Star,
+    phase: (f64, f64),
+    r_f_px: f64,
+    w: Weighting,
+    table_var: &dyn Fn(f64, f64) -> f64,
+) -> Option<Prediction> {
+    let (mut rows, mut extra) = (Vec::new(), Vec::new());
+    for (_, _, dx, dy) in disc(phase.0, phase.1, r_f_px) {
+        let (psi, gx, gy) = s.psf.value_grad(dx, dy);
+        let (m, v) = s.pixel(dx, dy);
+        rows.push((weight(w, m, v), v, [-s.flux * gx, -s.flux * gy, psi]));
+        extra.push(s.flux * s.flux * table_var(dx, dy));
+    }
+    let var = sandwich(&rows, &extra)?;
+    Some(Prediction {
+        var,
+        bias: [0.0; 2],
+    })
+}
+
+/// Gauss-Newton of `model` on the noise-free pixels from `p`, then the sandwich at its end.
+fn converge<const N: usize>(
+    model: &impl Model<N>,
+    mut p: [f64; N],
+    pix: &[(f64, f64, f64, f64)],
+    w: Weighting,
+) -> Option<([f64; N], [f64; 2])> {
+    let mut g = [0.0; N];
+    for _ in 0..50 {
+        let (mut a, mut r) = ([[0.0; N]; N], [0.0; N]);
+        for &(x, y, m, v) in pix {
+            let f = model.eval(&p, x, y, &mut g);
+            let wt = weight(w, m, v);
+            for k in 0..N {
+                r[k] += wt * g[k] * (m - f);
+                for l in 0..N {
+                    a[k][l] += wt * g[k] * g[l];
+                }
+            }
+        }
+        let ai = spd_inverse(&a)?;
+        let mut step = 0.0f64;
+        let mut next = p;
+        for k in 0..N {
+            let d: f64 = (0..N).map(|l| ai[k][l] * r[l]).sum();
+            next[k] += d;
+            step = step.max(d.abs() / next[k].abs().max(1e-3));
+        }
+        if !model.admissible(&next) {
+            return None;
+        }
+        let bounds = model.bounds();
+        for k in 0..N {
+            next[k] = next[k].clamp(bounds[k].0, bounds[k].1);
+        }
+        p = next;
+        if step < 1e-10 {
+            break;
+        }
+    }
+    let rows: Vec<(f64, f64, [f64; N])> = pix
+        .iter()
+        .map(|&(x, y, m, v)| {
+            model.eval(&p, x, y, &mut g);
+            (weight(w, m, v), v, g)
+        })
+        .collect();
+    Some((p, sandwich(&rows, &[])?))
+}
+
+/// A fit of an analytic model (`gauss` with unit weights, `wgauss` and `moffat` with 1/M) at
+/// sub-pixel phase (px, py) within `r_f_px`, background free.
+pub fn analytic_fit(
+    s: &Star,
+    phase: (f64, f64),
+    r_f_px: f64,
+    w: Weighting,
+    model: Analytic,
+) -> Option<Prediction> {
+    let (px, py) = phase;
+    let pix: Vec<(f64, f64, f64, f64)> = disc(px, py, r_f_px)
+        .map(|(i, j, dx, dy)| {
+            let (m, v) = s.pixel(dx, dy);
+            (i as f64, j as f64, m, v)
+        })
+        .collect();
+    let amp = s.flux * s.psf.value(0.0, 0.0);
+    let (centre, var) = match model {
+        Analytic::Gaussian { sigma_px } => {
+            let m = Gaussian { variance: None };
+            let (p, var) = converge(&m, [px, py, amp, sigma_px, s.background], &pix, w)?;
+            ([p[0], p[1]], var)
+        }
+        Analytic::Moffat { sigma_px } => {
+            let m = Moffat { variance: None };
+            let start = [px, py, amp, sigma_px, 0.3, s.background];
+            let (p, var) = converge(&m, start, &pix, w)?;
+            ([p[0], p[1]], var)
+        }
+    };
+    Some(Prediction {
+        var,
+        bias: [centre[0] - px, centre[1] - py],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simulate::profile::{Moffat as MoffatProfile, MoffatShape, PixelGaussian};
+
+    /// A Gaussian fit of a Gaussian star has no bias at any phase; of an undersampled Moffat
+    /// star it has one that vanishes at the symmetric phases 0 and 1/2 and not between.
+    #[test]
+    fn the_bias_is_the_model_mismatch_and_vanishes_by_symmetry() {
+        let noise = NoiseModel::synthetic(5.0);
+        let g = PixelGaussian::new(1.5);
+        let star = Star {
+            psf: &g,
+            flux: 1e5,
+            background: 1000.0,
+            noise: &noise,
+        };
+        let gm = Analytic::Gaussian { sigma_px: 1.5 };
+        let p = analytic_fit(&star, (0.27, -0.11), 5.0, Weighting::Unit, gm).expect("fit");
+        assert!(p.bias[0].abs() < 1e-5 && p.bias[1].abs() < 1e-5, "{p:?}");
+        let m = MoffatProfile::new(MoffatShape::from_fwhm(1.6, 2.0));
+        let star = Star { psf: &m, ..star };
+        let gm = Analytic::Gaussian { sigma_px: 0.7 };
+        let at = |x| analytic_fit(&star, (x, 0.0), 4.0, Weighting::Unit, gm).expect("fit");
+        assert!(at(0.0).bias[0].abs() < 1e-9, "{:?}", at(0.0));
+        assert!(at(0.5).bias[0].abs() < 1e-9, "{:?}", at(0.5));
+        assert!(at(0.25).bias[0].abs() > 1e-3, "{:?}", at(0.25));
+        // The Moffat model is the profile's family: its bias is sampling only, and smaller.
+        let mm = Analytic::Moffat { sigma_px: 0.7 };
+        let mo = analytic_fit(&star, (0.25, 0.0), 4.0, Weighting::Unit, mm).expect("fit");
+        assert!(mo.bias[0].abs() < at(0.25).bias[0].abs(), "{mo:?}");
+    }
+
+    /// A table's own error adds to the profile fit's: with a table variance equal to each
+    /// pixel's noise over F^2 the variance of a unit-weight fit doubles exactly.
+    #[test]
+    fn a_table_error_adds_to_the_profile_fit() {
+        let noise = NoiseModel::synthetic(10.0);
+        let g = PixelGaussian::new(2.0);
+        let star = Star {
+            psf: &g,
+            flux: 1e4,
+            background: 0.0,
+            noise: &noise,
+        };
+        let exact = profile_fit(&star, (0.1, 0.2), 5.0, Weighting::Unit, &|_, _| 0.0).expect("fit");
+        let f2 = star.flux * star.flux;
+        let same = |dx, dy| star.pixel(dx, dy).1 / f2;
+        let noisy = profile_fit(&star, (0.1, 0.2), 5.0, Weighting::Unit, &same).expect("fit");
+        for a in 0..2 {
+            assert!(
+                (noisy.var[a] / exact.var[a] - 2.0).abs() < 1e-9,
+                "{noisy:?} {exact:?}"
+            );
+        }
+    }
+}
