@@ -8,9 +8,10 @@ mod table_noise;
 
 use std::sync::Arc;
 
+use crate::center::epsf::FrameEpsf;
 use crate::center::predict::{self, Analytic, Prediction};
-use crate::center::{self, Center, FrameNoise, Method};
-use crate::detect::DetectOutput;
+use crate::center::{self, Center, FrameCenters, FrameNoise, Method};
+use crate::detect::{self, DetectOutput};
 use crate::flags;
 use crate::image::Image;
 use crate::lsq::Weighting;
@@ -130,39 +131,114 @@ pub enum Error {
 /// enough for its rms to 2 %, and a bounded cost on frames of thousands of stars.
 const MAX_STARS: usize = 400;
 
+/// At most this many of the brightest stars are fitted with a Moffat for the frame's beta when
+/// an ePSF stands for the profile (all of them when none does: their fits give the flux then).
+const BETA_STARS: usize = 60;
+
+/// The fits the advice rests on.
+struct Probe {
+    gauss: Vec<Center>,
+    /// Aligned with the detections when there is no ePSF; the brightest stars' otherwise.
+    moffat: Vec<Center>,
+    epsf: Option<(Vec<Center>, Arc<FrameEpsf>)>,
+    epsf_unavailable: Option<String>,
+}
+
+impl Probe {
+    /// `gauss` and `epsf` from `known` where the run made them with `base` already, else here.
+    fn new(
+        image: &Image,
+        det: &DetectOutput,
+        noise: &FrameNoise,
+        base: &center::Params,
+        known: Option<&FrameCenters>,
+    ) -> Result<Self, Error> {
+        let with = |methods: Vec<Method>| center::Params {
+            methods,
+            ..base.clone()
+        };
+        let has = |m: Method| known.is_some_and(|k| k.reports.iter().any(|r| r.method == m));
+        let made;
+        let from = match (has(Method::Gauss), has(Method::Epsf), known) {
+            (true, true, Some(k)) => k,
+            _ => {
+                made = center::run(image, det, noise, &with(vec![Method::Gauss, Method::Epsf]))?;
+                &made
+            }
+        };
+        let gauss = from.centers.get(Method::Gauss).unwrap_or_default().to_vec();
+        let epsf_unavailable = from
+            .reports
+            .iter()
+            .find(|r| r.method == Method::Epsf)
+            .and_then(|r| r.unavailable.as_ref())
+            .map(|e| e.to_string());
+        let epsf = match (from.centers.get(Method::Epsf), &from.epsf) {
+            (Some(c), Some(f)) => Some((c.to_vec(), f.clone())),
+            _ => None,
+        };
+        let sigma = frame_sigma(det, noise);
+        let moffat_on: Vec<detect::Detection> = match epsf {
+            None => det.detections.clone(),
+            Some(_) => {
+                let mut bright: Vec<&detect::Detection> = det
+                    .detections
+                    .iter()
+                    .filter(|d| d.flags & flags::UNUSABLE == 0)
+                    .collect();
+                bright.sort_by(|a, b| b.flux.total_cmp(&a.flux));
+                bright.into_iter().take(BETA_STARS).cloned().collect()
+            }
+        };
+        let noise_model = noise.model();
+        let moffat = center::run_analytic(
+            image,
+            &moffat_on,
+            sigma,
+            &noise_model,
+            &with(vec![Method::Moffat]),
+        )?;
+        Ok(Probe {
+            gauss,
+            moffat,
+            epsf,
+            epsf_unavailable,
+        })
+    }
+}
+
+/// The frame's PSF sigma the fits use, px.
+fn frame_sigma(det: &DetectOutput, noise: &FrameNoise) -> f64 {
+    noise
+        .truth
+        .and_then(|t| t.sigma_p_px)
+        .unwrap_or(det.fwhm_px / FWHM_PER_SIGMA)
+}
+
 /// Measures the frame, predicts every setting's error for its stars and chooses. `base` gives
-/// the fitting parameters the settings modify (iteration limits, the ePSF builder's).
+/// the fitting parameters the settings modify (iteration limits, the ePSF builder's); `known`
+/// are the run's own fits of the frame with `base`, whose gauss and epsf the advice then
+/// reuses (the same fits it would make).
 pub fn frame(
     image: &Image,
     det: &DetectOutput,
     noise: &FrameNoise,
     base: &center::Params,
+    known: Option<&FrameCenters>,
 ) -> Result<Advice, Error> {
-    let probe = center::Params {
-        methods: vec![Method::Gauss, Method::Moffat, Method::Epsf],
-        ..base.clone()
-    };
-    let measured = center::run(image, det, noise, &probe)?;
-    let gauss = measured.centers.get(Method::Gauss).unwrap_or_default();
+    let probe = Probe::new(image, det, noise, base, known)?;
+    let gauss = &probe.gauss[..];
     let stars = advice_stars(gauss);
     if stars.is_empty() {
         return Err(Error::NoStars {
             detections: det.detections.len(),
         });
     }
+    let sigma = frame_sigma(det, noise);
+    let field = probe.epsf.as_ref().map(|(_, f)| f.clone());
+    let measures = Measures::new(det, gauss, &probe.moffat, field.as_deref());
+    let epsf_unavailable = probe.epsf_unavailable.clone();
     let model = noise.model();
-    let sigma = noise
-        .truth
-        .and_then(|t| t.sigma_p_px)
-        .unwrap_or(det.fwhm_px / FWHM_PER_SIGMA);
-    let moffat = measured.centers.get(Method::Moffat).unwrap_or_default();
-    let measures = Measures::new(det, gauss, moffat, measured.epsf.as_deref());
-    let epsf_unavailable = measured
-        .reports
-        .iter()
-        .find(|r| r.method == Method::Epsf)
-        .and_then(|r| r.unavailable.as_ref())
-        .map(|e| e.to_string());
     // The frame's own profile stands for the truth: its ePSF, else the Moffat of its stars.
     let fallback: Arc<dyn Epsf> = match measures.beta {
         Some(beta) if beta.is_finite() => {
@@ -170,7 +246,6 @@ pub fn frame(
         }
         _ => Arc::new(PixelGaussian::new(sigma)),
     };
-    let field = measured.epsf.clone();
     let tables = field
         .as_deref()
         .map(|f| TableNoise::of(f, &model))
@@ -179,11 +254,10 @@ pub fn frame(
     // Flux and background come from the fit of the profile that stands for the truth: a
     // Gaussian's flux of a star with wings is short by as much as a quarter (measured: beta 2.5,
     // every prediction 1.33 times the measured error).
-    let own = match field {
-        Some(_) => measured.centers.get(Method::Epsf),
-        None => measured.centers.get(Method::Moffat),
-    }
-    .unwrap_or(gauss);
+    let own = match &probe.epsf {
+        Some((c, _)) => &c[..],
+        None => &probe.moffat[..],
+    };
     let mut sums = vec![(0.0, 0usize); settings.len()];
     let mut star_ids = Vec::new();
     for g in &stars {
@@ -267,6 +341,7 @@ fn predict_one(
         }
         Method::Epsf => predict::profile_fit(star, phase, r_f, s.weights, table_var),
         Method::TrueEpsf => predict::profile_fit(star, phase, r_f, s.weights, &|_, _| 0.0),
+        Method::Auto => None,
     }
 }
 

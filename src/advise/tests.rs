@@ -76,7 +76,7 @@ fn compare(
         read_noise_e: Some(5.0),
         truth: None,
     };
-    let a = super::frame(&img, &det, &noise, &center::Params::default()).expect("advice");
+    let a = super::frame(&img, &det, &noise, &center::Params::default(), None).expect("advice");
     let got: Vec<f64> = a
         .predicted
         .iter()
@@ -167,6 +167,7 @@ fn a_frame_too_poor_for_an_epsf_is_advised_among_the_others() {
         &det,
         &FrameNoise::default(),
         &center::Params::default(),
+        None,
     )
     .expect("advice");
     let why = a.epsf_unavailable.as_deref().expect("epsf is unavailable");
@@ -179,4 +180,26 @@ fn a_frame_too_poor_for_an_epsf_is_advised_among_the_others() {
         a.choice
     );
     assert_eq!(a.star_ids.len(), 4);
+}
+
+/// The run's own gauss and epsf fits, handed over, give the advice it makes without them, to
+/// the bit.
+#[test]
+fn the_runs_own_fits_give_the_same_advice() {
+    let m: Arc<dyn Epsf> = Arc::new(Moffat::new(MoffatShape::from_fwhm(3.0, 2.5)));
+    let (img, _) = frame(m, 8, 24.0, (3e3, 3e5), 200.0, 5.0, 21);
+    let det = detect::run(&img, None, &detect::Params::default()).expect("detect");
+    let noise = FrameNoise::default();
+    let base = center::Params {
+        methods: vec![Method::Gauss, Method::Wgauss, Method::Epsf],
+        ..Default::default()
+    };
+    let known = center::run(&img, &det, &noise, &base).expect("center");
+    let alone = super::frame(&img, &det, &noise, &base, None).expect("advice");
+    let reused = super::frame(&img, &det, &noise, &base, Some(&known)).expect("advice");
+    assert!(alone.best_of(Method::Epsf).is_some());
+    for (a, b) in alone.predicted.iter().zip(&reused.predicted) {
+        assert_eq!(a.std_px.to_bits(), b.std_px.to_bits(), "{:?}", a.setting);
+    }
+    assert_eq!(alone.measures, reused.measures);
 }

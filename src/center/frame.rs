@@ -49,6 +49,7 @@ pub struct MethodReport {
 }
 
 /// What [`run`] measured.
+#[derive(Default)]
 pub struct FrameCenters {
     pub centers: Centers,
     /// Per method, in method order.
@@ -118,6 +119,7 @@ pub fn run(
         let mut warnings = Vec::new();
         let measured: Result<Vec<Center>, Error> = match m {
             Method::Gauss | Method::Wgauss | Method::Moffat => Ok(analytic(m)?),
+            Method::Auto => Err(Error::AutoIsAChoice),
             Method::Epsf | Method::TrueEpsf => {
                 let g: &[Center] = match &own_gauss {
                     Some(own) => own,

@@ -54,6 +54,9 @@ pub enum Method {
     Epsf,
     /// Fit of the generating profile of a synthetic frame (the paper's T).
     TrueEpsf,
+    /// The setting the frame's advice predicts best (docs/advise.md), chosen frame by frame
+    /// by the pipeline: centering itself runs the chosen method.
+    Auto,
 }
 
 impl Method {
@@ -64,6 +67,7 @@ impl Method {
             Method::Moffat => "moffat",
             Method::Epsf => "epsf",
             Method::TrueEpsf => "true_epsf",
+            Method::Auto => "auto",
         }
     }
 
@@ -92,6 +96,8 @@ pub enum Error {
     Epsf(#[from] epsf::Error),
     #[error("true_epsf needs a simulated frame (SIMPSF header keyword)")]
     NoTrueProfile,
+    #[error("method `auto` is a choice among the others, made per frame before centering")]
+    AutoIsAChoice,
     #[error("no method measured a single centre of the {detections} detections ({methods})")]
     NothingMeasured { detections: usize, methods: String },
     #[error("{key}: {reason}")]
@@ -339,6 +345,7 @@ pub fn run_analytic(
             Method::Epsf | Method::TrueEpsf => {
                 return Err(Error::MethodUnavailable(m.name()));
             }
+            Method::Auto => return Err(Error::AutoIsAChoice),
         }
     }
     let mut scratch = Scratch::default();
@@ -422,7 +429,7 @@ pub fn center_one(
     let summary = match method {
         Method::Gauss | Method::Wgauss => fit_gaussian(&setup, &mut c, scratch),
         Method::Moffat => fit_moffat(&setup, &mut c, scratch),
-        Method::Epsf | Method::TrueEpsf => {
+        Method::Epsf | Method::TrueEpsf | Method::Auto => {
             c.flags |= flags::FIT_NO_CONVERGENCE;
             return c;
         }

@@ -375,7 +375,8 @@ fn measure_frame(
                 .iter()
                 .map(|c| (c.x, c.y, c.flags & flags::FIT_FAILED == 0))
                 .collect(),
-            Method::Wgauss | Method::Moffat => analytic(m)?
+            // Refused by `Params::validate`; `analytic` says why should it come here.
+            Method::Wgauss | Method::Moffat | Method::Auto => analytic(m)?
                 .iter()
                 .map(|c| (c.x, c.y, c.flags & flags::FIT_FAILED == 0))
                 .collect(),

@@ -138,7 +138,11 @@ impl Params {
         if self.methods.is_empty() {
             return bad("methods", "needs at least one method".into());
         }
-        if let Some(m) = self.methods.iter().find(|m| **m == Method::Moffat) {
+        if let Some(m) = self
+            .methods
+            .iter()
+            .find(|m| matches!(m, Method::Moffat | Method::Auto))
+        {
             return bad(
                 "methods",
                 format!("`{}` is not one of the paper's methods", m.name()),

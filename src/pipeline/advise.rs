@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::PipelineFile;
 use super::context::FrameContext;
@@ -16,13 +16,14 @@ use crate::detect;
 /// The methods a row predicts for, in column order.
 const METHODS: [Method; 4] = [Method::Gauss, Method::Wgauss, Method::Moffat, Method::Epsf];
 
-/// One frame's row of the advice CSV (docs/products.md#advicecsv).
-#[derive(Debug, Serialize)]
+/// One frame's row of the advice CSV (docs/advise.md#products); a run with method `auto` keeps
+/// it in the frame's checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Row {
     pub frame: String,
-    pub method: &'static str,
+    pub method: String,
     pub window_sigma: f64,
-    pub weights: &'static str,
+    pub weights: String,
     pub predicted_std_px_gauss: Option<f64>,
     pub predicted_std_px_wgauss: Option<f64>,
     pub predicted_std_px_moffat: Option<f64>,
@@ -63,14 +64,36 @@ pub const HEADER: [&str; 19] = [
 ];
 
 impl Row {
-    fn new(frame: String, a: &Advice) -> Self {
+    /// The predicted error of `method`'s best setting, px.
+    pub fn predicted_std_px(&self, method: &str) -> Option<f64> {
+        match method {
+            "gauss" => self.predicted_std_px_gauss,
+            "wgauss" => self.predicted_std_px_wgauss,
+            "moffat" => self.predicted_std_px_moffat,
+            "epsf" => self.predicted_std_px_epsf,
+            _ => None,
+        }
+    }
+
+    /// Each other method's predicted loss against the choice, percent.
+    pub fn losses(&self) -> Vec<(&'static str, f64)> {
+        let best = self.predicted_std_px(&self.method).unwrap_or(f64::NAN);
+        METHODS
+            .iter()
+            .map(|m| m.name())
+            .filter(|&m| m != self.method)
+            .filter_map(|m| Some((m, 100.0 * (self.predicted_std_px(m)? / best - 1.0))))
+            .collect()
+    }
+
+    pub fn new(frame: String, a: &Advice) -> Self {
         let best = |m| a.best_of(m).map(|p| p.std_px);
         let m = &a.measures;
         Row {
             frame,
-            method: a.choice.setting.method.name(),
+            method: a.choice.setting.method.name().into(),
             window_sigma: a.choice.setting.window_sigma,
-            weights: a.choice.setting.weights.name(),
+            weights: a.choice.setting.weights.name().into(),
             predicted_std_px_gauss: best(Method::Gauss),
             predicted_std_px_wgauss: best(Method::Wgauss),
             predicted_std_px_moffat: best(Method::Moffat),
@@ -122,8 +145,14 @@ pub fn frame(path: &Path, plan: &Plan) -> Result<Advice, PipelineError> {
         truth: Some(&truth),
     };
     let default_center = center::Params::default();
-    advise::frame(&image, &det, &noise, plan.center.unwrap_or(&default_center))
-        .map_err(|e| frame_error(path, "advise", e))
+    advise::frame(
+        &image,
+        &det,
+        &noise,
+        plan.center.unwrap_or(&default_center),
+        None,
+    )
+    .map_err(|e| frame_error(path, "advise", e))
 }
 
 /// The terminal table: the choice and each method's predicted error and loss.

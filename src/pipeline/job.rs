@@ -12,7 +12,7 @@ use super::plan::Plan;
 use super::rows::{AstrometryRow, CenterRow, PlateRow, RADEC_PLATE, RADEC_WCS, fits};
 use super::{PipelineError, products};
 use crate::astrometry::{self, FrameInfo, FrameMatch, MethodPlate, Stars};
-use crate::center::{self, Center, SimulatedTruth};
+use crate::center::{self, Center, Method, SimulatedTruth};
 use crate::crossmatch::Detection;
 use crate::{detect, flags, load_centers, plate};
 
@@ -30,6 +30,8 @@ pub struct FrameResult {
     /// method that could not run, a match or a method's plate that failed. The frame's other
     /// products are kept (docs/products.md#when-a-method-fails).
     pub failed_alone: Vec<String>,
+    /// The advice of method `auto` on this frame (docs/advise.md).
+    pub advice: Option<super::advise::Row>,
 }
 
 /// Logs and records a stage or method that failed alone on the frame.
@@ -128,7 +130,37 @@ pub fn process(
         read_noise_e: ctx.read_noise_e,
         truth: Some(&truth),
     };
-    let measured = center::run(&image, &det, &noise, cp).map_err(|e| fail(frame, "center", e))?;
+    // `auto` is a choice among the other methods: advised and run after them.
+    let plain = center::Params {
+        methods: cp
+            .methods
+            .iter()
+            .copied()
+            .filter(|&m| m != Method::Auto)
+            .collect(),
+        ..cp.clone()
+    };
+    let mut measured = match plain.methods.is_empty() {
+        true => center::FrameCenters::default(),
+        false => center::run(&image, &det, &noise, &plain).map_err(|e| fail(frame, "center", e))?,
+    };
+    let mut chosen = None;
+    if plain.methods.len() < cp.methods.len() {
+        let known = (!plain.methods.is_empty()).then_some(&measured);
+        match auto(&image, &det, &noise, cp, &frame.name, known) {
+            Ok((row, centres, report)) => {
+                log.info("center", describe_choice(&row));
+                chosen = Some(row.method.clone());
+                result.advice = Some(row);
+                measured.centers.insert(Method::Auto, centres);
+                measured.reports.push(report);
+            }
+            Err(e) => {
+                let kept = "the other methods' centres are kept";
+                failed_alone("center", "method auto: ", &e, kept, log, &mut result);
+            }
+        }
+    }
     for r in &measured.reports {
         for w in &r.warnings {
             log.warn("center", format!("epsf: {w}"));
@@ -197,12 +229,13 @@ pub fn process(
             flux: d.flux,
         })
         .collect();
+    // In the order of the `methods` key, `auto` wherever it stands.
     let stars = Measured {
         detected: &detected,
-        methods: measured
-            .centers
+        methods: cp
+            .methods
             .iter()
-            .map(|(m, c)| (m.name(), c))
+            .filter_map(|&m| measured.centers.get(m).map(|c| (m.name(), c)))
             .collect(),
     };
     let info = FrameInfo {
@@ -212,9 +245,66 @@ pub fn process(
     let timed = crate::timing::span("match + plate");
     solve(plan, frame, &info, &stars, log, &mut result)?;
     drop(timed);
+    if let Some(chosen) = &chosen {
+        let auto = Method::Auto.name();
+        for r in result.centers.iter_mut().filter(|r| r.method == auto) {
+            r.chosen_method.clone_from(chosen);
+        }
+        for r in result.plates.iter_mut().filter(|r| r.method == auto) {
+            r.chosen_method.clone_from(chosen);
+        }
+    }
     let _timed = crate::timing::span("write");
     write_parts(&plan.parts_dir, frame, &result)?;
     Ok(result)
+}
+
+/// Method `auto` on one frame: the advice, then the chosen setting's centres (its report
+/// under `auto`).
+fn auto(
+    image: &crate::image::Image,
+    det: &detect::DetectOutput,
+    noise: &center::FrameNoise,
+    cp: &center::Params,
+    name: &str,
+    known: Option<&center::FrameCenters>,
+) -> Result<(super::advise::Row, Vec<Center>, center::MethodReport), StageError> {
+    let _timed = crate::timing::span("center: auto");
+    let advice = crate::advise::frame(image, det, noise, cp, known)?;
+    let setting = advice.choice.setting;
+    let mut out = center::run(image, det, noise, &setting.apply(cp))?;
+    let centres = out
+        .centers
+        .get(setting.method)
+        .map(<[Center]>::to_vec)
+        .unwrap_or_default();
+    let mut report = out.reports.remove(0);
+    if let Some(e) = report.unavailable.take() {
+        return Err(e.into());
+    }
+    report.method = Method::Auto;
+    Ok((
+        super::advise::Row::new(name.to_string(), &advice),
+        centres,
+        report,
+    ))
+}
+
+/// The log line of `auto`'s choice.
+fn describe_choice(r: &super::advise::Row) -> String {
+    let losses: Vec<String> = r
+        .losses()
+        .into_iter()
+        .map(|(m, l)| format!("{m} {l:+.1} %"))
+        .collect();
+    format!(
+        "auto: {} (R_f {} sigma, weights {}), predicted {:.4} px; the others' predicted losses: {}",
+        r.method,
+        r.window_sigma,
+        r.weights,
+        r.predicted_std_px(&r.method).unwrap_or(f64::NAN),
+        losses.join(", ")
+    )
 }
 
 /// The per-frame stages after `load_centers`: the frame's centroids were measured elsewhere, so
@@ -420,6 +510,7 @@ fn plate_row(
         parity: format!("{:?}", m.matching.parity).to_lowercase(),
         sigma_extra_mas: sol.errors.sigma_extra_mas,
         chi2_reduced: sol.errors.chi2_reduced,
+        chosen_method: label.into(),
     }
 }
 

@@ -97,7 +97,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("detect", "cosmic_psf_fraction", "", "cosmic ray / hot pixel: along its sharpest direction the peak falls off to less than this fraction of what the PSF allows (by > 3 sigma)"),
     ("detect", "halo_radius_rf", "R_f", "also a neighbour: a star more than halo_flux_ratio times brighter within this x R_f"),
     ("detect", "halo_flux_ratio", "", "flux ratio of the halo rule"),
-    ("center", "methods", "", "gauss, wgauss, moffat, epsf, true_epsf (simulated frames)"),
+    ("center", "methods", "", "gauss, wgauss, moffat, epsf, true_epsf (simulated frames), auto (the setting advised best for each frame, docs/advise.md)"),
     ("center", "fit_radius_sigma", "sigma", "R_f = fit_radius_sigma x the frame sigma (unrounded), px"),
     ("center", "isolated_radius_sigma", "sigma", "gauss, wgauss and moffat fit a star whose wider window is its own (inside the frame, no detection above 1 % of its peak within this + 3 sigma) within this x the frame sigma (flag wide_window); 0: every star within fit_radius_sigma, as the paper"),
     ("center", "weights", "", "Overrides every method's own weighting when set"),

@@ -21,13 +21,14 @@ pub enum OutputMode {
 /// The files a run writes at the top of its output folder (docs/products.md). Only these, the
 /// product-named files under `frames/` and a `sim/` that holds a `truth.csv` are removed by
 /// `--force`, so an output folder that also holds the frames or a folder of the user's keeps them.
-pub const RUN_FILES: [&str; 11] = [
+pub const RUN_FILES: [&str; 12] = [
     "pipeline.resolved.toml",
     "run.log",
     super::shard::SHARD_FILE,
     "centers.csv",
     "astrometry.csv",
     "plates.csv",
+    super::runner::ADVICE_FILE,
     "premium.csv",
     "premium_curve.csv",
     "premium.png",

@@ -61,6 +61,7 @@ pub(super) fn write(out: &Path, run: &Run) -> Result<(), PipelineError> {
     body.push_str(&summary_table(run, &methods));
     body.push_str("<h2>Frames</h2>\n");
     body.push_str(&frames_table(out, run, &methods));
+    body.push_str(&advice_section(run));
     body.push_str(&premium_section(out)?);
     let html = page(&format!("astroplate: {}", run.name), &body);
     products::write_atomic(&out.join("report.html"), html.as_bytes())
@@ -201,6 +202,51 @@ fn frames_table(out: &Path, run: &Run, methods: &[String]) -> String {
         .collect();
     let head: Vec<&str> = head.iter().map(String::as_str).collect();
     table("frames", &head, &rows)
+}
+
+/// Method `auto`'s choice per frame with the others' predicted losses (docs/advise.md); empty
+/// when the run has no `auto`.
+fn advice_section(run: &Run) -> String {
+    let rows: Vec<Vec<Cell>> = run
+        .results
+        .iter()
+        .flatten()
+        .filter_map(|r| r.advice.as_ref())
+        .map(|a| {
+            let losses: Vec<String> = a
+                .losses()
+                .into_iter()
+                .map(|(m, l)| format!("{m} {l:+.1} %"))
+                .collect();
+            vec![
+                a.frame.as_str().into(),
+                format!("{} ({} sigma, {})", a.method, a.window_sigma, a.weights).into(),
+                fmt(a.predicted_std_px(&a.method).unwrap_or(f64::NAN), 4).into(),
+                losses.join(", ").into(),
+                fmt(a.fwhm_px, 2).into(),
+                a.beta.map_or("-".into(), |b| fmt(b, 2)).into(),
+                a.sampling_stars.to_string().into(),
+                a.note.as_str().into(),
+            ]
+        })
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    let head = [
+        "frame",
+        "auto chose",
+        "predicted (px)",
+        "the others' predicted losses",
+        "FWHM (px)",
+        "beta",
+        "sampling stars",
+        "notes",
+    ];
+    format!(
+        "<h2>Centering advice (method auto)</h2>\n{}",
+        table("advice", &head, &rows)
+    )
 }
 
 /// Links to the frame's check plots and ePSF images that the run wrote, a line per method.

@@ -28,6 +28,9 @@ struct Checkpoint {
     failed_alone: Vec<String>,
     lines: Vec<String>,
     warnings: Vec<String>,
+    /// Method `auto`'s advice on the frame (the run's advice.csv row).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    advice: Option<super::advise::Row>,
 }
 
 /// What a frame's products are made from: its file's content (none for loaded centres), the
@@ -91,6 +94,7 @@ pub fn save(
         failed_alone: result.failed_alone.clone(),
         lines: log.lines.clone(),
         warnings: log.warnings.clone(),
+        advice: result.advice.clone(),
     };
     let path = dir.join(CHECKPOINT);
     let text = toml::to_string(&c).map_err(|e| PipelineError::Invalid {
@@ -124,6 +128,7 @@ pub fn load(parts_dir: &Path, frame: &FrameInput, input: &str) -> Option<(FrameR
         plates: table::<PlateRow>(&dir, "plates.csv", c.rows[2])?,
         epoch_jyear: c.epoch_jyear,
         failed_alone: c.failed_alone,
+        advice: c.advice,
     };
     let log = FrameLog {
         lines: c.lines,

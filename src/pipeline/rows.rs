@@ -37,6 +37,9 @@ pub struct CenterRow {
     pub dec: f64,
     /// Where `ra`, `dec` come from: `plate`, `wcs` or `none` (docs/products.md).
     pub radec_source: String,
+    /// The method the position came from: `method` itself, or for `auto` the one its advice
+    /// chose on this frame (docs/advise.md).
+    pub chosen_method: String,
 }
 
 pub const CENTER_COLUMNS: &[&str] = &[
@@ -57,6 +60,7 @@ pub const CENTER_COLUMNS: &[&str] = &[
     "ra",
     "dec",
     "radec_source",
+    "chosen_method",
 ];
 
 impl CenterRow {
@@ -80,6 +84,7 @@ impl CenterRow {
             ra: f64::NAN,
             dec: f64::NAN,
             radec_source: RADEC_NONE.to_string(),
+            chosen_method: method.to_string(),
         }
     }
 }
@@ -149,6 +154,8 @@ pub struct PlateRow {
     /// The fitted per-frame extra error (mas) and the final fit's reduced chi2.
     pub sigma_extra_mas: f64,
     pub chi2_reduced: f64,
+    /// As in centers.csv: `method`, or the method `auto` chose on this frame.
+    pub chosen_method: String,
 }
 
 pub const PLATE_COLUMNS: &[&str] = &[
@@ -172,6 +179,7 @@ pub const PLATE_COLUMNS: &[&str] = &[
     "parity",
     "sigma_extra_mas",
     "chi2_reduced",
+    "chosen_method",
 ];
 
 /// A row of `premium.csv`. The columns after `std_mas` are optional on reading (NaN where a
@@ -330,6 +338,7 @@ mod tests {
             parity: String::new(),
             sigma_extra_mas: 0.0,
             chi2_reduced: 0.0,
+            chosen_method: String::new(),
         };
         assert_eq!(serde_header(&p), PLATE_COLUMNS);
         let q = PremiumRow {

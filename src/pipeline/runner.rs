@@ -430,8 +430,19 @@ fn write_products(out: &Path, results: &[Option<FrameResult>]) -> Result<(), Pip
         products::write_csv(&out.join("astrometry.csv"), ASTROMETRY_COLUMNS, &astrometry)?;
         products::write_csv(&out.join("plates.csv"), PLATE_COLUMNS, &plates)?;
     }
+    // Method `auto`'s advice, one row per frame it was advised on (docs/advise.md).
+    let advice: Vec<_> = ok().filter_map(|r| r.advice.as_ref()).collect();
+    match advice.is_empty() {
+        true => {
+            let _ = std::fs::remove_file(out.join(ADVICE_FILE));
+        }
+        false => products::write_csv(&out.join(ADVICE_FILE), &super::advise::HEADER, &advice)?,
+    }
     Ok(())
 }
+
+/// The run's table of method `auto`'s advice.
+pub const ADVICE_FILE: &str = "advice.csv";
 
 fn run_premium(
     out: &Path,

@@ -71,3 +71,66 @@ fn advise_refuses_bad_input_in_one_line() {
     );
     assert_one_line_failure(&o, &["bad.toml", "fwhm"]);
 }
+
+/// `methods = ["gauss", "auto"]` on a small simulated night: every frame is advised, its auto
+/// centres and plate name the method chosen, advice.csv and the report carry the choice, and a
+/// resumed run takes the advice back from the checkpoints byte for byte.
+#[test]
+fn method_auto_writes_its_choice_to_the_tables_and_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("night.toml"),
+        "[[stage]]\nstage = \"simulate\"\npreset = \"ynao-1m-m35\"\nframes = 3\nwidth = 512\n\
+         height = 512\nn_stars = 120\nseed = 8\n\
+         [[stage]]\nstage = \"detect\"\n\
+         [[stage]]\nstage = \"center\"\nmethods = [\"gauss\", \"auto\"]\n\
+         [[stage]]\nstage = \"match\"\n\
+         [[stage]]\nstage = \"plate\"\norder = 2\n\
+         [instrument]\nscale_arcsec_per_px = 0.209\n",
+    )
+    .unwrap();
+    let o = astroplate(dir.path(), &["run", "night.toml", "--out", "out"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("out");
+    let advice = read_csv(&out.join("advice.csv"));
+    assert_eq!(advice.len(), 3);
+    let methods = ["gauss", "wgauss", "moffat", "epsf"];
+    for a in &advice {
+        assert!(methods.contains(&a["method"].as_str()), "{a:?}");
+    }
+    let centers = read_csv(&out.join("centers.csv"));
+    let auto: Vec<_> = centers.iter().filter(|c| c["method"] == "auto").collect();
+    assert!(auto.len() > 100, "{} auto rows", auto.len());
+    for c in &auto {
+        let chose = advice.iter().find(|a| a["frame"] == c["frame"]).unwrap();
+        assert_eq!(c["chosen_method"], chose["method"], "{c:?}");
+    }
+    assert!(
+        centers
+            .iter()
+            .filter(|c| c["method"] == "gauss")
+            .all(|c| c["chosen_method"] == "gauss")
+    );
+    let plates = read_csv(&out.join("plates.csv"));
+    let auto_plates: Vec<_> = plates.iter().filter(|p| p["method"] == "auto").collect();
+    assert_eq!(auto_plates.len(), 3);
+    assert!(
+        auto_plates
+            .iter()
+            .all(|p| methods.contains(&p["chosen_method"].as_str()))
+    );
+    let report = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(report.contains("Centering advice (method auto)"));
+    let log = std::fs::read_to_string(out.join("run.log")).unwrap();
+    assert!(log.matches("center: auto: ").count() >= 3, "{log}");
+    let before = std::fs::read(out.join("advice.csv")).unwrap();
+    std::fs::remove_file(out.join("advice.csv")).unwrap();
+    let o = astroplate(
+        dir.path(),
+        &["run", "night.toml", "--out", "out", "--resume"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = std::fs::read_to_string(out.join("run.log")).unwrap();
+    assert!(log.contains("resume: 3 of 3 frames taken"), "{log}");
+    assert_eq!(std::fs::read(out.join("advice.csv")).unwrap(), before);
+}
