@@ -83,7 +83,8 @@ pub fn settings(with_epsf: bool) -> Vec<Setting> {
 #[derive(Debug, Clone, Copy)]
 pub struct Predicted {
     pub setting: Setting,
-    /// Root mean square error per axis over the advice stars, px.
+    /// Error per axis over the advice stars, the rms weighted by each star's information (the
+    /// inverse of its bound squared, [`Advice::star_weights`]), px.
     pub std_px: f64,
 }
 
@@ -99,6 +100,12 @@ pub struct Advice {
     pub epsf_unavailable: Option<String>,
     /// The detections the predictions are averaged over.
     pub star_ids: Vec<usize>,
+    /// Their weights in the average, 1/bound^2 (px^-2): what each star can tell, so that a
+    /// method is judged by what it loses on every star relative to that star's best, as a
+    /// weighted plate fit or a bright-star premium judges it. An unweighted rms is the faint
+    /// stars' alone, where every method is at the background's limit: on the paper's nights it
+    /// puts all methods within 1 % of each other.
+    pub star_weights: Vec<f64>,
 }
 
 impl Advice {
@@ -258,8 +265,8 @@ pub fn frame(
         Some((c, _)) => &c[..],
         None => &probe.moffat[..],
     };
-    let mut sums = vec![(0.0, 0usize); settings.len()];
-    let mut star_ids = Vec::new();
+    let mut sums = vec![(0.0, 0.0); settings.len()];
+    let (mut star_ids, mut star_weights) = (Vec::new(), Vec::new());
     for g in &stars {
         let Some(c) = own
             .get(g.star)
@@ -285,24 +292,26 @@ pub fn frame(
             .collect();
         // A star counts only where every setting has a prediction, so that all are averaged
         // over the same stars.
+        let bound = predict::profile_fit(&star, phase, 3.5 * sigma, Weighting::Model, &|_, _| 0.0)
+            .map(|p| p.mse());
+        let Some(w) = bound.map(|b| 1.0 / b).filter(|w| w.is_finite() && *w > 0.0) else {
+            continue;
+        };
         if per.iter().all(|p| p.is_some_and(|p| p.mse().is_finite())) {
             star_ids.push(c.star);
+            star_weights.push(w);
             for (sum, p) in sums.iter_mut().zip(per.into_iter().flatten()) {
-                sum.0 += p.mse();
-                sum.1 += 1;
+                sum.0 += w * p.mse();
+                sum.1 += w;
             }
         }
     }
     let predicted: Vec<Predicted> = settings
         .iter()
         .zip(&sums)
-        .map(|(&setting, &(s, n))| Predicted {
+        .map(|(&setting, &(s, w))| Predicted {
             setting,
-            std_px: if n > 0 {
-                (s / n as f64).sqrt()
-            } else {
-                f64::NAN
-            },
+            std_px: if w > 0.0 { (s / w).sqrt() } else { f64::NAN },
         })
         .collect();
     let choice = predicted
@@ -319,6 +328,7 @@ pub fn frame(
         choice,
         epsf_unavailable,
         star_ids,
+        star_weights,
     })
 }
 
