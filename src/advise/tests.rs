@@ -3,16 +3,10 @@ use crate::detect;
 use crate::testkit::{Scene, Truth, grid_positions, nearest, rng};
 use rand::RngExt;
 
-/// A Poisson-sky frame of `n` x `n` stars `cell` px apart of log-uniform flux in [f0, f1].
-fn frame(
-    psf: Arc<dyn Epsf>,
-    n: usize,
-    cell: f64,
-    flux: (f64, f64),
-    sky: f64,
-    read: f64,
-    seed: u64,
-) -> (Image, Vec<(f64, f64)>) {
+/// The case's frame and the true centres.
+fn frame(c: &Case) -> (Image, Vec<(f64, f64)>) {
+    let psf: Arc<dyn Epsf> = Arc::new(Moffat::new(MoffatShape::from_fwhm(c.fwhm, c.beta)));
+    let (n, cell, flux, seed) = (c.n, c.cell, c.flux, c.seed);
     let mut r = rng(seed);
     let stars: Vec<Truth> = grid_positions(n, n, cell, &mut r)
         .into_iter()
@@ -25,8 +19,8 @@ fn frame(
     let field = crate::psf::Constant(psf);
     let size = (n as f64 * cell).round() as usize;
     let img = Scene::new(size, size, &stars, &field, 4.0 * cell)
-        .pedestal(sky)
-        .poisson_sky(read, seed + 1);
+        .pedestal(c.sky)
+        .poisson_sky(c.read, seed + 1);
     (img, stars.iter().map(|s| (s.x, s.y)).collect())
 }
 
@@ -78,8 +72,7 @@ struct Case {
 
 /// Every setting's predicted and measured error and loss on the case's frame, printed.
 fn compare(c: Case) -> (Advice, Vec<Compared>) {
-    let m: Arc<dyn Epsf> = Arc::new(Moffat::new(MoffatShape::from_fwhm(c.fwhm, c.beta)));
-    let (img, truth) = frame(m, c.n, c.cell, c.flux, c.sky, c.read, c.seed);
+    let (img, truth) = frame(&c);
     let det = detect::run(&img, None, &detect::Params::default()).expect("detect");
     let noise = FrameNoise {
         gain_e_per_adu: Some(1.0),
@@ -263,8 +256,16 @@ fn advise_sweep() {
 /// Four stars cannot carry an ePSF: the advice says why and chooses among the others.
 #[test]
 fn a_frame_too_poor_for_an_epsf_is_advised_among_the_others() {
-    let m: Arc<dyn Epsf> = Arc::new(Moffat::new(MoffatShape::from_fwhm(3.0, 2.5)));
-    let (img, _) = frame(m, 2, 30.0, (1e5, 3e5), 100.0, 5.0, 3);
+    let (img, _) = frame(&Case {
+        fwhm: 3.0,
+        beta: 2.5,
+        n: 2,
+        cell: 30.0,
+        flux: (1e5, 3e5),
+        sky: 100.0,
+        read: 5.0,
+        seed: 3,
+    });
     let det = detect::run(&img, None, &detect::Params::default()).expect("detect");
     let a = super::frame(
         &img,
@@ -290,8 +291,16 @@ fn a_frame_too_poor_for_an_epsf_is_advised_among_the_others() {
 /// the bit.
 #[test]
 fn the_runs_own_fits_give_the_same_advice() {
-    let m: Arc<dyn Epsf> = Arc::new(Moffat::new(MoffatShape::from_fwhm(3.0, 2.5)));
-    let (img, _) = frame(m, 8, 24.0, (3e3, 3e5), 200.0, 5.0, 21);
+    let (img, _) = frame(&Case {
+        fwhm: 3.0,
+        beta: 2.5,
+        n: 8,
+        cell: 24.0,
+        flux: (3e3, 3e5),
+        sky: 200.0,
+        read: 5.0,
+        seed: 21,
+    });
     let det = detect::run(&img, None, &detect::Params::default()).expect("detect");
     let noise = FrameNoise::default();
     let base = center::Params {
@@ -306,4 +315,50 @@ fn the_runs_own_fits_give_the_same_advice() {
         assert_eq!(a.std_px.to_bits(), b.std_px.to_bits(), "{:?}", a.setting);
     }
     assert_eq!(alone.measures, reused.measures);
+}
+
+/// 1/M weights where counts are few (docs/advise.md#where-it-falls-short): 144 stars of one
+/// flux, no sky, read noise 3.15 e-; every setting's unweighted rms about the truth against
+/// its prediction. `cargo test --release --lib advise_low_sky -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn advise_low_sky() {
+    for f in [1000.0, 3000.0, 30000.0] {
+        let c = Case {
+            fwhm: 4.68,
+            beta: 3.9,
+            n: 12,
+            cell: 36.0,
+            flux: (f, f * 1.0001),
+            sky: 0.0,
+            read: 3.15,
+            seed: 5,
+        };
+        let (img, truth) = frame(&c);
+        let det = detect::run(&img, None, &detect::Params::default()).expect("detect");
+        let noise = FrameNoise {
+            gain_e_per_adu: Some(1.0),
+            read_noise_e: Some(c.read),
+            truth: None,
+        };
+        let a = super::frame(&img, &det, &noise, &center::Params::default(), None).expect("advice");
+        // One flux: every star weighs the same.
+        let flat = Advice {
+            star_weights: vec![1.0; a.star_ids.len()],
+            ..a.clone()
+        };
+        for p in &a.predicted {
+            let got = measured(&img, &det, &noise, &truth, &flat, &p.setting);
+            eprintln!(
+                "F {f} ({} stars) {:7} {:.1} {:7?}: predicted {:.5} measured {:.5} (x{:.3})",
+                a.star_ids.len(),
+                p.setting.method.name(),
+                p.setting.window_sigma,
+                p.setting.weights,
+                p.std_px,
+                got,
+                got / p.std_px
+            );
+        }
+    }
 }
