@@ -13,13 +13,14 @@ const BETA_MIN_SNR: f64 = 30.0;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Measures {
     pub fwhm_px: f64,
-    /// Median fitted Moffat beta of the bright unflagged stars; `None` when none was fitted.
+    /// Median fitted Moffat beta of the unflagged stars above S/N 30 (of all unflagged stars
+    /// when none is that bright); `None` when none was fitted.
     pub beta: Option<f64>,
     /// Background noise (ADU).
     pub sigma_bg: f64,
-    /// Stars the prediction is made for.
+    /// Unflagged stars the gauss fit measured.
     pub stars: usize,
-    /// 10th, 50th and 90th percentiles of their predicted S/N.
+    /// 10th, 50th and 90th percentiles of their S/N (of the gauss fit, Merline & Howell).
     pub snr: [f64; 3],
     /// Sampling stars the ePSF was built from (0 without one).
     pub sampling_stars: usize,

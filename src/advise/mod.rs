@@ -15,7 +15,7 @@ use crate::detect::{self, DetectOutput};
 use crate::flags;
 use crate::image::Image;
 use crate::lsq::Weighting;
-use crate::psf::{Epsf, FWHM_PER_SIGMA, PsfField};
+use crate::psf::{Epsf, PsfField};
 use crate::simulate::profile::{Moffat, MoffatShape, PixelGaussian};
 
 pub use measure::Measures;
@@ -41,7 +41,13 @@ impl Setting {
                 p.epsf.fit_radius_sigma = Some(self.window_sigma);
                 p.epsf.weights = self.weights;
             }
-            _ => p.isolated_radius_sigma = self.window_sigma,
+            // The run's `weights`, should it set one, would override the setting's; a wider
+            // `fit_radius_sigma` would widen the narrow setting.
+            _ => {
+                p.isolated_radius_sigma = self.window_sigma;
+                p.fit_radius_sigma = p.fit_radius_sigma.min(self.window_sigma);
+                p.weights = Some(self.weights);
+            }
         }
         p
     }
@@ -184,7 +190,7 @@ impl Probe {
             (Some(c), Some(f)) => Some((c.to_vec(), f.clone())),
             _ => None,
         };
-        let sigma = frame_sigma(det, noise);
+        let sigma = noise.sigma_px(det.fwhm_px);
         let moffat_on: Vec<detect::Detection> = match epsf {
             None => det.detections.clone(),
             Some(_) => {
@@ -214,14 +220,6 @@ impl Probe {
     }
 }
 
-/// The frame's PSF sigma the fits use, px.
-fn frame_sigma(det: &DetectOutput, noise: &FrameNoise) -> f64 {
-    noise
-        .truth
-        .and_then(|t| t.sigma_p_px)
-        .unwrap_or(det.fwhm_px / FWHM_PER_SIGMA)
-}
-
 /// Measures the frame, predicts every setting's error for its stars and chooses. `base` gives
 /// the fitting parameters the settings modify (iteration limits, the ePSF builder's); `known`
 /// are the run's own fits of the frame with `base`, whose gauss and epsf the advice then
@@ -241,14 +239,15 @@ pub fn frame(
             detections: det.detections.len(),
         });
     }
-    let sigma = frame_sigma(det, noise);
+    let sigma = noise.sigma_px(det.fwhm_px);
     let field = probe.epsf.as_ref().map(|(_, f)| f.clone());
     let measures = Measures::new(det, gauss, &probe.moffat, field.as_deref());
     let epsf_unavailable = probe.epsf_unavailable.clone();
     let model = noise.model();
     // The frame's own profile stands for the truth: its ePSF, else the Moffat of its stars.
+    // A Moffat of beta <= 1 has no finite flux: no profile to stand for the truth.
     let fallback: Arc<dyn Epsf> = match measures.beta {
-        Some(beta) if beta.is_finite() => {
+        Some(beta) if beta.is_finite() && beta > 1.0 => {
             Arc::new(Moffat::new(MoffatShape::from_fwhm(det.fwhm_px, beta)))
         }
         _ => Arc::new(PixelGaussian::new(sigma)),

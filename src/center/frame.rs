@@ -21,6 +21,14 @@ pub struct FrameNoise<'a> {
 }
 
 impl FrameNoise<'_> {
+    /// The PSF sigma the fits use: the simulator's sigma_P on the paper's synthetic sets, else
+    /// the frame's measured FWHM / 2.3548 (px).
+    pub fn sigma_px(&self, measured_fwhm_px: f64) -> f64 {
+        self.truth
+            .and_then(|t| t.sigma_p_px)
+            .unwrap_or(measured_fwhm_px / FWHM_PER_SIGMA)
+    }
+
     /// The noise model for weights, S/N and the Cramer-Rao bound.
     pub fn model(&self) -> NoiseModel {
         match self.truth.and_then(|t| t.gaussian_sigma_b_adu) {
@@ -71,9 +79,7 @@ pub fn run(
     params: &Params,
 ) -> Result<FrameCenters, Error> {
     let truth = frame.truth;
-    let sigma = truth
-        .and_then(|t| t.sigma_p_px)
-        .unwrap_or(det.fwhm_px / FWHM_PER_SIGMA);
+    let sigma = frame.sigma_px(det.fwhm_px);
     let fwhm = truth.and_then(|t| t.nominal_fwhm_px).unwrap_or(det.fwhm_px);
     let noise = frame.model();
     let analytic = |m: Method| {

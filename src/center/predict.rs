@@ -7,7 +7,7 @@
 
 use super::NoiseModel;
 use crate::lsq::linalg::spd_inverse;
-use crate::lsq::models::{Gaussian, Moffat};
+use crate::lsq::models::{Gaussian, Moffat, moffat_fwhm_su};
 use crate::lsq::window::disc;
 use crate::lsq::{Model, Weighting};
 use crate::psf::Epsf;
@@ -192,7 +192,11 @@ pub fn analytic_fit(
         }
         Analytic::Moffat { sigma_px } => {
             let m = Moffat { variance: None };
-            let start = [px, py, amp, sigma_px, 0.3, s.background];
+            // The production fit's start (beta 2.5 of the frame's FWHM), so that both settle
+            // in the same minimum.
+            let u0 = 1.0 / 2.5;
+            let s0 = sigma_px * moffat_fwhm_su(1.0, 0.0) / moffat_fwhm_su(1.0, u0);
+            let start = [px, py, amp, s0, u0, s.background];
             let (p, var) = converge(&m, start, &pix, w)?;
             ([p[0], p[1]], var)
         }

@@ -86,6 +86,16 @@ impl Row {
             .collect()
     }
 
+    /// The losses as the log and the report show them: `gauss +1.2 %, wgauss +0.8 %`.
+    pub fn losses_text(&self) -> String {
+        let parts: Vec<String> = self
+            .losses()
+            .into_iter()
+            .map(|(m, l)| format!("{m} {l:+.1} %"))
+            .collect();
+        parts.join(", ")
+    }
+
     pub fn new(frame: String, a: &Advice) -> Self {
         let best = |m| a.best_of(m).map(|p| p.std_px);
         let m = &a.measures;
@@ -212,4 +222,68 @@ pub fn run(
         write_csv(out, &HEADER, &rows)?;
     }
     Ok(table(&done))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row() -> Row {
+        Row {
+            frame: "f.fits".into(),
+            method: "wgauss".into(),
+            window_sigma: 3.5,
+            weights: "counts".into(),
+            predicted_std_px_gauss: Some(0.1),
+            predicted_std_px_wgauss: Some(0.09),
+            predicted_std_px_moffat: Some(0.095),
+            predicted_std_px_epsf: None,
+            fwhm_px: 3.2,
+            beta: None,
+            sigma_bg_adu: 5.0,
+            stars: 12,
+            snr_p10: f64::NAN,
+            snr_p50: 20.0,
+            snr_p90: 300.0,
+            sampling_stars: 0,
+            stars_per_phase: 0.0,
+            ellipticity: None,
+            note: "epsf cannot run: 4 sampling stars".into(),
+        }
+    }
+
+    /// The CSV's columns are the row's fields in order, and a row with empty and NaN values
+    /// comes back from the checkpoint's TOML as it went in.
+    #[test]
+    fn the_header_is_the_row_and_the_row_survives_the_checkpoint() {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(row()).unwrap();
+        let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        assert_eq!(text.lines().next().unwrap(), HEADER.join(","));
+        #[derive(Serialize, Deserialize)]
+        struct Holder {
+            advice: Option<Row>,
+        }
+        let toml = toml::to_string(&Holder {
+            advice: Some(row()),
+        })
+        .unwrap();
+        let back: Holder = toml::from_str(&toml).unwrap();
+        let (a, b) = (back.advice.unwrap(), row());
+        assert!(a.snr_p10.is_nan());
+        assert_eq!(
+            Row { snr_p10: 0.0, ..a },
+            Row {
+                snr_p10: 0.0,
+                ..b.clone()
+            }
+        );
+        assert_eq!(
+            b.losses(),
+            vec![
+                ("gauss", 100.0 * (0.1 / 0.09 - 1.0)),
+                ("moffat", 100.0 * (0.095 / 0.09 - 1.0))
+            ]
+        );
+    }
 }

@@ -144,7 +144,7 @@ pub fn process(
         true => center::FrameCenters::default(),
         false => center::run(&image, &det, &noise, &plain).map_err(|e| fail(frame, "center", e))?,
     };
-    let mut chosen = None;
+    let (mut chosen, mut auto_failed) = (None, None);
     if plain.methods.len() < cp.methods.len() {
         let known = (!plain.methods.is_empty()).then_some(&measured);
         match auto(&image, &det, &noise, cp, &frame.name, known) {
@@ -156,6 +156,7 @@ pub fn process(
                 measured.reports.push(report);
             }
             Err(e) => {
+                auto_failed = Some(format!("auto: {}", one_line(&e)));
                 let kept = "the other methods' centres are kept";
                 failed_alone("center", "method auto: ", &e, kept, log, &mut result);
             }
@@ -203,6 +204,7 @@ pub fn process(
                 Some(e) => format!("{}: {}", r.method.name(), one_line(e)),
                 None => format!("{}: 0 of {} fitted", r.method.name(), r.failed),
             })
+            .chain(auto_failed)
             .collect::<Vec<_>>()
             .join("; ");
         let e = center::Error::NothingMeasured {
@@ -235,7 +237,9 @@ pub fn process(
         methods: cp
             .methods
             .iter()
-            .filter_map(|&m| measured.centers.get(m).map(|c| (m.name(), c)))
+            .enumerate()
+            .filter(|&(k, m)| !cp.methods[..k].contains(m))
+            .filter_map(|(_, &m)| measured.centers.get(m).map(|c| (m.name(), c)))
             .collect(),
     };
     let info = FrameInfo {
@@ -260,7 +264,9 @@ pub fn process(
 }
 
 /// Method `auto` on one frame: the advice, then the chosen setting's centres (its report
-/// under `auto`).
+/// under `auto`). A chosen ePSF setting rebuilds its table with its own window and weights, and
+/// can fail where the run's own build did not: the next-best setting is then taken, so that the
+/// frame keeps a choice the advice ranked.
 fn auto(
     image: &crate::image::Image,
     det: &detect::DetectOutput,
@@ -270,40 +276,53 @@ fn auto(
     known: Option<&center::FrameCenters>,
 ) -> Result<(super::advise::Row, Vec<Center>, center::MethodReport), StageError> {
     let _timed = crate::timing::span("center: auto");
-    let advice = crate::advise::frame(image, det, noise, cp, known)?;
-    let setting = advice.choice.setting;
-    let mut out = center::run(image, det, noise, &setting.apply(cp))?;
-    let centres = out
-        .centers
-        .get(setting.method)
-        .map(<[Center]>::to_vec)
-        .unwrap_or_default();
-    let mut report = out.reports.remove(0);
-    if let Some(e) = report.unavailable.take() {
-        return Err(e.into());
+    let mut advice = crate::advise::frame(image, det, noise, cp, known)?;
+    let mut ranked: Vec<crate::advise::Predicted> = advice
+        .predicted
+        .iter()
+        .filter(|p| p.std_px.is_finite())
+        .copied()
+        .collect();
+    ranked.sort_by(|a, b| a.std_px.total_cmp(&b.std_px));
+    let mut last = None;
+    for choice in ranked {
+        let setting = choice.setting;
+        let mut out = center::run(image, det, noise, &setting.apply(cp))?;
+        let mut report = out.reports.remove(0);
+        if let Some(e) = report.unavailable.take() {
+            last = Some(e);
+            continue;
+        }
+        let centres = out
+            .centers
+            .get(setting.method)
+            .map(<[Center]>::to_vec)
+            .unwrap_or_default();
+        report.method = Method::Auto;
+        advice.choice = choice;
+        let row = super::advise::Row::new(name.to_string(), &advice);
+        return Ok((row, centres, report));
     }
-    report.method = Method::Auto;
-    Ok((
-        super::advise::Row::new(name.to_string(), &advice),
-        centres,
-        report,
+    Err(last.map_or_else(
+        || {
+            crate::advise::Error::NoStars {
+                detections: det.detections.len(),
+            }
+            .into()
+        },
+        StageError::from,
     ))
 }
 
-/// The log line of `auto`'s choice.
+/// The frame's log line of `auto`'s choice: what was chosen and what the others would lose.
 fn describe_choice(r: &super::advise::Row) -> String {
-    let losses: Vec<String> = r
-        .losses()
-        .into_iter()
-        .map(|(m, l)| format!("{m} {l:+.1} %"))
-        .collect();
     format!(
         "auto: {} (R_f {} sigma, weights {}), predicted {:.4} px; the others' predicted losses: {}",
         r.method,
         r.window_sigma,
         r.weights,
         r.predicted_std_px(&r.method).unwrap_or(f64::NAN),
-        losses.join(", ")
+        r.losses_text()
     )
 }
 

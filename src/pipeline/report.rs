@@ -213,16 +213,11 @@ fn advice_section(run: &Run) -> String {
         .flatten()
         .filter_map(|r| r.advice.as_ref())
         .map(|a| {
-            let losses: Vec<String> = a
-                .losses()
-                .into_iter()
-                .map(|(m, l)| format!("{m} {l:+.1} %"))
-                .collect();
             vec![
                 a.frame.as_str().into(),
                 format!("{} ({} sigma, {})", a.method, a.window_sigma, a.weights).into(),
                 fmt(a.predicted_std_px(&a.method).unwrap_or(f64::NAN), 4).into(),
-                losses.join(", ").into(),
+                a.losses_text().into(),
                 fmt(a.fwhm_px, 2).into(),
                 a.beta.map_or("-".into(), |b| fmt(b, 2)).into(),
                 a.sampling_stars.to_string().into(),

@@ -430,7 +430,7 @@ fn write_products(out: &Path, results: &[Option<FrameResult>]) -> Result<(), Pip
         products::write_csv(&out.join("astrometry.csv"), ASTROMETRY_COLUMNS, &astrometry)?;
         products::write_csv(&out.join("plates.csv"), PLATE_COLUMNS, &plates)?;
     }
-    // Method `auto`'s advice, one row per frame it was advised on (docs/advise.md).
+    // No advice.csv of an earlier run may outlive a run without `auto` (docs/advise.md).
     let advice: Vec<_> = ok().filter_map(|r| r.advice.as_ref()).collect();
     match advice.is_empty() {
         true => {
