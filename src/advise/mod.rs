@@ -123,12 +123,6 @@ impl Advice {
             .min_by(|a, b| a.std_px.total_cmp(&b.std_px))
             .copied()
     }
-
-    /// How much larger `method`'s best predicted error is than the choice's, percent.
-    pub fn loss_percent(&self, method: Method) -> Option<f64> {
-        self.best_of(method)
-            .map(|p| 100.0 * (p.std_px / self.choice.std_px - 1.0))
-    }
 }
 
 /// Why a frame cannot be advised on.

@@ -5,12 +5,13 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::PipelineFile;
-use super::context::FrameContext;
-use super::error::{PipelineError, StageError};
+use super::error::PipelineError;
+use super::frames::{FrameInput, from_paths};
+use super::job;
 use super::plan::Plan;
 use super::products::write_csv;
 use crate::advise::{self, Advice};
-use crate::center::{self, Method, SimulatedTruth};
+use crate::center::{self, Method};
 use crate::detect;
 
 /// The methods a row predicts for, in column order.
@@ -75,14 +76,19 @@ impl Row {
         }
     }
 
+    /// How much larger `method`'s predicted error is than the choice's, percent.
+    pub fn loss_percent(&self, method: &str) -> Option<f64> {
+        let best = self.predicted_std_px(&self.method)?;
+        Some(100.0 * (self.predicted_std_px(method)? / best - 1.0))
+    }
+
     /// Each other method's predicted loss against the choice, percent.
     pub fn losses(&self) -> Vec<(&'static str, f64)> {
-        let best = self.predicted_std_px(&self.method).unwrap_or(f64::NAN);
         METHODS
             .iter()
             .map(|m| m.name())
             .filter(|&m| m != self.method)
-            .filter_map(|m| Some((m, 100.0 * (self.predicted_std_px(m)? / best - 1.0))))
+            .filter_map(|m| Some((m, self.loss_percent(m)?)))
             .collect()
     }
 
@@ -126,29 +132,17 @@ impl Row {
     }
 }
 
-fn frame_error(path: &Path, stage: &str, e: impl Into<StageError>) -> PipelineError {
-    PipelineError::Frame {
-        frame: path.display().to_string(),
-        stage: stage.into(),
-        source: Box::new(e.into()),
-    }
-}
-
 /// Advises on one frame with `plan`'s `[instrument]` values and detection and centering
 /// parameters (the defaults where the plan has no such stage).
-pub fn frame(path: &Path, plan: &Plan) -> Result<Advice, PipelineError> {
-    let (image, header) = crate::image::read_image(path, plan.hdu.clone())
-        .map_err(|e| frame_error(path, "read", e))?;
-    let ctx =
-        FrameContext::new(path, &header, &image, plan).map_err(|e| frame_error(path, "read", e))?;
-    let truth = SimulatedTruth::from_header(&header).map_err(|e| frame_error(path, "read", e))?;
+pub fn frame(input: &FrameInput, plan: &Plan) -> Result<Advice, PipelineError> {
+    let (image, ctx, truth) = job::read(plan, input)?;
     let default_detect = detect::Params::default();
     let det = detect::run(
         &image,
         ctx.saturation_adu,
         plan.detect.unwrap_or(&default_detect),
     )
-    .map_err(|e| frame_error(path, "detect", e))?;
+    .map_err(|e| job::fail(input, "detect", e))?;
     let noise = center::FrameNoise {
         gain_e_per_adu: ctx.gain_e_per_adu,
         read_noise_e: ctx.read_noise_e,
@@ -162,11 +156,11 @@ pub fn frame(path: &Path, plan: &Plan) -> Result<Advice, PipelineError> {
         plan.center.unwrap_or(&default_center),
         None,
     )
-    .map_err(|e| frame_error(path, "advise", e))
+    .map_err(|e| job::fail(input, "advise", e))
 }
 
 /// The terminal table: the choice and each method's predicted error and loss.
-pub fn table(rows: &[(String, Advice)]) -> String {
+pub fn table(rows: &[Row]) -> String {
     let mut s = format!(
         "{:<28} {:<8} {:>6} {:<7}",
         "frame", "choice", "R_f/s", "weights"
@@ -175,18 +169,14 @@ pub fn table(rows: &[(String, Advice)]) -> String {
         s.push_str(&format!(" {:>16}", format!("{} px (loss)", m.name())));
     }
     s.push('\n');
-    for (name, a) in rows {
-        let c = a.choice.setting;
+    for r in rows {
         s.push_str(&format!(
             "{:<28} {:<8} {:>6.1} {:<7}",
-            name,
-            c.method.name(),
-            c.window_sigma,
-            c.weights.name()
+            r.frame, r.method, r.window_sigma, r.weights
         ));
         for m in METHODS {
-            let cell = match (a.best_of(m), a.loss_percent(m)) {
-                (Some(p), Some(l)) => format!("{:.4} ({:+.0}%)", p.std_px, l),
+            let cell = match (r.predicted_std_px(m.name()), r.loss_percent(m.name())) {
+                (Some(p), Some(l)) => format!("{p:.4} ({l:+.0}%)"),
                 _ => "-".into(),
             };
             s.push_str(&format!(" {cell:>16}"));
@@ -196,8 +186,8 @@ pub fn table(rows: &[(String, Advice)]) -> String {
     s
 }
 
-/// Advises on every frame, with the `[instrument]`, `detect` and `center` settings of
-/// `pipeline` when given; writes the CSV when `out` is given. A frame that cannot be read or
+/// Advises on every frame (in path order), with the `[instrument]`, `detect` and `center`
+/// settings of `pipeline` when given; writes the CSV when `out` is given. A frame that cannot be read or
 /// advised on stops the command with its one-line error; no file is written then.
 pub fn run(
     frames: &[PathBuf],
@@ -209,19 +199,15 @@ pub fn run(
         None => PipelineFile::parse("", Path::new("(defaults)"))?,
     };
     let plan = Plan::resolve(&file, None, PathBuf::new())?;
-    let mut done = Vec::with_capacity(frames.len());
-    for path in frames {
-        let name = path.file_name().map_or_else(
-            || path.display().to_string(),
-            |n| n.to_string_lossy().into(),
-        );
-        done.push((name, frame(path, &plan)?));
-    }
+    // Named as a run names its frames, so that two frames of one file name stay apart.
+    let rows = from_paths(frames.to_vec())
+        .iter()
+        .map(|f| Ok(Row::new(f.name.clone(), &frame(f, &plan)?)))
+        .collect::<Result<Vec<Row>, PipelineError>>()?;
     if let Some(out) = out {
-        let rows: Vec<Row> = done.iter().map(|(n, a)| Row::new(n.clone(), a)).collect();
         write_csv(out, &HEADER, &rows)?;
     }
-    Ok(table(&done))
+    Ok(table(&rows))
 }
 
 #[cfg(test)]

@@ -48,7 +48,11 @@ fn failed_alone(
     result.failed_alone.push(format!("{stage}: {what}{why}"));
 }
 
-fn fail(frame: &FrameInput, stage: &str, source: impl Into<StageError>) -> PipelineError {
+pub(super) fn fail(
+    frame: &FrameInput,
+    stage: &str,
+    source: impl Into<StageError>,
+) -> PipelineError {
     PipelineError::Frame {
         frame: frame.name.clone(),
         stage: stage.to_string(),
@@ -62,19 +66,29 @@ struct Measured<'a> {
     methods: Vec<(&'static str, &'a [Center])>,
 }
 
+/// Reads a FITS frame with the run's `[instrument]` and `[input]` values applied: its pixels,
+/// its facts and what the simulator's header keys say (stage `read`).
+pub(super) fn read(
+    plan: &Plan,
+    frame: &FrameInput,
+) -> Result<(crate::image::Image, FrameContext, SimulatedTruth), PipelineError> {
+    let timed = crate::timing::span("read");
+    let (image, header) = crate::image::read_image(&frame.path, plan.hdu.clone())
+        .map_err(|e| fail(frame, "read", e))?;
+    drop(timed);
+    let ctx = FrameContext::new(&frame.path, &header, &image, plan)
+        .map_err(|e| fail(frame, "read", e))?;
+    let truth = SimulatedTruth::from_header(&header).map_err(|e| fail(frame, "read", e))?;
+    Ok((image, ctx, truth))
+}
+
 /// Runs the per-frame stages on one FITS frame and writes its part files.
 pub fn process(
     plan: &Plan,
     frame: &FrameInput,
     log: &mut FrameLog,
 ) -> Result<FrameResult, PipelineError> {
-    let read = crate::timing::span("read");
-    let (image, header) = crate::image::read_image(&frame.path, plan.hdu.clone())
-        .map_err(|e| fail(frame, "read", e))?;
-    drop(read);
-    let ctx = FrameContext::new(&frame.path, &header, &image, plan)
-        .map_err(|e| fail(frame, "read", e))?;
-    let truth = SimulatedTruth::from_header(&header).map_err(|e| fail(frame, "read", e))?;
+    let (image, ctx, truth) = read(plan, frame)?;
     log.info(
         "read",
         format!(
