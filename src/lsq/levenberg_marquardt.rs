@@ -114,31 +114,56 @@ struct Normal<const N: usize> {
     chi2: f64,
 }
 
-fn accumulate<const N: usize, M: Model<N>>(
+/// Evaluates the model at `p` on every pixel into `out` (value, then the N gradient
+/// components, per pixel): the one pass of model evaluations a parameter vector costs, kept so
+/// that an accepted trial's values serve its weights and normal equations without evaluating
+/// the model again. False when a residual is not finite.
+fn evaluate<const N: usize, M: Model<N>>(
     model: &M,
     pixels: &[Pixel],
     p: &[f64; N],
-    weights: &[f64],
-    want_normal: bool,
-) -> Option<Normal<N>> {
+    out: &mut [f64],
+) -> bool {
+    let mut grad = [0.0; N];
+    for (px, slot) in pixels.iter().zip(out.chunks_exact_mut(N + 1)) {
+        let m = model.eval(p, px.x, px.y, &mut grad);
+        if !(px.value - m).is_finite() {
+            return false;
+        }
+        slot[0] = m;
+        slot[1..].copy_from_slice(&grad);
+    }
+    true
+}
+
+fn chi2_of<const N: usize>(pixels: &[Pixel], evaluated: &[f64], weights: &[f64]) -> f64 {
+    let mut chi2 = 0.0;
+    for ((px, e), &w) in pixels
+        .iter()
+        .zip(evaluated.chunks_exact(N + 1))
+        .zip(weights)
+    {
+        let r = px.value - e[0];
+        chi2 += w * r * r;
+    }
+    chi2
+}
+
+fn normal_of<const N: usize>(pixels: &[Pixel], evaluated: &[f64], weights: &[f64]) -> Normal<N> {
     let mut a = [[0.0; N]; N];
     let mut g = [0.0; N];
-    let mut chi2 = 0.0;
-    let mut grad = [0.0; N];
-    for (px, &w) in pixels.iter().zip(weights) {
-        let m = model.eval(p, px.x, px.y, &mut grad);
-        let r = px.value - m;
-        if !r.is_finite() {
-            return None;
-        }
-        chi2 += w * r * r;
-        if want_normal {
-            for k in 0..N {
-                let wk = w * grad[k];
-                g[k] += wk * r;
-                for l in 0..=k {
-                    a[k][l] += wk * grad[l];
-                }
+    for ((px, e), &w) in pixels
+        .iter()
+        .zip(evaluated.chunks_exact(N + 1))
+        .zip(weights)
+    {
+        let r = px.value - e[0];
+        let grad = &e[1..];
+        for k in 0..N {
+            let wk = w * grad[k];
+            g[k] += wk * r;
+            for l in 0..=k {
+                a[k][l] += wk * grad[l];
             }
         }
     }
@@ -147,7 +172,37 @@ fn accumulate<const N: usize, M: Model<N>>(
             a[l][k] = a[k][l];
         }
     }
-    Some(Normal { a, g, chi2 })
+    Normal {
+        a,
+        g,
+        chi2: chi2_of::<N>(pixels, evaluated, weights),
+    }
+}
+
+/// The pixels' weights at the evaluated model: their own, or the model's variance.
+fn reweigh<const N: usize, M: Model<N>>(
+    model: &M,
+    pixels: &[Pixel],
+    evaluated: &[f64],
+    weights: &mut [f64],
+) {
+    for ((px, e), w) in pixels
+        .iter()
+        .zip(evaluated.chunks_exact(N + 1))
+        .zip(weights)
+    {
+        *w = if model.model_weights() {
+            model.weight(px, e[0])
+        } else {
+            px.weight
+        };
+    }
+}
+
+thread_local! {
+    /// The evaluation buffers of `solve`, kept per thread so that a fit allocates only when its
+    /// window is larger than any before on that thread.
+    static EVALUATED: std::cell::Cell<Vec<f64>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
 /// Weight buffer size that fits a window of radius 3.5 sigma for sigma up to ~7 px on the stack;
@@ -263,24 +318,22 @@ pub fn solve<const N: usize, M: Model<N>>(
         heap.resize(pixels.len(), 0.0);
         &mut heap[..]
     };
-    let refresh = |p: &[f64; N], w: &mut [f64]| {
-        let mut grad = [0.0; N];
-        for (px, wk) in pixels.iter().zip(w.iter_mut()) {
-            *wk = if model.model_weights() {
-                model.weight(px, model.eval(p, px.x, px.y, &mut grad))
-            } else {
-                px.weight
-            };
-        }
-    };
+    // Two evaluations, the current point's and the trial's, swapped when a trial is accepted.
+    let mut buffer = EVALUATED.take();
+    buffer.resize(2 * pixels.len() * (N + 1), 0.0);
+    let (mut here, mut there) = buffer.split_at_mut(pixels.len() * (N + 1));
 
     let bounds = model.bounds();
     let mut p = p0;
     for (v, &(lo, hi)) in p.iter_mut().zip(&bounds) {
         *v = v.clamp(lo, hi);
     }
-    refresh(&p, weights);
-    let mut cur = accumulate(model, pixels, &p, weights, true).ok_or(LsqError::NonFinite)?;
+    if !evaluate(model, pixels, &p, here) {
+        EVALUATED.set(buffer);
+        return Err(LsqError::NonFinite);
+    }
+    reweigh(model, pixels, here, weights);
+    let mut cur = normal_of::<N>(pixels, here, weights);
     let mut lambda = 1e-3;
     // Nielsen's (1999) damping update: lambda follows the gain ratio of an accepted step, and a
     // refused step raises it by a factor that doubles while steps keep failing. The former
@@ -298,11 +351,8 @@ pub fn solve<const N: usize, M: Model<N>>(
             continue;
         };
         let trial = step.trial;
-        let trial_chi2 = if model.admissible(&trial) {
-            accumulate(model, pixels, &trial, weights, false).map(|n| n.chi2)
-        } else {
-            None
-        };
+        let trial_chi2 = (model.admissible(&trial) && evaluate(model, pixels, &trial, there))
+            .then(|| chi2_of::<N>(pixels, there, weights));
         match trial_chi2 {
             Some(c) if c <= cur.chi2 => {
                 let rel = (cur.chi2 - c) / cur.chi2.max(f64::MIN_POSITIVE);
@@ -314,10 +364,11 @@ pub fn solve<const N: usize, M: Model<N>>(
                 lambda = (lambda * (1.0f64 / 3.0).max(1.0 - (2.0 * gain - 1.0).powi(3))).max(1e-12);
                 nu = 2.0;
                 p = trial;
+                std::mem::swap(&mut here, &mut there);
                 if model.model_weights() {
-                    refresh(&p, weights);
+                    reweigh(model, pixels, here, weights);
                 }
-                cur = accumulate(model, pixels, &p, weights, true).ok_or(LsqError::NonFinite)?;
+                cur = normal_of::<N>(pixels, here, weights);
                 let d = step.delta;
                 let small_step = d[0].abs() < opts.tol_position_px
                     && (N < 2 || d[1].abs() < opts.tol_position_px);
@@ -340,6 +391,7 @@ pub fn solve<const N: usize, M: Model<N>>(
             }
         }
     }
+    EVALUATED.set(buffer);
     let inv = spd_inverse(&cur.a).ok_or(LsqError::Singular)?;
     let dof = pixels.len() - N;
     let scale = cur.chi2 / dof as f64;
