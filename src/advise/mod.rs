@@ -3,6 +3,7 @@
 //! stars with the frame's own ePSF and noise, and the best is chosen; the others' losses are
 //! the ratios of their predictions to it.
 
+mod centre;
 mod measure;
 mod table_noise;
 
@@ -18,6 +19,7 @@ use crate::lsq::Weighting;
 use crate::psf::{Epsf, PsfField};
 use crate::simulate::profile::{Moffat, MoffatShape, PixelGaussian};
 
+pub use centre::{Chosen, centre};
 pub use measure::Measures;
 use table_noise::TableNoise;
 

@@ -10,9 +10,10 @@ use rayon::prelude::*;
 use super::epsf_from::{self, Profile};
 use super::predict::{self, Star};
 use super::{Error, Params};
+use crate::advise::{self, Setting};
 use crate::center::epsf::{FitParams, FitStar, fit_all};
-use crate::center::{self, Method, NoiseModel};
-use crate::detect;
+use crate::center::{self, FrameNoise, Method, NoiseModel, SimulatedTruth};
+use crate::detect::{self, DetectOutput};
 use crate::flags;
 use crate::lsq::Weighting;
 use crate::lsq::linalg::{Matrix, lstsq_svd};
@@ -57,6 +58,8 @@ pub struct Row {
     pub bound_x: f64,
     /// The linearised least-squares error of the method.
     pub lsq_x: f64,
+    /// `auto` only: the settings it chose on the level's frames, with how many frames each.
+    pub chosen: Vec<(Setting, usize)>,
 }
 
 /// One profile of a set, resolved.
@@ -166,6 +169,8 @@ fn levels(p: &Params, g: &Group, r_f_px: f64) -> Vec<Level> {
 struct FrameResiduals {
     dx: Vec<Vec<f64>>,
     mapped: Vec<Vec<f64>>,
+    /// The setting `auto` chose on the frame.
+    chosen: Option<Setting>,
 }
 
 /// Every row of the experiment, and a log line per group.
@@ -270,8 +275,26 @@ fn group_rows(p: &Params, g: &Group, rf: f64, per_ovs: usize) -> Result<(Vec<Row
                     .collect();
                 std_mean(&v).0
             });
-            let w = weighting(m, p.weights);
-            let lsq = match m {
+            let chosen = tally(of_level.iter().filter_map(|f| f.chosen));
+            // auto is predicted, bounded and labelled by the setting it chose most often at the
+            // level.
+            let (pm, w, star) = match (m, chosen.first()) {
+                (Method::Auto, Some(&(s, _))) => (
+                    s.method,
+                    s.weights,
+                    Star {
+                        r_f_px: s.window_sigma * g.sigma_p,
+                        ..star
+                    },
+                ),
+                _ => (m, weighting(m, p.weights), star),
+            };
+            // auto's bound is that of the window it fitted in, as every row's is.
+            let bound = match m {
+                Method::Auto if !p.noise_free => predict::bound_x(&star),
+                _ => bound,
+            };
+            let lsq = match pm {
                 _ if p.noise_free => f64::NAN,
                 Method::Gauss | Method::Wgauss => predict::gaussian_fit_x(&star, w),
                 _ => predict::profile_fit_x(&star, w),
@@ -299,6 +322,7 @@ fn group_rows(p: &Params, g: &Group, rf: f64, per_ovs: usize) -> Result<(Vec<Row
                 mean_x_after_mag: None,
                 bound_x: bound,
                 lsq_x: lsq,
+                chosen,
             });
         }
     }
@@ -334,6 +358,9 @@ fn weighting(m: Method, w: Weighting) -> Weighting {
     }
 }
 
+/// (x, y, fitted) of one detection by one method.
+type Measured = (f64, f64, bool);
+
 fn measure_frame(
     p: &Params,
     g: &Group,
@@ -368,15 +395,21 @@ fn measure_frame(
     fp.noise = noise;
     fp.weighting = p.weights;
     // (x, y, ok) per detection, per method.
-    let mut measured: Vec<Vec<(f64, f64, bool)>> = Vec::new();
+    let mut measured: Vec<Vec<Measured>> = Vec::new();
+    let mut chosen = None;
     for &m in &p.methods {
-        let v: Vec<(f64, f64, bool)> = match m {
+        let v: Vec<Measured> = match m {
             Method::Gauss => gauss
                 .iter()
                 .map(|c| (c.x, c.y, c.flags & flags::FIT_FAILED == 0))
                 .collect(),
+            Method::Auto => {
+                let (centres, setting) = auto(&img, &det, &truth, g, rf)?;
+                chosen = Some(setting);
+                centres
+            }
             // Refused by `Params::validate`; `analytic` says why should it come here.
-            Method::Wgauss | Method::Moffat | Method::Auto => analytic(m)?
+            Method::Wgauss | Method::Moffat => analytic(m)?
                 .iter()
                 .map(|c| (c.x, c.y, c.flags & flags::FIT_FAILED == 0))
                 .collect(),
@@ -430,7 +463,64 @@ fn measure_frame(
     } else {
         Vec::new()
     };
-    Ok(FrameResiduals { dx, mapped })
+    Ok(FrameResiduals { dx, mapped, chosen })
+}
+
+/// `auto` as a run applies it (docs/advise.md), on the frame's own stars (the rule
+/// of every ePSF the experiment builds: set 2's truncation ring is detected too), with the
+/// frame's sigma_P and Gaussian noise as the simulator's header would give them: centres by
+/// detection, and the setting chosen.
+fn auto(
+    img: &crate::image::Image,
+    det: &DetectOutput,
+    truth: &[TruthStar],
+    g: &Group,
+    rf: f64,
+) -> Result<(Vec<Measured>, Setting), Error> {
+    let own: Vec<usize> = (0..det.detections.len())
+        .filter(|&i| nearest(truth, det.detections[i].x, det.detections[i].y, 2.0).is_some())
+        .collect();
+    let mut own_det = det.clone();
+    own_det.detections = own
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| detect::Detection {
+            id: k,
+            ..det.detections[i].clone()
+        })
+        .collect();
+    let sim = SimulatedTruth {
+        profile: None,
+        sigma_p_px: Some(g.sigma_p),
+        nominal_fwhm_px: Some(g.fwhm),
+        gaussian_sigma_b_adu: Some(g.sigma_b),
+    };
+    let noise = FrameNoise {
+        gain_e_per_adu: None,
+        read_noise_e: None,
+        truth: Some(&sim),
+    };
+    let base = epsf_from::center_params(rf);
+    let chosen = advise::centre(img, &own_det, &noise, &base, None)
+        .map_err(|e| g.err(format!("auto: {e}")))?;
+    let mut out = vec![(f64::NAN, f64::NAN, false); det.detections.len()];
+    for (c, &i) in chosen.centres.iter().zip(&own) {
+        out[i] = (c.x, c.y, c.flags & flags::FIT_FAILED == 0);
+    }
+    Ok((out, chosen.advice.choice.setting))
+}
+
+/// Each distinct setting with how many times it came, the most frequent first.
+fn tally(settings: impl Iterator<Item = Setting>) -> Vec<(Setting, usize)> {
+    let mut out: Vec<(Setting, usize)> = Vec::new();
+    for s in settings {
+        match out.iter_mut().find(|(t, _)| *t == s) {
+            Some((_, n)) => *n += 1,
+            None => out.push((s, 1)),
+        }
+    }
+    out.sort_by_key(|&(_, n)| std::cmp::Reverse(n));
+    out
 }
 
 fn nearest(truth: &[TruthStar], x: f64, y: f64, max_px: f64) -> Option<&TruthStar> {

@@ -138,14 +138,17 @@ impl Params {
         if self.methods.is_empty() {
             return bad("methods", "needs at least one method".into());
         }
-        if let Some(m) = self
-            .methods
-            .iter()
-            .find(|m| matches!(m, Method::Moffat | Method::Auto))
-        {
+        if let Some(m) = self.methods.iter().find(|m| matches!(m, Method::Moffat)) {
             return bad(
                 "methods",
                 format!("`{}` is not one of the paper's methods", m.name()),
+            );
+        }
+        if self.methods.contains(&Method::Auto) && (self.noise_free || self.kind != Kind::Ladder) {
+            return bad(
+                "methods",
+                "`auto` chooses from a frame's noise: it runs on the flux ladder's noisy frames only"
+                    .into(),
             );
         }
         if self.r_f_sigma.is_empty()

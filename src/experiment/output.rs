@@ -30,7 +30,23 @@ fn finite(v: f64, show: impl Fn(f64) -> String) -> String {
     }
 }
 
-pub const LADDER_COLUMNS: &str = "set,profile_id,fwhm_px,sigma_p_px,sigma_b,r_f_sigma,sampling_stars,k,peak_adu,flux_adu,snr,method,weights,n,std_x_px,std_x_err_px,mean_x_px,mean_x_err_px,std_x_mapped_px,mean_x_after_mag_px,bound_x_px,lsq_x_px";
+/// `auto`'s settings at a level, most frequent first: "epsf 3.5 model x2; gauss 3.5 unit x1".
+fn chosen(settings: &[(crate::advise::Setting, usize)]) -> String {
+    settings
+        .iter()
+        .map(|(s, n)| {
+            format!(
+                "{} {} {} x{n}",
+                s.method.name(),
+                s.window_sigma,
+                s.weights.name()
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+pub const LADDER_COLUMNS: &str = "set,profile_id,fwhm_px,sigma_p_px,sigma_b,r_f_sigma,sampling_stars,k,peak_adu,flux_adu,snr,method,weights,n,std_x_px,std_x_err_px,mean_x_px,mean_x_err_px,std_x_mapped_px,mean_x_after_mag_px,bound_x_px,lsq_x_px,chosen";
 
 pub fn ladder(
     rows: &[ladder::Row],
@@ -43,7 +59,7 @@ pub fn ladder(
     for r in rows {
         let _ = writeln!(
             t,
-            "{},{},{:.4},{:.6},{},{},{},{},{:.6e},{:.6e},{},{},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{},{},{},{}",
+            "{},{},{:.4},{:.6},{},{},{},{},{:.6e},{:.6e},{},{},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{},{},{},{},{}",
             r.set,
             r.profile_id,
             r.fwhm_px,
@@ -66,6 +82,7 @@ pub fn ladder(
             opt(r.mean_x_after_mag),
             finite(r.bound_x, |v| format!("{v:.6e}")),
             finite(r.lsq_x, |v| format!("{v:.6e}")),
+            chosen(&r.chosen),
         );
     }
     let table = out.join("experiment.csv");

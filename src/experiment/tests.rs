@@ -2,7 +2,8 @@
 //! findings themselves are asserted on the shipped files in tests/integration/paper.rs.
 
 use super::ladder::mapped_residuals;
-use super::{Error, Params};
+use super::{Error, Kind, Params};
+use crate::center::Method;
 
 #[test]
 fn bad_keys_are_refused_by_name() {
@@ -17,6 +18,22 @@ fn bad_keys_are_refused_by_name() {
         (
             Params {
                 methods: vec![],
+                ..Default::default()
+            },
+            "methods",
+        ),
+        (
+            Params {
+                methods: vec![Method::Gauss, Method::Auto],
+                noise_free: true,
+                ..Default::default()
+            },
+            "methods",
+        ),
+        (
+            Params {
+                methods: vec![Method::Auto],
+                kind: Kind::PixelPhase,
                 ..Default::default()
             },
             "methods",

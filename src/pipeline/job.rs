@@ -161,8 +161,16 @@ pub fn process(
     let (mut chosen, mut auto_failed) = (None, None);
     if plain.methods.len() < cp.methods.len() {
         let known = (!plain.methods.is_empty()).then_some(&measured);
-        match auto(&image, &det, &noise, cp, &frame.name, known) {
-            Ok((row, centres, report)) => {
+        let timed = crate::timing::span("center: auto");
+        let auto = crate::advise::centre(&image, &det, &noise, cp, known);
+        drop(timed);
+        match auto {
+            Ok(crate::advise::Chosen {
+                advice,
+                centres,
+                report,
+            }) => {
+                let row = super::advise::Row::new(frame.name.clone(), &advice);
                 log.info("center", describe_choice(&row));
                 chosen = Some(row.method.clone());
                 result.advice = Some(row);
@@ -275,57 +283,6 @@ pub fn process(
     let _timed = crate::timing::span("write");
     write_parts(&plan.parts_dir, frame, &result)?;
     Ok(result)
-}
-
-/// Method `auto` on one frame: the advice, then the chosen setting's centres (its report
-/// under `auto`). A chosen ePSF setting rebuilds its table with its own window and weights, and
-/// can fail where the run's own build did not: the next-best setting is then taken, so that the
-/// frame keeps a choice the advice ranked.
-fn auto(
-    image: &crate::image::Image,
-    det: &detect::DetectOutput,
-    noise: &center::FrameNoise,
-    cp: &center::Params,
-    name: &str,
-    known: Option<&center::FrameCenters>,
-) -> Result<(super::advise::Row, Vec<Center>, center::MethodReport), StageError> {
-    let _timed = crate::timing::span("center: auto");
-    let mut advice = crate::advise::frame(image, det, noise, cp, known)?;
-    let mut ranked: Vec<crate::advise::Predicted> = advice
-        .predicted
-        .iter()
-        .filter(|p| p.std_px.is_finite())
-        .copied()
-        .collect();
-    ranked.sort_by(|a, b| a.std_px.total_cmp(&b.std_px));
-    let mut last = None;
-    for choice in ranked {
-        let setting = choice.setting;
-        let mut out = center::run(image, det, noise, &setting.apply(cp))?;
-        let mut report = out.reports.remove(0);
-        if let Some(e) = report.unavailable.take() {
-            last = Some(e);
-            continue;
-        }
-        let centres = out
-            .centers
-            .get(setting.method)
-            .map(<[Center]>::to_vec)
-            .unwrap_or_default();
-        report.method = Method::Auto;
-        advice.choice = choice;
-        let row = super::advise::Row::new(name.to_string(), &advice);
-        return Ok((row, centres, report));
-    }
-    Err(last.map_or_else(
-        || {
-            crate::advise::Error::NoStars {
-                detections: det.detections.len(),
-            }
-            .into()
-        },
-        StageError::from,
-    ))
 }
 
 /// The frame's log line of `auto`'s choice: what was chosen and what the others would lose.

@@ -215,7 +215,7 @@ pub const KEYS: &[(&str, &str, &str, &str)] = &[
     ("experiment", "level_step", "", "every n-th of the kept ladder levels, from the brightest"),
     ("experiment", "flux_adu", "ADU", "these fluxes F instead of the ladder"),
     ("experiment", "r_f_sigma", "sigma", "R_f of every fit and of the ladder's S/N stopping rule, in sigma_P; a list"),
-    ("experiment", "methods", "", "gauss, wgauss, epsf (built from a sampling frame), true_epsf"),
+    ("experiment", "methods", "", "gauss, wgauss, epsf (built from a sampling frame), true_epsf, auto (per frame, docs/advise.md; noisy ladder frames only)"),
     ("experiment", "weights", "", "weights of wgauss, epsf and true_epsf: counts (1/M, the paper's) or model (1/V); gauss keeps unit weights"),
     ("experiment", "frames_per_level", "", "frames pooled per ladder level (225 stars each; 360 for set 5)"),
     ("experiment", "width", "px", "frame width"),

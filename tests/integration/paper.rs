@@ -305,6 +305,48 @@ fn set2_sigma_p3_item6() {
     }
 }
 
+/// Beyond the paper, `auto` on sets 1 to 4: above S/N 100 the advice takes the frame's own
+/// ePSF (with 1/V weights at 3.5 sigma) and does at least as well as the best of the paper's
+/// G, wG and E at their 2.5 sigma (paired, 3 % slack); above S/N 20 it comes within 15 % of the
+/// bound of the window it chose (three errors of a 225-star std; docs/results.md).
+#[test]
+fn auto_chooses_per_frame_and_reaches_its_bound() {
+    let rows = quick("per-frame-choice");
+    let autos: Vec<&Row> = rows.iter().filter(|r| r["method"] == "auto").collect();
+    assert!(autos.len() >= 20, "{} auto rows", autos.len());
+    for a in autos {
+        let level = [
+            ("set", a["set"].as_str()),
+            ("sigma_b", a["sigma_b"].as_str()),
+            ("k", a["k"].as_str()),
+        ];
+        let (snr, std) = (f(a, "snr"), f(a, "std_x_px"));
+        let over_bound = std / f(a, "bound_x_px");
+        eprintln!(
+            "{level:?} S/N {snr:.0}: auto/bound {over_bound:.3}, chose {}",
+            a["chosen"]
+        );
+        if snr >= 100.0 {
+            assert!(
+                a["chosen"].starts_with("epsf"),
+                "{level:?}: chose {}",
+                a["chosen"]
+            );
+            let best = ["gauss", "wgauss", "epsf"]
+                .iter()
+                .map(|m| std_of(&rows, &level, m))
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                std <= 1.03 * best,
+                "{level:?}: auto {std} against the best {best}"
+            );
+        }
+        if snr >= 20.0 {
+            assert!(over_bound < 1.15, "{level:?}: auto/bound {over_bound}");
+        }
+    }
+}
+
 /// `experiment` runs alone, and `--quick` needs it: each refused in one line naming the file.
 #[test]
 fn experiment_runs_alone_and_quick_needs_it() {
