@@ -275,7 +275,10 @@ fn group_rows(p: &Params, g: &Group, rf: f64, per_ovs: usize) -> Result<(Vec<Row
                     .collect();
                 std_mean(&v).0
             });
-            let chosen = tally(of_level.iter().filter_map(|f| f.chosen));
+            let chosen = match m {
+                Method::Auto => tally(of_level.iter().filter_map(|f| f.chosen)),
+                _ => Vec::new(),
+            };
             // auto is predicted, bounded and labelled by the setting it chose most often at the
             // level.
             let (pm, w, star) = match (m, chosen.first()) {
@@ -394,7 +397,7 @@ fn measure_frame(
     let mut fp = FitParams::new(rf * g.sigma_p);
     fp.noise = noise;
     fp.weighting = p.weights;
-    // (x, y, ok) per detection, per method.
+    // Per method, per detection.
     let mut measured: Vec<Vec<Measured>> = Vec::new();
     let mut chosen = None;
     for &m in &p.methods {

@@ -314,6 +314,11 @@ fn auto_chooses_per_frame_and_reaches_its_bound() {
     let rows = quick("per-frame-choice");
     let autos: Vec<&Row> = rows.iter().filter(|r| r["method"] == "auto").collect();
     assert!(autos.len() >= 20, "{} auto rows", autos.len());
+    assert!(
+        rows.iter()
+            .all(|r| r["chosen"].is_empty() == (r["method"] != "auto")),
+        "only auto rows name a choice"
+    );
     for a in autos {
         let level = [
             ("set", a["set"].as_str()),
