@@ -140,6 +140,9 @@ pub enum Error {
 /// enough for its rms to 2 %, and a bounded cost on frames of thousands of stars.
 const MAX_STARS: usize = 400;
 
+/// Noise draws per star over which a 1/M setting's error is averaged.
+const WEIGHT_DRAWS: usize = 32;
+
 /// At most this many of the brightest stars are fitted with a Moffat for the frame's beta when
 /// an ePSF stands for the profile (all of them when none does: their fits give the flux then).
 const BETA_STARS: usize = 60;
@@ -278,6 +281,7 @@ pub fn frame(
             flux: c.flux,
             background: c.background,
             noise: &model,
+            weight_draws: WEIGHT_DRAWS,
         };
         let phase = (c.x - c.x.round(), c.y - c.y.round());
         let table_var = tables.at(c.x, c.y);

@@ -20,6 +20,11 @@ pub struct Star<'a> {
     pub flux: f64,
     pub background: f64,
     pub noise: &'a NoiseModel,
+    /// Noise draws over which a 1/M-weighted fit's error is averaged, 0 to take its weights at
+    /// the noise-free counts. The weights are the measured counts' own, so they move with the
+    /// noise they weigh; where counts are few that costs far more than the linearised error
+    /// says (docs/method/bounds.md#least-squares-prediction).
+    pub weight_draws: usize,
 }
 
 impl Star<'_> {
@@ -69,27 +74,129 @@ fn position_rows<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; 2]> {
     Some([ai[0], ai[1]])
 }
 
-/// Var(x), Var(y) of the linearised estimator over rows (w, V, J); `extra` adds a variance
-/// of each row's data that is not pixel noise (an ePSF table's own error).
-fn sandwich<const N: usize>(rows: &[(f64, f64, [f64; N])], extra: &[f64]) -> Option<[f64; 2]> {
+/// One pixel of a predicted fit: its noise-free count and variance (ADU, ADU^2) and the model's
+/// gradient there.
+type Row<const N: usize> = (f64, f64, [f64; N]);
+
+/// How a star's pixel noise is drawn for a 1/M-weighted fit.
+#[derive(Clone, Copy)]
+struct Draws {
+    n: usize,
+    /// The star's own, so that stars do not share a noise pattern, and the same for every
+    /// setting, so that settings are compared on the same draws.
+    seed: u64,
+    /// The Poisson part of a pixel of count m is m + this (ADU): the source and the sky.
+    poisson_offset_adu: f64,
+    gain_e_per_adu: f64,
+}
+
+impl Draws {
+    fn of(s: &Star, phase: (f64, f64)) -> Self {
+        Draws {
+            n: s.weight_draws,
+            seed: s.flux.to_bits()
+                ^ phase.0.to_bits().rotate_left(21)
+                ^ phase.1.to_bits().rotate_left(42),
+            poisson_offset_adu: s.noise.sky_at(s.background) - s.background,
+            gain_e_per_adu: s.noise.gain_e_per_adu,
+        }
+    }
+}
+
+/// Var(x), Var(y) of the linearised estimator over `rows` weighted by `w`; `extra` adds a
+/// variance of each row's data that is not pixel noise (an ePSF table's own error). With
+/// `draws.n` > 0, 1/M weights are those of the noisy counts.
+fn sandwich<const N: usize>(
+    rows: &[Row<N>],
+    extra: &[f64],
+    w: Weighting,
+    draws: Draws,
+) -> Option<[f64; 2]> {
     let mut a = [[0.0; N]; N];
-    for (w, _, j) in rows {
+    for &(m, v, j) in rows {
+        let wt = weight(w, m, v);
         for p in 0..N {
             for q in 0..N {
-                a[p][q] += w * j[p] * j[q];
+                a[p][q] += wt * j[p] * j[q];
             }
         }
     }
     let r = position_rows(&a)?;
     let mut var = [0.0; 2];
-    for (k, (w, v, j)) in rows.iter().enumerate() {
+    for (k, &(m, v, j)) in rows.iter().enumerate() {
+        let wt = weight(w, m, v);
         let v = v + extra.get(k).copied().unwrap_or(0.0);
         for (axis, row) in r.iter().enumerate() {
-            let g: f64 = row.iter().zip(j).map(|(a, b)| a * b).sum();
-            var[axis] += w * w * v * g * g;
+            let g: f64 = row.iter().zip(&j).map(|(a, b)| a * b).sum();
+            var[axis] += wt * wt * v * g * g;
         }
     }
+    if w == Weighting::Counts && draws.n > 0 {
+        let ratio = drawn(rows, extra, draws)?;
+        var = [var[0] * ratio[0], var[1] * ratio[1]];
+    }
     var.iter().all(|v| v.is_finite()).then_some(var)
+}
+
+/// How much the noise of 1/M weights adds to the linearised variance, per axis: over noise
+/// draws, the mean square error of the fits weighted by 1/max(M, 1) of their own noisy counts
+/// M = m + e, over that of the same draws with the weights of the noise-free counts. The
+/// ratio, not the drawn variance itself, so that the draws' own scatter cancels where the
+/// weights hardly move. e has the pixel's variance and the skewness of its Poisson part
+/// (Cornish-Fisher: a Gaussian draw puts too many faint pixels near zero counts, where the
+/// weight is largest); the table's error adds to the data, not to the weights.
+fn drawn<const N: usize>(rows: &[Row<N>], extra: &[f64], draws: Draws) -> Option<[f64; 2]> {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    // Weights that move by under 3 % change the error by under a tenth of a per cent.
+    if rows.iter().all(|&(m, v, _)| v.sqrt() < 0.03 * m.max(1.0)) {
+        return Some([1.0; 2]);
+    }
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(draws.seed);
+    let g2 = draws.gain_e_per_adu.powi(2);
+    let skew: Vec<f64> = rows
+        .iter()
+        .map(|&(m, v, _)| (m + draws.poisson_offset_adu).max(0.0) / g2 / v.powf(1.5))
+        .collect();
+    let mut a0 = [[0.0; N]; N];
+    for &(m, _, j) in rows {
+        let wt = 1.0 / m.max(1.0);
+        for p in 0..N {
+            for q in 0..N {
+                a0[p][q] += wt * j[p] * j[q];
+            }
+        }
+    }
+    let r0 = position_rows(&a0)?;
+    let (mut moving, mut held) = ([0.0; 2], [0.0; 2]);
+    for _ in 0..draws.n {
+        let (mut a, mut b, mut b0) = ([[0.0; N]; N], [0.0; N], [0.0; N]);
+        for (k, &(m, v, j)) in rows.iter().enumerate() {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            let e_pix = v.sqrt() * (z + skew[k] / 6.0 * (z * z - 1.0));
+            let e_table = extra.get(k).map_or(0.0, |t| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                t.sqrt() * z
+            });
+            let (wt, w0) = (1.0 / (m + e_pix).max(1.0), 1.0 / m.max(1.0));
+            for p in 0..N {
+                b[p] += wt * j[p] * (e_pix + e_table);
+                b0[p] += w0 * j[p] * (e_pix + e_table);
+                for q in 0..N {
+                    a[p][q] += wt * j[p] * j[q];
+                }
+            }
+        }
+        let r = position_rows(&a)?;
+        for axis in 0..2 {
+            let d: f64 = r[axis].iter().zip(&b).map(|(a, b)| a * b).sum();
+            let d0: f64 = r0[axis].iter().zip(&b0).map(|(a, b)| a * b).sum();
+            moving[axis] += d * d;
+            held[axis] += d0 * d0;
+        }
+    }
+    let ratio = [moving[0] / held[0], moving[1] / held[1]];
+    ratio.iter().all(|v| v.is_finite()).then_some(ratio)
 }
 
 /// A fit of the star's own profile (`epsf` with the frame's table, `true_epsf` with the
@@ -107,10 +214,10 @@ pub fn profile_fit(
     for (_, _, dx, dy) in disc(phase.0, phase.1, r_f_px) {
         let (psi, gx, gy) = s.psf.value_grad(dx, dy);
         let (m, v) = s.pixel(dx, dy);
-        rows.push((weight(w, m, v), v, [-s.flux * gx, -s.flux * gy, psi]));
+        rows.push((m, v, [-s.flux * gx, -s.flux * gy, psi]));
         extra.push(s.flux * s.flux * table_var(dx, dy));
     }
-    let var = sandwich(&rows, &extra)?;
+    let var = sandwich(&rows, &extra, w, Draws::of(s, phase))?;
     Some(Prediction {
         var,
         bias: [0.0; 2],
@@ -123,6 +230,7 @@ fn converge<const N: usize>(
     mut p: [f64; N],
     pix: &[(f64, f64, f64, f64)],
     w: Weighting,
+    draws: Draws,
 ) -> Option<([f64; N], [f64; 2])> {
     let mut g = [0.0; N];
     for _ in 0..50 {
@@ -157,14 +265,14 @@ fn converge<const N: usize>(
             break;
         }
     }
-    let rows: Vec<(f64, f64, [f64; N])> = pix
+    let rows: Vec<Row<N>> = pix
         .iter()
         .map(|&(x, y, m, v)| {
             model.eval(&p, x, y, &mut g);
-            (weight(w, m, v), v, g)
+            (m, v, g)
         })
         .collect();
-    Some((p, sandwich(&rows, &[])?))
+    Some((p, sandwich(&rows, &[], w, draws)?))
 }
 
 /// A fit of an analytic model (`gauss` with unit weights, `wgauss` and `moffat` with 1/M) at
@@ -184,10 +292,11 @@ pub fn analytic_fit(
         })
         .collect();
     let amp = s.flux * s.psf.value(0.0, 0.0);
+    let draws = Draws::of(s, phase);
     let (centre, var) = match model {
         Analytic::Gaussian { sigma_px } => {
             let m = Gaussian { variance: None };
-            let (p, var) = converge(&m, [px, py, amp, sigma_px, s.background], &pix, w)?;
+            let (p, var) = converge(&m, [px, py, amp, sigma_px, s.background], &pix, w, draws)?;
             ([p[0], p[1]], var)
         }
         Analytic::Moffat { sigma_px } => {
@@ -197,7 +306,7 @@ pub fn analytic_fit(
             let u0 = 1.0 / 2.5;
             let s0 = sigma_px * moffat_fwhm_su(1.0, 0.0) / moffat_fwhm_su(1.0, u0);
             let start = [px, py, amp, s0, u0, s.background];
-            let (p, var) = converge(&m, start, &pix, w)?;
+            let (p, var) = converge(&m, start, &pix, w, draws)?;
             ([p[0], p[1]], var)
         }
     };
@@ -223,6 +332,7 @@ mod tests {
             flux: 1e5,
             background: 1000.0,
             noise: &noise,
+            weight_draws: 0,
         };
         let gm = Analytic::Gaussian { sigma_px: 1.5 };
         let p = analytic_fit(&star, (0.27, -0.11), 5.0, Weighting::Unit, gm).expect("fit");
@@ -251,6 +361,7 @@ mod tests {
             flux: 1e4,
             background: 0.0,
             noise: &noise,
+            weight_draws: 0,
         };
         let exact = profile_fit(&star, (0.1, 0.2), 5.0, Weighting::Unit, &|_, _| 0.0).expect("fit");
         let f2 = star.flux * star.flux;

@@ -74,6 +74,8 @@ impl<'a> Star<'a> {
             flux: self.flux,
             background: self.pedestal,
             noise: &noise,
+            // The paper's tables are the linearised error (docs/experiments.md#predictions).
+            weight_draws: 0,
         })
     }
 }
