@@ -319,6 +319,7 @@ pub fn analytic_fit(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lsq::Pixel;
     use crate::simulate::profile::{Moffat as MoffatProfile, MoffatShape, PixelGaussian};
 
     /// A Gaussian fit of a Gaussian star has no bias at any phase; of an undersampled Moffat
@@ -373,5 +374,95 @@ mod tests {
                 "{noisy:?} {exact:?}"
             );
         }
+    }
+
+    /// A star's own profile fitted with the background held: (x, y, flux).
+    struct Fixed<'a>(&'a dyn Epsf);
+
+    impl Model<3> for Fixed<'_> {
+        fn eval(&self, p: &[f64; 3], x: f64, y: f64, g: &mut [f64; 3]) -> f64 {
+            let (v, gx, gy) = self.0.value_grad(x - p[0], y - p[1]);
+            *g = [-p[2] * gx, -p[2] * gy, v];
+            p[2] * v
+        }
+    }
+
+    /// A faint star with no sky, fitted 4000 times with 1/M weights of its own Poisson and read
+    /// noise: the linearised error is short, the drawn weights' within 10 % of the fits'
+    /// scatter (its own error 1.1 %); with unit weights both agree.
+    #[test]
+    fn drawn_weights_predict_a_faint_one_over_m_fit() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Poisson, StandardNormal};
+        let noise = NoiseModel {
+            gain_e_per_adu: 1.0,
+            read_noise_e: 3.15,
+            sky_adu: Some(0.0),
+            quantisation_adu: 0.0,
+        };
+        let g = PixelGaussian::new(1.8);
+        let star = Star {
+            psf: &g,
+            flux: 3000.0,
+            background: 0.0,
+            noise: &noise,
+            weight_draws: 0,
+        };
+        let (phase, r) = ((0.2, -0.1), 3.5 * 1.8);
+        let no_table = |_: f64, _: f64| 0.0;
+        let predict = |w, draws| {
+            let s = Star {
+                weight_draws: draws,
+                ..star
+            };
+            profile_fit(&s, phase, r, w, &no_table)
+                .expect("prediction")
+                .var[0]
+        };
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
+        let (mut counts, mut unit, n) = (0.0, 0.0, 4000);
+        for _ in 0..n {
+            let mut pixels: Vec<Pixel> = disc(phase.0, phase.1, r)
+                .map(|(i, j, dx, dy)| {
+                    let lambda = star.flux * g.value(dx, dy);
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    let e = Poisson::new(lambda.max(1e-9))
+                        .expect("mean")
+                        .sample(&mut rng);
+                    let value = e + 3.15 * z;
+                    Pixel {
+                        x: i as f64,
+                        y: j as f64,
+                        value,
+                        weight: 1.0 / value.max(1.0),
+                    }
+                })
+                .collect();
+            let start = [phase.0, phase.1, star.flux];
+            let fit = |px: &[Pixel]| {
+                let sol = crate::lsq::solve(&Fixed(&g), px, start, &Default::default());
+                (sol.expect("fit").params[0] - phase.0).powi(2)
+            };
+            counts += fit(&pixels) / n as f64;
+            pixels.iter_mut().for_each(|p| p.weight = 1.0);
+            unit += fit(&pixels) / n as f64;
+        }
+        let (linear, drawn) = (
+            predict(Weighting::Counts, 0),
+            predict(Weighting::Counts, 256),
+        );
+        let ratio = |a: f64, b: f64| (a / b).sqrt();
+        eprintln!(
+            "1/M: measured/linearised {:.3}, measured/drawn {:.3}; unit: measured/predicted {:.3}",
+            ratio(counts, linear),
+            ratio(counts, drawn),
+            ratio(unit, predict(Weighting::Unit, 0))
+        );
+        assert!(ratio(counts, linear) > 1.15, "{counts} {linear}");
+        assert!(
+            (ratio(counts, drawn) - 1.0).abs() < 0.10,
+            "{counts} {drawn}"
+        );
+        assert!((ratio(unit, predict(Weighting::Unit, 0)) - 1.0).abs() < 0.05);
     }
 }
