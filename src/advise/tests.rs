@@ -70,16 +70,43 @@ struct Case {
     seed: u64,
 }
 
-/// Every setting's predicted and measured error and loss on the case's frame, printed.
-fn compare(c: Case) -> (Advice, Vec<Compared>) {
-    let (img, truth) = frame(&c);
+/// The case's frame, its true centres, detections and noise, and the advice on it.
+struct Advised {
+    img: Image,
+    truth: Vec<(f64, f64)>,
+    det: DetectOutput,
+    noise: FrameNoise<'static>,
+    advice: Advice,
+}
+
+fn advised(c: &Case) -> Advised {
+    let (img, truth) = frame(c);
     let det = detect::run(&img, None, &detect::Params::default()).expect("detect");
     let noise = FrameNoise {
         gain_e_per_adu: Some(1.0),
         read_noise_e: Some(c.read),
         truth: None,
     };
-    let a = super::frame(&img, &det, &noise, &center::Params::default(), None).expect("advice");
+    let advice =
+        super::frame(&img, &det, &noise, &center::Params::default(), None).expect("advice");
+    Advised {
+        img,
+        truth,
+        det,
+        noise,
+        advice,
+    }
+}
+
+/// Every setting's predicted and measured error and loss on the case's frame, printed.
+fn compare(c: Case) -> (Advice, Vec<Compared>) {
+    let Advised {
+        img,
+        truth,
+        det,
+        noise,
+        advice: a,
+    } = advised(&c);
     let got: Vec<f64> = a
         .predicted
         .iter()
@@ -334,14 +361,13 @@ fn advise_low_sky() {
             read: 3.15,
             seed: 5,
         };
-        let (img, truth) = frame(&c);
-        let det = detect::run(&img, None, &detect::Params::default()).expect("detect");
-        let noise = FrameNoise {
-            gain_e_per_adu: Some(1.0),
-            read_noise_e: Some(c.read),
-            truth: None,
-        };
-        let a = super::frame(&img, &det, &noise, &center::Params::default(), None).expect("advice");
+        let Advised {
+            img,
+            truth,
+            det,
+            noise,
+            advice: a,
+        } = advised(&c);
         // One flux: every star weighs the same.
         let flat = Advice {
             star_weights: vec![1.0; a.star_ids.len()],

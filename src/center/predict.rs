@@ -132,7 +132,7 @@ fn sandwich<const N: usize>(
         }
     }
     if w == Weighting::Counts && draws.n > 0 {
-        let ratio = drawn(rows, extra, draws)?;
+        let ratio = drawn(rows, extra, draws, &r)?;
         var = [var[0] * ratio[0], var[1] * ratio[1]];
     }
     var.iter().all(|v| v.is_finite()).then_some(var)
@@ -144,8 +144,14 @@ fn sandwich<const N: usize>(
 /// ratio, not the drawn variance itself, so that the draws' own scatter cancels where the
 /// weights hardly move. e has the pixel's variance and the skewness of its Poisson part
 /// (Cornish-Fisher: a Gaussian draw puts too many faint pixels near zero counts, where the
-/// weight is largest); the table's error adds to the data, not to the weights.
-fn drawn<const N: usize>(rows: &[Row<N>], extra: &[f64], draws: Draws) -> Option<[f64; 2]> {
+/// weight is largest); the table's error adds to the data, not to the weights. `r0`: the
+/// position rows of the noise-free weights' inverse normal matrix.
+fn drawn<const N: usize>(
+    rows: &[Row<N>],
+    extra: &[f64],
+    draws: Draws,
+    r0: &[[f64; N]; 2],
+) -> Option<[f64; 2]> {
     use rand::SeedableRng;
     use rand_distr::{Distribution, StandardNormal};
     // Weights that move by under 3 % change the error by under a tenth of a per cent.
@@ -158,16 +164,6 @@ fn drawn<const N: usize>(rows: &[Row<N>], extra: &[f64], draws: Draws) -> Option
         .iter()
         .map(|&(m, v, _)| (m + draws.poisson_offset_adu).max(0.0) / g2 / v.powf(1.5))
         .collect();
-    let mut a0 = [[0.0; N]; N];
-    for &(m, _, j) in rows {
-        let wt = 1.0 / m.max(1.0);
-        for p in 0..N {
-            for q in 0..N {
-                a0[p][q] += wt * j[p] * j[q];
-            }
-        }
-    }
-    let r0 = position_rows(&a0)?;
     let (mut moving, mut held) = ([0.0; 2], [0.0; 2]);
     for _ in 0..draws.n {
         let (mut a, mut b, mut b0) = ([[0.0; N]; N], [0.0; N], [0.0; N]);

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use crate::center::epsf::FrameEpsf;
 use crate::center::{self, FrameNoise, Method, SimulatedTruth};
-use crate::detect;
+use crate::detect::{self, DetectOutput};
 use crate::image::Image;
 use crate::simulate::paper::TruthStar;
 
@@ -19,6 +19,40 @@ pub struct Profile {
     pub fwhm_px: f64,
     pub sigma_p_px: f64,
     pub sigma_b: f64,
+}
+
+impl Profile {
+    /// What the simulator's header tells a run of the frame: sigma_P, the nominal FWHM and the
+    /// Gaussian sigma_B (the generating profile is `true_epsf`'s, not the ePSF's).
+    pub fn truth(&self) -> SimulatedTruth {
+        SimulatedTruth {
+            profile: None,
+            sigma_p_px: Some(self.sigma_p_px),
+            nominal_fwhm_px: Some(self.fwhm_px),
+            gaussian_sigma_b_adu: Some(self.sigma_b),
+        }
+    }
+}
+
+/// The detections within 2 px of one of the frame's own stars, numbered afresh (centres are
+/// indexed by detection id), and each one's index in `det`.
+pub fn own_stars(det: &DetectOutput, stars: &[TruthStar]) -> (DetectOutput, Vec<usize>) {
+    let own: Vec<usize> = (0..det.detections.len())
+        .filter(|&i| {
+            let d = &det.detections[i];
+            stars.iter().any(|t| (t.x - d.x).hypot(t.y - d.y) <= 2.0)
+        })
+        .collect();
+    let mut out = det.clone();
+    out.detections = own
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| detect::Detection {
+            id: k,
+            ..det.detections[i].clone()
+        })
+        .collect();
+    (out, own)
 }
 
 /// Builds the ePSF from `img`; the error is the builder's one line.
@@ -30,20 +64,9 @@ pub fn build(
     grid: [usize; 2],
     ovs: Option<usize>,
 ) -> Result<(Arc<FrameEpsf>, Vec<String>), String> {
-    let mut det =
-        detect::run(img, None, &detect_params(profile.fwhm_px)).map_err(|e| e.to_string())?;
-    det.detections
-        .retain(|d| stars.iter().any(|t| (t.x - d.x).hypot(t.y - d.y) <= 2.0));
-    // Centres are indexed by detection id.
-    for (i, d) in det.detections.iter_mut().enumerate() {
-        d.id = i;
-    }
-    let truth = SimulatedTruth {
-        profile: None,
-        sigma_p_px: Some(profile.sigma_p_px),
-        nominal_fwhm_px: Some(profile.fwhm_px),
-        gaussian_sigma_b_adu: Some(profile.sigma_b),
-    };
+    let all = detect::run(img, None, &detect_params(profile.fwhm_px)).map_err(|e| e.to_string())?;
+    let (det, _) = own_stars(&all, stars);
+    let truth = profile.truth();
     let mut params = center_params(r_f_sigma);
     params.methods = vec![Method::Epsf];
     params.epsf.grid.fiducials_x = grid[0];

@@ -12,7 +12,7 @@ use super::predict::{self, Star};
 use super::{Error, Params};
 use crate::advise::{self, Setting};
 use crate::center::epsf::{FitParams, FitStar, fit_all};
-use crate::center::{self, FrameNoise, Method, NoiseModel, SimulatedTruth};
+use crate::center::{self, FrameNoise, Method, NoiseModel};
 use crate::detect::{self, DetectOutput};
 use crate::flags;
 use crate::lsq::Weighting;
@@ -130,6 +130,14 @@ impl Group {
         }
     }
 
+    fn profile(&self) -> Profile {
+        Profile {
+            fwhm_px: self.fwhm,
+            sigma_p_px: self.sigma_p,
+            sigma_b: self.sigma_b,
+        }
+    }
+
     fn err(&self, what: impl Into<String>) -> Error {
         Error::Group {
             set: self.set,
@@ -198,11 +206,7 @@ fn group_rows(p: &Params, g: &Group, rf: f64, per_ovs: usize) -> Result<(Vec<Row
         .unwrap_or(if g.set == 5 { [3, 3] } else { [1, 1] });
     let ovs = p.ovs.unwrap_or(if g.fwhm < 2.5 { 6 } else { 4 });
     let n_sampling = per_ovs * ovs * grid[0] * grid[1];
-    let profile = Profile {
-        fwhm_px: g.fwhm,
-        sigma_p_px: g.sigma_p,
-        sigma_b: g.sigma_b,
-    };
+    let profile = g.profile();
     let wants_e = p.methods.contains(&Method::Epsf);
     let built = if wants_e {
         let sspec = g.spec(p, 0.0);
@@ -480,24 +484,8 @@ fn auto(
     g: &Group,
     rf: f64,
 ) -> Result<(Vec<Measured>, Setting), Error> {
-    let own: Vec<usize> = (0..det.detections.len())
-        .filter(|&i| nearest(truth, det.detections[i].x, det.detections[i].y, 2.0).is_some())
-        .collect();
-    let mut own_det = det.clone();
-    own_det.detections = own
-        .iter()
-        .enumerate()
-        .map(|(k, &i)| detect::Detection {
-            id: k,
-            ..det.detections[i].clone()
-        })
-        .collect();
-    let sim = SimulatedTruth {
-        profile: None,
-        sigma_p_px: Some(g.sigma_p),
-        nominal_fwhm_px: Some(g.fwhm),
-        gaussian_sigma_b_adu: Some(g.sigma_b),
-    };
+    let (own_det, own) = epsf_from::own_stars(det, truth);
+    let sim = g.profile().truth();
     let noise = FrameNoise {
         gain_e_per_adu: None,
         read_noise_e: None,
